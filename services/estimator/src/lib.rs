@@ -1,0 +1,1 @@
+//! Carrier estimator: Kalman filter on ArUco measurements with latency-exact fusion (pure library).

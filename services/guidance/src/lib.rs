@@ -1,0 +1,1 @@
+//! Position layer: smooth saturations and the hybrid landing automaton (pure library).

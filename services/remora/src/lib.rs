@@ -1,0 +1,1 @@
+//! The remora command line: lockstep Monte Carlo simulation, SITL, reports.

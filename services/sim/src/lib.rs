@@ -1,0 +1,1 @@
+//! World model: Follower dynamics, Carrier trajectories, deck, wind, camera measurement model (pure library).

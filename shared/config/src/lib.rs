@@ -1,0 +1,1 @@
+//! The one configuration file of the graph and the scenario files: serde + TOML, validated.
