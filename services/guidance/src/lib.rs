@@ -1,1 +1,459 @@
 //! Position layer: smooth saturations and the hybrid landing automaton (pure library).
+//!
+//! Implements section III-B of the paper (`shared/paper/aaal-vision-landing.md`) as fixed by
+//! DESIGN.md §4: with e_p = x_f − x_t (Follower minus deck centre, ENU) and e⊥ = (e_p1, e_p2),
+//!
+//! - u_v = −γ_q(e_p) + v_t,
+//! - synchronize (q = 0): γ_0 = [σ⊥(k⊥ e⊥); σ_{v_s}^{v_s}(k3 (e_p3 − h_s))],
+//! - approach (q = 1):    γ_1 = [σ⊥(k⊥ e⊥); σ_{v_s}^{v_a}(k3 e_p3)], where σ_a^b is bounded in
+//!   (−a, b): above the deck (e_p3 > 0) γ3 ∈ (0, v_a) so the descent speed −u_v3 + v_t3 is below
+//!   v_a; below it γ3 ∈ (−v_s, 0), the climb is bounded by v_s. (The OCR of eqs. 16–18 is garbled;
+//!   this is DESIGN.md's reading, and the footnote's sat_{v_a}^{v_s} uses the opposite index
+//!   convention.)
+//! - hybrid automaton with hysteresis r_m < r_t, h_s reset on fall-back (Remark 2), terminal land.
+//!
+//! No clock, no I/O, no allocation: [`Guidance::update`] is a static map of its inputs plus a
+//! few scalars of logic state.
+
+pub mod params;
+pub mod sat;
+
+pub use params::GuidanceParams;
+
+use nalgebra::Vector2;
+use remora_core::{Mat3, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Logic state q of the hybrid automaton (paper Fig. 3). The discriminants are the paper's q.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[repr(u8)]
+pub enum Mode {
+    /// q = 0: track the point h_s above the deck.
+    Synchronize = 0,
+    /// q = 1: descend towards the deck, descent speed bounded by v_a.
+    Approach = 1,
+    /// q = 2: inside the approach cylinder below h_a: land (disarm). Terminal.
+    Land = 2,
+}
+
+impl Mode {
+    /// The paper's q.
+    pub fn as_u8(self) -> u8 {
+        self as u8
+    }
+
+    /// From the paper's q; `None` for any other value.
+    pub fn from_u8(q: u8) -> Option<Self> {
+        match q {
+            0 => Some(Self::Synchronize),
+            1 => Some(Self::Approach),
+            2 => Some(Self::Land),
+            _ => None,
+        }
+    }
+}
+
+/// Everything the velocity layer needs from one guidance step (DESIGN.md §4: the guidance
+/// sample carries u_v, J, v_t and q so that no law is computed twice). ENU throughout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidanceOutput {
+    /// q after this step's transitions.
+    pub mode: Mode,
+    /// u_v = −γ_q(e_p) + v_t: commanded Follower velocity, ENU, m/s.
+    pub velocity_cmd_enu: Vec3,
+    /// γ_q(e_p), ENU, m/s.
+    pub gamma_enu: Vec3,
+    /// J = D_{e_p} γ_q(e_p) (h_s held constant), 1/s. Block diagonal: planar 2×2, vertical 1×1.
+    pub gamma_jacobian: Mat3,
+    /// v_t: the Carrier velocity used, ENU, m/s.
+    pub carrier_velocity_enu: Vec3,
+    /// e_p = x_f − x_t, ENU, m (e_p3 = height above the deck).
+    pub position_error_enu: Vec3,
+    /// h_s: current synchronisation height above the deck, m.
+    pub sync_height_m: f64,
+    /// Synchronize ↔ approach transitions since start (either direction, forced ones included;
+    /// the final switch to land is not counted, as in DESIGN.md §8's figures).
+    pub mode_switches: u32,
+    /// A supervisor hold is active (no descent, approach inhibited).
+    pub held: bool,
+    /// Heading set-point h_d, rad, ENU yaw (from the parameters).
+    pub heading_enu_rad: f64,
+    /// False when an input (or e_p) was not finite: the output is then neutral (u_v = γ = v_t =
+    /// e_p = 0, J = 0: hold the current velocity at zero) and the logic state did not move.
+    pub valid: bool,
+}
+
+/// γ_q(e_p) and its Jacobian D_{e_p}γ_q for mode `mode` at synchronisation height `h_s`
+/// (land uses the approach law: keep tracking the deck, descent ≤ v_a, until disarmed).
+pub fn gamma(p: &GuidanceParams, mode: Mode, h_s: f64, e_p: &Vec3) -> (Vec3, Mat3) {
+    let e_perp = Vector2::new(e_p.x, e_p.y);
+    let planar = sat::planar_sat(p.k_perp, p.v_s, &e_perp);
+    let planar_j = sat::planar_sat_jacobian(p.k_perp, p.v_s, &e_perp);
+    let (g3, dg3) = match mode {
+        Mode::Synchronize => {
+            let x = p.k3 * (e_p.z - h_s);
+            (sat::sym_sat(p.v_s, x), p.k3 * sat::sym_sat_deriv(p.v_s, x))
+        }
+        Mode::Approach | Mode::Land => {
+            // σ_{v_s}^{v_a}: lower bound −v_s (climb), upper bound v_a (descent).
+            let x = p.k3 * e_p.z;
+            (
+                sat::asym_sat(p.v_s, p.v_a, x),
+                p.k3 * sat::asym_sat_deriv(p.v_s, p.v_a, x),
+            )
+        }
+    };
+    let mut j = Mat3::zeros();
+    j.fixed_view_mut::<2, 2>(0, 0).copy_from(&planar_j);
+    j[(2, 2)] = dg3;
+    (Vec3::new(planar.x, planar.y, g3), j)
+}
+
+/// The position layer with its hybrid logic. State: q, h_s, the switch count, the hold flag and
+/// the last finite height above the deck.
+#[derive(Debug, Clone)]
+pub struct Guidance {
+    params: GuidanceParams,
+    mode: Mode,
+    sync_height_m: f64,
+    mode_switches: u32,
+    held: bool,
+    last_height_m: Option<f64>,
+}
+
+impl Guidance {
+    /// Starts in synchronize with h_s = h_s0. `params` should have passed
+    /// [`GuidanceParams::validate`].
+    pub fn new(params: GuidanceParams) -> Self {
+        let h = params.h_s0;
+        Self {
+            params,
+            mode: Mode::Synchronize,
+            sync_height_m: h,
+            mode_switches: 0,
+            held: false,
+            last_height_m: None,
+        }
+    }
+
+    pub fn params(&self) -> &GuidanceParams {
+        &self.params
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// h_s, m.
+    pub fn sync_height_m(&self) -> f64 {
+        self.sync_height_m
+    }
+
+    pub fn mode_switches(&self) -> u32 {
+        self.mode_switches
+    }
+
+    pub fn is_held(&self) -> bool {
+        self.held
+    }
+
+    /// One step: transitions of the automaton on the current e_p (at most one per step), then
+    /// the law of the resulting mode. Positions in m, velocity in m/s, all ENU.
+    pub fn update(
+        &mut self,
+        follower_position_enu: Vec3,
+        carrier_position_enu: Vec3,
+        carrier_velocity_enu: Vec3,
+    ) -> GuidanceOutput {
+        let e_p = follower_position_enu - carrier_position_enu;
+        let finite = e_p
+            .iter()
+            .chain(carrier_velocity_enu.iter())
+            .all(|c| c.is_finite());
+        if !finite {
+            return self.neutral_output();
+        }
+        self.transition(&e_p);
+        self.last_height_m = Some(e_p.z);
+        let (g, j) = gamma(&self.params, self.mode, self.sync_height_m, &e_p);
+        GuidanceOutput {
+            mode: self.mode,
+            velocity_cmd_enu: carrier_velocity_enu - g,
+            gamma_enu: g,
+            gamma_jacobian: j,
+            carrier_velocity_enu,
+            position_error_enu: e_p,
+            sync_height_m: self.sync_height_m,
+            mode_switches: self.mode_switches,
+            held: self.held,
+            heading_enu_rad: self.params.heading_enu_rad,
+            valid: true,
+        }
+    }
+
+    fn transition(&mut self, e_p: &Vec3) {
+        let p = &self.params;
+        let r = e_p.x.hypot(e_p.y);
+        let height = e_p.z;
+        match self.mode {
+            Mode::Synchronize => {
+                if !self.held && r <= p.r_m && height > 0.0 {
+                    self.mode = Mode::Approach;
+                    self.mode_switches += 1;
+                }
+            }
+            Mode::Approach => {
+                if r >= p.r_t {
+                    // Remark 2 (as in the experiments): hold the height reached, within
+                    // [floor, h_s0] — never lower than the floor, never higher than the start.
+                    self.sync_height_m = height.clamp(p.h_s_floor, p.h_s0);
+                    self.mode = Mode::Synchronize;
+                    self.mode_switches += 1;
+                } else if height <= p.h_a {
+                    self.mode = Mode::Land;
+                }
+            }
+            Mode::Land => {}
+        }
+    }
+
+    /// Supervisor hold ("no further descent", DESIGN.md §6): force synchronize with h_s = the
+    /// last known height above the deck (not below h_s_floor), and inhibit approach until
+    /// [`Guidance::release`]. Before any valid update h_s is kept. No effect once landed.
+    pub fn hold(&mut self) {
+        if self.mode == Mode::Land {
+            return;
+        }
+        if let Some(h) = self.last_height_m {
+            self.sync_height_m = h.max(self.params.h_s_floor);
+        }
+        if self.mode == Mode::Approach {
+            self.mode = Mode::Synchronize;
+            self.mode_switches += 1;
+        }
+        self.held = true;
+    }
+
+    /// Ends a hold: the automaton may enter approach again (h_s stays where the hold put it).
+    pub fn release(&mut self) {
+        self.held = false;
+    }
+
+    fn neutral_output(&self) -> GuidanceOutput {
+        GuidanceOutput {
+            mode: self.mode,
+            velocity_cmd_enu: Vec3::zeros(),
+            gamma_enu: Vec3::zeros(),
+            gamma_jacobian: Mat3::zeros(),
+            carrier_velocity_enu: Vec3::zeros(),
+            position_error_enu: Vec3::zeros(),
+            sync_height_m: self.sync_height_m,
+            mode_switches: self.mode_switches,
+            held: self.held,
+            heading_enu_rad: self.params.heading_enu_rad,
+            valid: false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn deck() -> (Vec3, Vec3) {
+        (Vec3::new(2.0, -1.0, 5.0), Vec3::zeros())
+    }
+
+    fn at(g: &mut Guidance, e_p: Vec3) -> GuidanceOutput {
+        let (xt, vt) = deck();
+        g.update(xt + e_p, xt, vt)
+    }
+
+    #[test]
+    fn synchronize_tracks_h_s_and_enters_approach_inside_r_m() {
+        // GIVEN the paper's parameters, Follower 1 m beside and 2.5 m above the deck.
+        let mut g = Guidance::new(GuidanceParams::default());
+        let out = at(&mut g, Vec3::new(1.0, 0.0, 2.5));
+        assert_eq!(out.mode, Mode::Synchronize);
+        // THEN it is pushed towards the deck axis and down to h_s, speeds bounded by v_s.
+        assert!(out.velocity_cmd_enu.x < 0.0 && out.velocity_cmd_enu.z < 0.0);
+        assert!(out.velocity_cmd_enu.x.abs() < 1.0 && out.velocity_cmd_enu.z.abs() < 1.0);
+        // Between r_m and r_t: still synchronize (hysteresis).
+        assert_eq!(
+            at(&mut g, Vec3::new(0.012, 0.0, 1.5)).mode,
+            Mode::Synchronize
+        );
+        // Below the deck: never approach.
+        assert_eq!(
+            at(&mut g, Vec3::new(0.0, 0.0, -0.1)).mode,
+            Mode::Synchronize
+        );
+        // Inside r_m and above the deck: approach.
+        let out = at(&mut g, Vec3::new(0.006, 0.006, 1.5));
+        assert_eq!(out.mode, Mode::Approach);
+        assert_eq!(out.mode_switches, 1);
+        // Between r_m and r_t: still approach (hysteresis).
+        assert_eq!(at(&mut g, Vec3::new(0.0, 0.014, 1.2)).mode, Mode::Approach);
+    }
+
+    #[test]
+    fn fall_back_resets_h_s_to_height_with_floor() {
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 1.5));
+        assert_eq!(g.mode(), Mode::Approach);
+        // Leaves the approach cylinder at 0.8 m: synchronize at h_s = 0.8 m.
+        let out = at(&mut g, Vec3::new(0.015, 0.0, 0.8));
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert!((out.sync_height_m - 0.8).abs() < 1e-12);
+        assert_eq!(out.mode_switches, 2);
+        // At h_s the vertical command is the Carrier's (no climb, no descent).
+        let out = at(&mut g, Vec3::new(0.05, 0.0, 0.8));
+        assert!(out.velocity_cmd_enu.z.abs() < 1e-12);
+        // Again approach, then leaves at 0.2 m (below the floor): h_s = floor 0.3 m.
+        at(&mut g, Vec3::new(0.0, 0.0, 0.8));
+        let out = at(&mut g, Vec3::new(0.0, -0.02, 0.2));
+        assert_eq!((out.mode, out.sync_height_m), (Mode::Synchronize, 0.3)); // floor: exact
+        // The Follower climbs back to the floor.
+        assert!(out.velocity_cmd_enu.z > 0.0);
+        // Leaving from above h_s0 resets to h_s0.
+        at(&mut g, Vec3::new(0.0, 0.0, 0.3));
+        at(&mut g, Vec3::new(0.0, 0.0, 3.0));
+        let out = at(&mut g, Vec3::new(0.0, 0.5, 3.0));
+        assert_eq!(out.sync_height_m, 1.5);
+    }
+
+    #[test]
+    fn land_inside_r_t_below_h_a_is_terminal() {
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 1.0));
+        // Below h_a but outside r_t: fall back, not land.
+        assert_eq!(
+            at(&mut g, Vec3::new(0.02, 0.0, 0.1)).mode,
+            Mode::Synchronize
+        );
+        at(&mut g, Vec3::new(0.0, 0.0, 0.5));
+        assert_eq!(at(&mut g, Vec3::new(0.0, 0.0, 0.16)).mode, Mode::Approach);
+        let out = at(&mut g, Vec3::new(0.012, 0.0, 0.149));
+        assert_eq!(out.mode, Mode::Land);
+        assert_eq!(out.mode_switches, 3);
+        // Terminal: whatever happens next, and hold does not undo it.
+        assert_eq!(at(&mut g, Vec3::new(1.0, 1.0, 2.0)).mode, Mode::Land);
+        g.hold();
+        assert_eq!(at(&mut g, Vec3::new(1.0, 1.0, 2.0)).mode, Mode::Land);
+    }
+
+    #[test]
+    fn approach_descent_speed_is_bounded_by_v_a() {
+        // GIVEN the kinematic loop ė_p = u_v − v_t (e_v ≡ 0) in approach, from 1.5 m and from far
+        // above, and a vertically moving Carrier.
+        let p = GuidanceParams {
+            r_t: 10.0,
+            r_m: 5.0,
+            ..GuidanceParams::default()
+        };
+        for h0 in [1.5, 30.0] {
+            let mut g = Guidance::new(p.clone());
+            let mut x_f = Vec3::new(0.5, -0.3, h0);
+            let mut max_descent: f64 = 0.0;
+            let dt = 0.02;
+            for k in 0..100_000 {
+                let t = k as f64 * dt;
+                let v_t = Vec3::new(0.3, 0.0, 0.2 * (0.5 * t).sin());
+                let x_t = Vec3::new(0.3 * t, 0.0, -0.4 * (0.5 * t).cos());
+                let out = g.update(x_f, x_t, v_t);
+                if out.mode == Mode::Land {
+                    break;
+                }
+                assert_eq!(out.mode, Mode::Approach);
+                let rel = out.velocity_cmd_enu - v_t;
+                max_descent = max_descent.max(-rel.z);
+                x_f += out.velocity_cmd_enu * dt;
+            }
+            assert_eq!(g.mode(), Mode::Land, "h0 {h0}");
+            // The bound is approached (saturated) but never exceeded.
+            assert!(
+                max_descent < p.v_a + 1e-12 && max_descent > 0.95 * p.v_a,
+                "{max_descent}"
+            );
+        }
+        // Below the deck in approach the climb is bounded by v_s, not v_a.
+        let (g, _) = gamma(&p, Mode::Approach, 1.5, &Vec3::new(0.0, 0.0, -100.0));
+        assert!((g.z + p.v_s).abs() < 1e-9);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_in_both_modes() {
+        let p = GuidanceParams::default();
+        for mode in [Mode::Synchronize, Mode::Approach] {
+            for e in [
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(0.01, -0.02, 0.3),
+                Vec3::new(1.2, 0.4, 2.5),
+                Vec3::new(-0.3, 2.0, -0.5),
+            ] {
+                let (_, j) = gamma(&p, mode, 0.9, &e);
+                let h = 1e-6;
+                for col in 0..3 {
+                    let mut d = Vec3::zeros();
+                    d[col] = h;
+                    let fd = (gamma(&p, mode, 0.9, &(e + d)).0 - gamma(&p, mode, 0.9, &(e - d)).0)
+                        / (2.0 * h);
+                    assert!((fd - j.column(col)).norm() < 1e-7, "{mode:?} {e:?} {col}");
+                }
+            }
+        }
+        // At e_p = 0 in approach: J = diag(k⊥, k⊥, k3).
+        let (_, j) = gamma(&p, Mode::Approach, 1.5, &Vec3::zeros());
+        assert!((j - Mat3::from_diagonal(&Vec3::new(1.4, 1.4, 1.0))).norm() < 1e-12);
+    }
+
+    #[test]
+    fn hold_stops_descent_and_inhibits_approach_until_release() {
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 1.5));
+        at(&mut g, Vec3::new(0.0, 0.0, 0.9));
+        assert_eq!(g.mode(), Mode::Approach);
+        g.hold();
+        let out = at(&mut g, Vec3::new(0.0, 0.0, 0.9));
+        assert_eq!((out.mode, out.held), (Mode::Synchronize, true));
+        assert!((out.sync_height_m - 0.9).abs() < 1e-12);
+        assert!(out.velocity_cmd_enu.z.abs() < 1e-12);
+        // Held: aligned, but no approach.
+        assert_eq!(at(&mut g, Vec3::new(0.0, 0.0, 0.9)).mode, Mode::Synchronize);
+        g.release();
+        assert_eq!(at(&mut g, Vec3::new(0.0, 0.0, 0.9)).mode, Mode::Approach);
+        // A hold low down goes to the floor.
+        at(&mut g, Vec3::new(0.0, 0.0, 0.2));
+        g.hold();
+        assert_eq!(g.sync_height_m(), 0.3);
+    }
+
+    #[test]
+    fn non_finite_inputs_give_a_neutral_output_and_keep_the_state() {
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 1.0));
+        let (xt, vt) = deck();
+        for (xf, xt, vt) in [
+            (Vec3::new(f64::NAN, 0.0, 0.0), xt, vt),
+            (xt, Vec3::new(0.0, f64::INFINITY, 0.0), vt),
+            (xt, xt, Vec3::new(0.0, 0.0, f64::NAN)),
+            (Vec3::new(0.0, 0.0, 1e308), Vec3::new(0.0, 0.0, -1e308), vt),
+        ] {
+            let out = g.update(xf, xt, vt);
+            assert!(!out.valid);
+            assert_eq!(out.mode, Mode::Approach);
+            assert_eq!(out.velocity_cmd_enu, Vec3::zeros());
+        }
+        // Huge but finite: valid, bounded.
+        let out = at(&mut g, Vec3::new(1e300, -1e300, 1e300));
+        assert!(out.valid);
+        assert!(
+            out.gamma_enu
+                .iter()
+                .chain(out.gamma_jacobian.iter())
+                .all(|c| c.is_finite())
+        );
+        assert!(out.gamma_enu.norm() <= 1.0 + 1.0);
+    }
+}

@@ -1,0 +1,139 @@
+//! Parameters of the position layer. Defaults are the paper's (section III-B, V) where it gives
+//! them; the others are chosen and justified on each field.
+
+use remora_core::check::Checker;
+use serde::{Deserialize, Serialize};
+
+/// Position-layer parameters (config section `guidance`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GuidanceParams {
+    /// k⊥: planar position gain, 1/s, > 0. Paper: 1.4.
+    pub k_perp: f64,
+    /// k3: vertical position gain, 1/s, > 0. Paper: 1.0.
+    pub k3: f64,
+    /// v_a: bound of the descent speed relative to the deck in approach, m/s, 0 < v_a < v_s.
+    /// Paper: 0.3.
+    pub v_a: f64,
+    /// v_s: bound of the planar speed (relative to the Carrier) and of the vertical speed in
+    /// synchronize and of the climb in approach, m/s, > 0. Paper: 1.0.
+    pub v_s: f64,
+    /// h_s(0): initial synchronisation height above the deck, m, ≥ h_s_floor. Paper: 1.5.
+    pub h_s0: f64,
+    /// h_a: height above the deck below which approach switches to land, m,
+    /// 0 < h_a < h_s_floor. Paper: 0.15.
+    pub h_a: f64,
+    /// r_m: radius of ‖e⊥‖ under which synchronize switches to approach, m, 0 < r_m < r_t.
+    /// Paper: 0.01 (circle); vision needs more (DESIGN.md §8), scenarios override it.
+    pub r_m: f64,
+    /// r_t: radius of ‖e⊥‖ from which approach falls back to synchronize, m. Paper: 0.015.
+    pub r_t: f64,
+    /// Lowest synchronisation height that a fall-back from approach (Remark 2's reset) or a
+    /// supervisor hold may set, m, h_a < h_s_floor ≤ h_s0. Not in the paper.
+    ///
+    /// Chosen 0.3 m = 2·h_a: the reset turns chattering into a staircase down to this floor
+    /// (DESIGN.md §8), so it must leave a real margin above the land threshold — 0.15 m above
+    /// h_a is more than three times the 4.5 cm vertical camera bias of Table I, and gives the
+    /// planar loop ≥ 0.5 s of approach at v_a before land can fire.
+    pub h_s_floor: f64,
+    /// Constant heading set-point h_d, rad, ENU yaw (0 = body x towards east, counter-clockwise
+    /// positive); passed through to the attitude layer. Finite.
+    pub heading_enu_rad: f64,
+    /// Rate at which the guidance service runs the law, Hz, > 0 (the law itself is static and
+    /// takes no dt). DESIGN.md §2: 50.
+    pub rate_hz: f64,
+}
+
+impl Default for GuidanceParams {
+    fn default() -> Self {
+        Self {
+            k_perp: 1.4,
+            k3: 1.0,
+            v_a: 0.3,
+            v_s: 1.0,
+            h_s0: 1.5,
+            h_a: 0.15,
+            r_m: 0.01,
+            r_t: 0.015,
+            h_s_floor: 0.3,
+            heading_enu_rad: 0.0,
+            rate_hz: 50.0,
+        }
+    }
+}
+
+impl GuidanceParams {
+    /// Records every invalid value in `c`, keyed by field name (the caller wraps the keys in a
+    /// section, e.g. `c.section("guidance", |g| p.validate(g))`).
+    pub fn validate(&self, c: &mut Checker) {
+        c.positive("k_perp", self.k_perp);
+        c.positive("k3", self.k3);
+        c.positive("v_a", self.v_a);
+        c.positive("v_s", self.v_s);
+        c.positive("h_s0", self.h_s0);
+        c.positive("h_a", self.h_a);
+        c.positive("r_m", self.r_m);
+        c.positive("r_t", self.r_t);
+        c.positive("h_s_floor", self.h_s_floor);
+        c.finite("heading_enu_rad", &[self.heading_enu_rad]);
+        c.positive("rate_hz", self.rate_hz);
+        c.less_than("r_m", self.r_m, "r_t", self.r_t);
+        c.less_than("v_a", self.v_a, "v_s", self.v_s);
+        c.less_than("h_a", self.h_a, "h_s_floor", self.h_s_floor);
+        if !(self.h_s_floor <= self.h_s0) {
+            c.fail(
+                "h_s_floor",
+                format!("must be <= h_s0 = {} (got {})", self.h_s0, self.h_s_floor),
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_the_papers() {
+        let p = GuidanceParams::default();
+        let mut c = Checker::new();
+        p.validate(&mut c);
+        assert!(c.finish().is_ok());
+        assert_eq!((p.k_perp, p.k3, p.v_a, p.v_s), (1.4, 1.0, 0.3, 1.0));
+        assert_eq!((p.h_s0, p.h_a, p.r_m, p.r_t), (1.5, 0.15, 0.01, 0.015));
+    }
+
+    #[test]
+    fn validate_names_bad_keys() {
+        let p = GuidanceParams {
+            k_perp: -1.0,
+            r_m: 0.2,
+            v_a: 2.0,
+            h_s_floor: 2.0,
+            heading_enu_rad: f64::NAN,
+            ..GuidanceParams::default()
+        };
+        let mut c = Checker::new();
+        c.section("guidance", |g| p.validate(g));
+        let err = c.finish().unwrap_err();
+        let keys: Vec<&str> = err.0.iter().map(|e| e.key.as_str()).collect();
+        for k in [
+            "guidance.k_perp",
+            "guidance.r_m",
+            "guidance.v_a",
+            "guidance.h_s_floor",
+            "guidance.heading_enu_rad",
+        ] {
+            assert!(keys.contains(&k), "{k} missing from {keys:?}");
+        }
+        assert!(!keys.contains(&"guidance.k3"));
+    }
+
+    #[test]
+    fn toml_defaults_and_unknown_keys() {
+        let p: GuidanceParams = toml::from_str("r_m = 0.1\nr_t = 0.15\n").unwrap();
+        assert_eq!(p.r_m, 0.1);
+        assert_eq!(p.k_perp, 1.4);
+        assert!(toml::from_str::<GuidanceParams>("r_mm = 0.1\n").is_err());
+    }
+}
