@@ -1020,6 +1020,17 @@ mod tests {
         let cam0 = CameraMount::from_params(&EstimatorParams::default());
         let y = cam0.measure(&level, &Vec3::new(1.0, 2.0, 1.0));
         assert!((y - Vec3::new(0.0, 0.0, 2.0)).norm() < 1e-15);
+        // AND facing north (yaw +90°), a marker 1 m north and 2 m below is 1 m ahead: towards
+        // the top of the image (camera −y), 2 m along the optical axis
+        let north = FollowerSample {
+            attitude: Quat::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            ..level
+        };
+        let y = cam0.measure(&north, &Vec3::new(1.0, 3.0, 1.0));
+        assert!((y - Vec3::new(0.0, -1.0, 2.0)).norm() < 1e-12, "{y}");
+        // and 1 m east of it is to the body's right: camera +x
+        let y = cam0.measure(&north, &Vec3::new(2.0, 2.0, 1.0));
+        assert!((y - Vec3::new(1.0, 0.0, 2.0)).norm() < 1e-12, "{y}");
     }
 
     #[test]

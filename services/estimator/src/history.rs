@@ -61,7 +61,8 @@ pub enum HistoryError {
         /// Newest sample's time (s).
         newest_s: f64,
     },
-    /// A pushed sample (or a requested time) has a non-finite number.
+    /// A pushed sample (or a requested time) has a non-finite number, or a degenerate attitude
+    /// quaternion (norm < 0.5).
     NonFinite,
     /// A pushed sample is not strictly after the newest one (duplicate or out of order).
     NotIncreasing {
