@@ -241,7 +241,10 @@ mod tests {
         // GIVEN a Follower already turning at ω (no lag transient)
         let p = no_drag();
         let w = Vec3::new(0.3, -0.2, 0.5);
+        // from a tilted, yawed attitude (so a world-frame integration would differ)
+        let r0 = Quat::from_euler_angles(0.4, -0.3, 1.2);
         let mut s = FollowerState::hovering(Vec3::new(0.0, 0.0, 100.0), &p);
+        s.attitude = r0;
         s.body_rate_flu_rad_s = w;
         let mut f = Follower::new(p, s);
         let cmd = RateThrustCommand {
@@ -250,8 +253,14 @@ mod tests {
         };
         // WHEN flown for 2 s
         run(&mut f, 2.0, &cmd, true, Vec3::zeros());
-        // THEN R = exp(2 S(ω))
-        let expected = Quat::from_scaled_axis(w * 2.0);
+        // THEN R = R0 exp(2 S(ω)) (body rates: right multiplication)
+        let expected = r0 * Quat::from_scaled_axis(w * 2.0);
+        assert!(
+            f.state()
+                .attitude
+                .angle_to(&(Quat::from_scaled_axis(w * 2.0) * r0))
+                > 0.1
+        );
         assert!(f.state().attitude.angle_to(&expected) < 1e-9);
     }
 
