@@ -32,6 +32,21 @@ pub struct RateThrustCommand {
     pub thrust_n: f64,
 }
 
+impl RateThrustCommand {
+    /// From a specific thrust (thrust / mass, m/s², the form of the control output and of
+    /// `remora_msgs::RateThrustCommand`) and the mass it was computed for.
+    pub fn from_specific_thrust(
+        body_rate_flu_rad_s: Vec3,
+        thrust_specific_m_s2: f64,
+        mass_kg: f64,
+    ) -> Self {
+        Self {
+            body_rate_flu_rad_s,
+            thrust_n: thrust_specific_m_s2 * mass_kg,
+        }
+    }
+}
+
 /// Physical parameters of the Follower. The paper gives no mass; the defaults describe a small
 /// 1 kg quadrotor with a thrust-to-weight ratio of 2.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
