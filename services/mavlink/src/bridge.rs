@@ -1,0 +1,694 @@
+//! The bridge's state machine: a pure struct, time passed in (ns, CLOCK_MONOTONIC of this
+//! host). It decides which messages go to the autopilot; the service's main only moves them.
+//!
+//! Rules:
+//! - HEARTBEAT at `heartbeat_hz`, from the first tick on.
+//! - SET_ATTITUDE_TARGET only from a fresh, valid command (age = now − stamp ≤
+//!   `setpoint_timeout_s`), sent once when it arrives, with exactly its values. Never stale,
+//!   never invented: no fresh command → no setpoint. A refused command (non-finite, out of
+//!   bounds) sends nothing and does not replace the previous one; a command not newer than the
+//!   last accepted one is a duplicate and is not sent again.
+//! - The stream is "running" since its first setpoint while consecutive setpoints are at most
+//!   `setpoint_timeout_s` apart. OFFBOARD is requested only when the supervisor wishes it, the
+//!   autopilot link is live, OFFBOARD is not already active, and the stream has run for longer
+//!   than `offboard_stream_s`; re-requested every `command_retry_s` until the heartbeat shows it.
+//! - While in control the stream is never stopped by the bridge: every fresh command is sent,
+//!   whatever the wish or the mode; only staleness stops it.
+//! - Hand back: the autopilot's hold mode (see [`FlightMode::Hold`]) is requested every
+//!   `command_retry_s` until the heartbeat shows it (fresh commands are still forwarded, which
+//!   the autopilot ignores outside OFFBOARD, so a refused mode switch never leaves it without
+//!   setpoints).
+//! - Land: a fresh, valid command whose mode is land latches the landing (terminal). Then, if
+//!   the supervisor allows disarm on land, MAV_CMD_COMPONENT_ARM_DISARM (disarm) is sent at
+//!   once and every `command_retry_s` until a live heartbeat shows the autopilot disarmed.
+//!   OFFBOARD is no longer requested after the landing latched.
+
+use crate::decode::{AutopilotStatusIn, CommandAckIn};
+use crate::encode::{self, EncodeError, FlightMode, RateThrustIn};
+use crate::params::MavlinkParams;
+use mavlink::dialects::common::{MavCmd, MavMessage, MavResult};
+use remora_core::Vec3;
+
+/// What the supervisor wants from the autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SupervisorWish {
+    /// Request no mode (setpoints are still forwarded, e.g. to pre-stream before OFFBOARD).
+    #[default]
+    Standby,
+    /// remora takes control: request OFFBOARD once the stream allows it.
+    Offboard,
+    /// Give control back: request the autopilot's hold mode.
+    HandBack,
+}
+
+/// The supervisor's current command to the bridge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SupervisorIn {
+    pub wish: SupervisorWish,
+    /// Disarm when the control command's mode says land.
+    pub disarm_on_land: bool,
+}
+
+impl Default for SupervisorIn {
+    fn default() -> Self {
+        Self {
+            wish: SupervisorWish::Standby,
+            disarm_on_land: true,
+        }
+    }
+}
+
+/// The Carrier as the estimator sees it, for LANDING_TARGET (see [`encode::landing_target`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarrierIn {
+    /// Time of validity, ns.
+    pub stamp_ns: u64,
+    /// Deck centre minus Follower, ENU, m.
+    pub carrier_rel_enu: Vec3,
+    /// Follower position in the autopilot's local frame, ENU, m.
+    pub follower_position_enu: Vec3,
+}
+
+/// What the bridge did, for logs and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct BridgeCounters {
+    pub setpoints_sent: u64,
+    /// Commands with a NaN/inf field, not sent.
+    pub refused_nonfinite: u64,
+    /// Commands outside the bounds (rate beyond max_body_rate_rad_s, negative thrust), not sent.
+    pub refused_out_of_bounds: u64,
+    /// Commands already older than setpoint_timeout_s on arrival, not sent.
+    pub stale_skipped: u64,
+    /// Commands not newer than the last accepted one, not sent again.
+    pub duplicate_skipped: u64,
+    /// Times a running stream ended because no fresh command came in time.
+    pub stream_breaks: u64,
+    pub heartbeats_sent: u64,
+    pub offboard_requests: u64,
+    pub hold_requests: u64,
+    pub disarms_sent: u64,
+    pub landing_targets_sent: u64,
+    /// COMMAND_ACKs with a result other than ACCEPTED / IN_PROGRESS.
+    pub commands_rejected: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Retry {
+    last_ns: u64,
+    confirmation: u8,
+}
+
+/// The bridge state machine. See the module documentation for its rules.
+#[derive(Debug, Clone)]
+pub struct Bridge {
+    params: MavlinkParams,
+    boot_ns: u64,
+    timeout_ns: u64,
+    latest: Option<RateThrustIn>,
+    last_sent_ns: Option<u64>,
+    stream_start_ns: Option<u64>,
+    next_heartbeat_ns: u64,
+    status: AutopilotStatusIn,
+    supervisor: SupervisorIn,
+    landing: bool,
+    mode_retry: Option<(FlightMode, Retry)>,
+    disarm_retry: Option<Retry>,
+    carrier: Option<CarrierIn>,
+    next_landing_target_ns: u64,
+    counters: BridgeCounters,
+}
+
+fn secs_to_ns(s: f64) -> u64 {
+    (s * 1e9).round() as u64
+}
+
+impl Bridge {
+    /// A bridge started at `now_ns` (its SET_ATTITUDE_TARGET time_boot_ms counts from here).
+    /// `params` must have passed [`MavlinkParams::validate`].
+    pub fn new(params: MavlinkParams, now_ns: u64) -> Self {
+        Self {
+            timeout_ns: secs_to_ns(params.setpoint_timeout_s),
+            params,
+            boot_ns: now_ns,
+            latest: None,
+            last_sent_ns: None,
+            stream_start_ns: None,
+            next_heartbeat_ns: now_ns,
+            status: AutopilotStatusIn::default(),
+            supervisor: SupervisorIn::default(),
+            landing: false,
+            mode_retry: None,
+            disarm_retry: None,
+            carrier: None,
+            next_landing_target_ns: now_ns,
+            counters: BridgeCounters::default(),
+        }
+    }
+
+    pub fn params(&self) -> &MavlinkParams {
+        &self.params
+    }
+
+    pub fn counters(&self) -> BridgeCounters {
+        self.counters
+    }
+
+    /// The landing latched (a fresh land command was seen).
+    pub fn landing(&self) -> bool {
+        self.landing
+    }
+
+    fn time_boot_ms(&self, now_ns: u64) -> u32 {
+        (now_ns.saturating_sub(self.boot_ns) / 1_000_000) as u32
+    }
+
+    fn fresh(&self, stamp_ns: u64, now_ns: u64) -> bool {
+        // A stamp in the future beyond the timeout is as unusable as one too old.
+        now_ns.abs_diff(stamp_ns) <= self.timeout_ns
+    }
+
+    /// Setpoints are streaming at `now_ns`: the stream started and the latest command is fresh.
+    pub fn streaming(&self, now_ns: u64) -> bool {
+        match (self.stream_start_ns, self.latest) {
+            (Some(_), Some(c)) => self.fresh(c.stamp_ns, now_ns),
+            _ => false,
+        }
+    }
+
+    /// How long the stream has been running at `now_ns`, s (0 when not streaming).
+    pub fn stream_age_s(&self, now_ns: u64) -> f64 {
+        match self.stream_start_ns {
+            Some(start) if self.streaming(now_ns) => now_ns.saturating_sub(start) as f64 * 1e-9,
+            _ => 0.0,
+        }
+    }
+
+    /// A new command from the inner loop arrived at `now_ns`. Returns the SET_ATTITUDE_TARGET
+    /// to send now, or `None` (stale, duplicate, refused).
+    pub fn on_command(&mut self, cmd: RateThrustIn, now_ns: u64) -> Option<MavMessage> {
+        if self.latest.is_some_and(|l| cmd.stamp_ns <= l.stamp_ns) {
+            self.counters.duplicate_skipped += 1;
+            return None;
+        }
+        if !self.fresh(cmd.stamp_ns, now_ns) {
+            self.counters.stale_skipped += 1;
+            return None;
+        }
+        let msg = match encode::set_attitude_target(&cmd, &self.params, self.time_boot_ms(now_ns)) {
+            Ok(m) => m,
+            Err(EncodeError::NonFinite { .. }) => {
+                self.counters.refused_nonfinite += 1;
+                return None;
+            }
+            Err(EncodeError::OutOfBounds { .. }) => {
+                self.counters.refused_out_of_bounds += 1;
+                return None;
+            }
+        };
+        self.expire_stream(now_ns);
+        if self.stream_start_ns.is_none() {
+            self.stream_start_ns = Some(now_ns);
+        }
+        self.latest = Some(cmd);
+        self.last_sent_ns = Some(now_ns);
+        if cmd.land {
+            self.landing = true;
+        }
+        self.counters.setpoints_sent += 1;
+        Some(MavMessage::SET_ATTITUDE_TARGET(msg))
+    }
+
+    /// The supervisor's latest command.
+    pub fn on_supervisor(&mut self, s: SupervisorIn) {
+        self.supervisor = s;
+    }
+
+    /// The autopilot's latest status (from [`crate::decode::Decoder`]).
+    pub fn on_status(&mut self, s: &AutopilotStatusIn) {
+        self.status = *s;
+    }
+
+    /// A COMMAND_ACK: counted when a command was refused (retries continue on their period).
+    pub fn on_ack(&mut self, a: &CommandAckIn) {
+        let relevant = matches!(
+            a.command,
+            MavCmd::MAV_CMD_DO_SET_MODE | MavCmd::MAV_CMD_COMPONENT_ARM_DISARM
+        );
+        let ok = matches!(
+            a.result,
+            MavResult::MAV_RESULT_ACCEPTED | MavResult::MAV_RESULT_IN_PROGRESS
+        );
+        if relevant && !ok {
+            self.counters.commands_rejected += 1;
+        }
+    }
+
+    /// The latest Carrier estimate, for LANDING_TARGET (only used if landing_target_hz > 0).
+    pub fn on_carrier(&mut self, c: CarrierIn) {
+        self.carrier = Some(c);
+    }
+
+    fn expire_stream(&mut self, now_ns: u64) {
+        if let (Some(_), Some(last)) = (self.stream_start_ns, self.last_sent_ns)
+            && now_ns.saturating_sub(last) > self.timeout_ns
+        {
+            self.stream_start_ns = None;
+            self.counters.stream_breaks += 1;
+        }
+    }
+
+    fn link_live(&self, now_ns: u64) -> bool {
+        self.status.last_heartbeat_ns.is_some_and(|t| {
+            now_ns.saturating_sub(t) <= secs_to_ns(self.params.heartbeat_timeout_s)
+        })
+    }
+
+    /// Periodic work at `now_ns`: heartbeat, mode requests, disarm, landing target. Call it at
+    /// least at 50 Hz (the service loop does so on every wake-up).
+    pub fn tick(&mut self, now_ns: u64) -> Vec<MavMessage> {
+        let mut out = Vec::new();
+        self.expire_stream(now_ns);
+        let retry_ns = secs_to_ns(self.params.command_retry_s);
+
+        if now_ns >= self.next_heartbeat_ns {
+            out.push(MavMessage::HEARTBEAT(encode::heartbeat()));
+            self.counters.heartbeats_sent += 1;
+            let period = secs_to_ns(1.0 / self.params.heartbeat_hz);
+            // Catch up without bursts after a long pause.
+            self.next_heartbeat_ns = (self.next_heartbeat_ns + period).max(now_ns + period / 2);
+        }
+
+        let live = self.link_live(now_ns);
+
+        // Mode requests.
+        let wanted = match self.supervisor.wish {
+            SupervisorWish::Offboard if !self.landing => Some(FlightMode::Offboard),
+            SupervisorWish::HandBack => Some(FlightMode::Hold),
+            _ => None,
+        };
+        let active = match wanted {
+            Some(FlightMode::Offboard) => self.status.offboard_active,
+            Some(FlightMode::Hold) => self.status.hold_active,
+            None => true,
+        };
+        let allowed = match wanted {
+            Some(FlightMode::Offboard) => {
+                self.streaming(now_ns)
+                    && self.stream_start_ns.is_some_and(|start| {
+                        now_ns.saturating_sub(start) > secs_to_ns(self.params.offboard_stream_s)
+                    })
+            }
+            _ => true,
+        };
+        if let Some(mode) = wanted
+            && live
+            && !active
+            && allowed
+        {
+            let due = match self.mode_retry {
+                Some((m, r)) if m == mode => now_ns.saturating_sub(r.last_ns) >= retry_ns,
+                _ => true,
+            };
+            if due {
+                let confirmation = match self.mode_retry {
+                    Some((m, r)) if m == mode => r.confirmation.saturating_add(1),
+                    _ => 0,
+                };
+                out.push(MavMessage::COMMAND_LONG(encode::set_mode(
+                    mode,
+                    &self.params,
+                    confirmation,
+                )));
+                self.mode_retry = Some((
+                    mode,
+                    Retry {
+                        last_ns: now_ns,
+                        confirmation,
+                    },
+                ));
+                match mode {
+                    FlightMode::Offboard => self.counters.offboard_requests += 1,
+                    FlightMode::Hold => self.counters.hold_requests += 1,
+                }
+            }
+        } else if wanted.is_none() || active {
+            self.mode_retry = None;
+        }
+
+        // Disarm on land: until a live heartbeat shows disarmed.
+        let disarmed_seen = live && !self.status.armed;
+        if self.landing && self.supervisor.disarm_on_land && !disarmed_seen {
+            let due = self
+                .disarm_retry
+                .is_none_or(|r| now_ns.saturating_sub(r.last_ns) >= retry_ns);
+            if due {
+                let confirmation = self
+                    .disarm_retry
+                    .map_or(0, |r| r.confirmation.saturating_add(1));
+                out.push(MavMessage::COMMAND_LONG(encode::disarm(
+                    &self.params,
+                    confirmation,
+                )));
+                self.disarm_retry = Some(Retry {
+                    last_ns: now_ns,
+                    confirmation,
+                });
+                self.counters.disarms_sent += 1;
+            }
+        }
+
+        // Landing target.
+        if self.params.landing_target_hz > 0.0
+            && now_ns >= self.next_landing_target_ns
+            && let Some(c) = self.carrier
+        {
+            let period = secs_to_ns(1.0 / self.params.landing_target_hz);
+            if now_ns.abs_diff(c.stamp_ns) <= period.max(self.timeout_ns)
+                && let Ok(t) = encode::landing_target(
+                    c.stamp_ns / 1000,
+                    &c.carrier_rel_enu,
+                    &c.follower_position_enu,
+                )
+            {
+                out.push(MavMessage::LANDING_TARGET(t));
+                self.counters.landing_targets_sent += 1;
+                self.next_landing_target_ns = now_ns + period;
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn cmd(stamp_ns: u64) -> RateThrustIn {
+        RateThrustIn {
+            stamp_ns,
+            body_rate_flu: Vec3::new(0.0, 0.0, 0.5),
+            thrust_specific: 9.81,
+            land: false,
+        }
+    }
+
+    fn live_status(now_ns: u64, armed: bool, offboard: bool) -> AutopilotStatusIn {
+        AutopilotStatusIn {
+            armed,
+            offboard_active: offboard,
+            last_heartbeat_ns: Some(now_ns),
+            ..AutopilotStatusIn::default()
+        }
+    }
+
+    fn names(msgs: &[MavMessage]) -> Vec<String> {
+        msgs.iter()
+            .map(|m| match m {
+                MavMessage::COMMAND_LONG(c) => format!("{:?}", c.command),
+                other => mavlink::Message::message_name(other).to_string(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn heartbeat_at_its_rate() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        let mut n = 0;
+        for t in (0..=3000).step_by(10) {
+            n += b
+                .tick(t * MS)
+                .iter()
+                .filter(|m| matches!(m, MavMessage::HEARTBEAT(_)))
+                .count();
+        }
+        assert_eq!(n, 4, "t = 0, 1, 2, 3 s");
+    }
+
+    #[test]
+    fn only_fresh_new_valid_commands_are_sent_with_their_values() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        // Fresh: sent, FRD yaw = −FLU yaw.
+        let Some(MavMessage::SET_ATTITUDE_TARGET(m)) = b.on_command(cmd(1000 * MS), 1005 * MS)
+        else {
+            panic!("fresh command not sent")
+        };
+        assert_eq!(m.body_yaw_rate, -0.5);
+        // Duplicate (same stamp): not sent again.
+        assert!(b.on_command(cmd(1000 * MS), 1010 * MS).is_none());
+        // Stale on arrival (age 101 ms > 100 ms): not sent.
+        assert!(b.on_command(cmd(1001 * MS), 1102 * MS).is_none());
+        // Exactly at the timeout: sent.
+        assert!(b.on_command(cmd(1002 * MS), 1102 * MS).is_some());
+        // From the future beyond the timeout: not sent.
+        assert!(b.on_command(cmd(5000 * MS), 1103 * MS).is_none());
+        // Non-finite and out of bounds: refused.
+        let nan = RateThrustIn {
+            body_rate_flu: Vec3::new(f64::NAN, 0.0, 0.0),
+            ..cmd(1104 * MS)
+        };
+        assert!(b.on_command(nan, 1104 * MS).is_none());
+        let fast = RateThrustIn {
+            body_rate_flu: Vec3::new(0.0, 20.0, 0.0),
+            ..cmd(1105 * MS)
+        };
+        assert!(b.on_command(fast, 1105 * MS).is_none());
+        let c = b.counters();
+        assert_eq!(
+            (
+                c.setpoints_sent,
+                c.duplicate_skipped,
+                c.stale_skipped,
+                c.refused_nonfinite,
+                c.refused_out_of_bounds
+            ),
+            (2, 1, 2, 1, 1)
+        );
+        // tick never produces a setpoint: nothing is invented.
+        for t in 1106..1500 {
+            assert!(
+                b.tick(t * MS)
+                    .iter()
+                    .all(|m| !matches!(m, MavMessage::SET_ATTITUDE_TARGET(_)))
+            );
+        }
+        assert!(!b.streaming(1500 * MS));
+    }
+
+    /// Streams commands every 10 ms from `from_ms` to `to_ms`, ticking too; returns what was
+    /// sent with its time.
+    fn run(
+        b: &mut Bridge,
+        from_ms: u64,
+        to_ms: u64,
+        status: impl Fn(u64) -> AutopilotStatusIn,
+    ) -> Vec<(u64, MavMessage)> {
+        let mut out = Vec::new();
+        for t in (from_ms..to_ms).step_by(10) {
+            let now = t * MS;
+            b.on_status(&status(now));
+            if let Some(m) = b.on_command(cmd(now), now) {
+                out.push((t, m));
+            }
+            out.extend(b.tick(now).into_iter().map(|m| (t, m)));
+        }
+        out
+    }
+
+    fn offboard_requests(sent: &[(u64, MavMessage)]) -> Vec<(u64, u8)> {
+        sent.iter()
+            .filter_map(|(t, m)| match m {
+                MavMessage::COMMAND_LONG(c)
+                    if c.command == MavCmd::MAV_CMD_DO_SET_MODE && c.param2 == 6.0 =>
+                {
+                    Some((*t, c.confirmation))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn offboard_is_requested_only_after_the_stream_ran_long_enough_and_retried() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Offboard,
+            disarm_on_land: true,
+        });
+        let sent = run(&mut b, 0, 2500, |now| live_status(now, true, false));
+        let req = offboard_requests(&sent);
+        // First request just after 1.2 s of stream, then every 0.5 s with growing confirmation.
+        assert_eq!(req, vec![(1210, 0), (1710, 1), (2210, 2)]);
+        // Once the heartbeat shows OFFBOARD: no more requests, stream continues.
+        let sent = run(&mut b, 2500, 3500, |now| live_status(now, true, true));
+        assert!(offboard_requests(&sent).is_empty());
+        assert_eq!(
+            sent.iter()
+                .filter(|(_, m)| matches!(m, MavMessage::SET_ATTITUDE_TARGET(_)))
+                .count(),
+            100
+        );
+    }
+
+    #[test]
+    fn a_gap_restarts_the_stream_count_and_no_request_without_a_live_link() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Offboard,
+            disarm_on_land: true,
+        });
+        let _ = run(&mut b, 0, 1000, |now| live_status(now, true, false));
+        // 200 ms without commands: the stream breaks.
+        for t in (1000..1200).step_by(10) {
+            b.tick(t * MS);
+        }
+        assert_eq!(b.counters().stream_breaks, 1);
+        let sent = run(&mut b, 1200, 2500, |now| live_status(now, true, false));
+        assert_eq!(offboard_requests(&sent).first().map(|r| r.0), Some(2410));
+        // No heartbeat ever: no mode request at all.
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Offboard,
+            disarm_on_land: true,
+        });
+        let sent = run(&mut b, 0, 3000, |_| AutopilotStatusIn::default());
+        assert!(offboard_requests(&sent).is_empty());
+    }
+
+    #[test]
+    fn hand_back_requests_hold_and_keeps_forwarding_fresh_commands() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::HandBack,
+            disarm_on_land: true,
+        });
+        let sent = run(&mut b, 0, 1000, |now| live_status(now, true, true));
+        let holds: Vec<_> = sent
+            .iter()
+            .filter_map(|(t, m)| match m {
+                MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE => {
+                    Some((*t, c.param2, c.param3))
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(holds, vec![(0, 4.0, 3.0), (500, 4.0, 3.0)]);
+        assert_eq!(b.counters().setpoints_sent, 100);
+    }
+
+    #[test]
+    fn land_disarms_until_the_heartbeat_shows_disarmed() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Offboard,
+            disarm_on_land: true,
+        });
+        let _ = run(&mut b, 0, 2000, |now| live_status(now, true, true));
+        assert_eq!(b.counters().disarms_sent, 0);
+        let land = RateThrustIn {
+            land: true,
+            ..cmd(2000 * MS)
+        };
+        assert!(b.on_command(land, 2000 * MS).is_some());
+        assert!(b.landing());
+        let out = b.tick(2000 * MS);
+        let d = out
+            .iter()
+            .find_map(|m| match m {
+                MavMessage::COMMAND_LONG(c)
+                    if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM =>
+                {
+                    Some(c.clone())
+                }
+                _ => None,
+            })
+            .expect("disarm sent on land");
+        assert_eq!(
+            (d.param1, d.param2, d.target_system, d.target_component),
+            (0.0, 21196.0, 1, 1)
+        );
+        // Still armed: retried every 0.5 s, even when the commands stop (latched).
+        for t in (2010..3100).step_by(10) {
+            b.on_status(&live_status(t * MS, true, true));
+            b.tick(t * MS);
+        }
+        assert_eq!(b.counters().disarms_sent, 3);
+        // Disarmed: no more.
+        for t in (3100..4000).step_by(10) {
+            b.on_status(&live_status(t * MS, false, false));
+            assert!(
+                !names(&b.tick(t * MS))
+                    .iter()
+                    .any(|n| n.contains("ARM_DISARM"))
+            );
+        }
+        // No offboard request after landing even though still wished.
+        assert_eq!(b.counters().offboard_requests, 0);
+    }
+
+    #[test]
+    fn no_disarm_when_the_supervisor_forbids_it_or_the_command_is_stale() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Standby,
+            disarm_on_land: false,
+        });
+        assert!(
+            b.on_command(
+                RateThrustIn {
+                    land: true,
+                    ..cmd(0)
+                },
+                0
+            )
+            .is_some()
+        );
+        assert!(
+            b.tick(0)
+                .iter()
+                .all(|m| !matches!(m, MavMessage::COMMAND_LONG(_)))
+        );
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        assert!(
+            b.on_command(
+                RateThrustIn {
+                    land: true,
+                    ..cmd(0)
+                },
+                500 * MS
+            )
+            .is_none()
+        );
+        assert!(!b.landing());
+    }
+
+    #[test]
+    fn landing_target_at_its_rate_when_fresh() {
+        let p = MavlinkParams {
+            landing_target_hz: 10.0,
+            ..MavlinkParams::default()
+        };
+        let mut b = Bridge::new(p, 0);
+        let mut n = 0;
+        for t in (0..1000).step_by(10) {
+            b.on_carrier(CarrierIn {
+                stamp_ns: t * MS,
+                carrier_rel_enu: Vec3::new(0.0, 0.0, -1.0),
+                follower_position_enu: Vec3::zeros(),
+            });
+            n += b
+                .tick(t * MS)
+                .iter()
+                .filter(|m| matches!(m, MavMessage::LANDING_TARGET(_)))
+                .count();
+        }
+        assert_eq!(n, 10);
+        // Stale estimate: none.
+        let before = b.counters().landing_targets_sent;
+        for t in (2000..3000).step_by(10) {
+            b.tick(t * MS);
+        }
+        assert_eq!(b.counters().landing_targets_sent, before);
+    }
+}
