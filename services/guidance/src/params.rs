@@ -80,7 +80,11 @@ impl GuidanceParams {
         c.less_than("r_m", self.r_m, "r_t", self.r_t);
         c.less_than("v_a", self.v_a, "v_s", self.v_s);
         c.less_than("h_a", self.h_a, "h_s_floor", self.h_s_floor);
-        if !(self.h_s_floor <= self.h_s0) {
+        let floor_ok = matches!(
+            self.h_s_floor.partial_cmp(&self.h_s0),
+            Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+        );
+        if !floor_ok {
             c.fail(
                 "h_s_floor",
                 format!("must be <= h_s0 = {} (got {})", self.h_s0, self.h_s_floor),
