@@ -1,1 +1,8 @@
-//! The remora command line: lockstep Monte Carlo simulation, SITL, reports.
+//! remora: the command line of the landing stack, its lockstep simulator and its reports.
+//!
+//! - [`lockstep`]: all layers as library calls on simulated time (Monte Carlo, regression,
+//!   tuning); deterministic for a seed.
+//! - [`report`]: the landing metrics of DESIGN.md §7, per run and over a campaign.
+
+pub mod lockstep;
+pub mod report;

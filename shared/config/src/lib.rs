@@ -1,1 +1,18 @@
-//! The one configuration file of the graph and the scenario files: serde + TOML, validated.
+//! remora-config: the one configuration file of the whole graph, and the scenario files of the
+//! simulators.
+//!
+//! Both are TOML, typed with serde, `deny_unknown_fields` everywhere, defaults written once (in
+//! each law's parameter struct: the paper's gains), and validated after parsing. Every error names
+//! the dotted key (`guidance.r_m`) and what is allowed, so a person can fix the file.
+//!
+//! A scenario may override any configuration value with a `[config]` table, merged over the
+//! configuration it is run with and validated the same way.
+
+mod config;
+mod scenario;
+
+pub use config::{Config, ConfigError, VehicleConfig};
+pub use scenario::{
+    CameraKind, CameraSpec, CarrierSpec, FollowerSpec, Scenario, ScenarioError, StateSource,
+    TrajectoryKind, WindSpec,
+};

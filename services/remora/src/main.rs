@@ -1,0 +1,103 @@
+//! `remora`: the command line.
+//!
+//! ```text
+//! remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+//! remora check-config FILE
+//! ```
+
+use anyhow::{Context, bail};
+use remora::lockstep::{self, Setup};
+use remora::report::CampaignReport;
+use remora_config::{Config, Scenario};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+const USAGE: &str = "usage:
+  remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+      Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
+      scenario's seed). Prints a table, or one JSON object with --json.
+  remora check-config FILE
+      Validates a configuration file; prints every invalid key and exits non-zero.
+  remora --version";
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("remora: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run() -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut parser = lexopt::Parser::from_env();
+    let command = match parser.next()? {
+        Some(Value(v)) => v.string()?,
+        Some(Long("version")) => {
+            println!("remora {}", env!("CARGO_PKG_VERSION"));
+            return Ok(ExitCode::SUCCESS);
+        }
+        Some(Long("help")) | Some(Short('h')) | None => {
+            println!("{USAGE}");
+            return Ok(ExitCode::SUCCESS);
+        }
+        Some(other) => bail!("{}\n{USAGE}", other.unexpected()),
+    };
+    match command.as_str() {
+        "sim" => sim(parser),
+        "check-config" => {
+            let path: PathBuf = match parser.next()? {
+                Some(Value(v)) => v.into(),
+                _ => bail!("check-config needs a FILE\n{USAGE}"),
+            };
+            let config = Config::load(&path)?;
+            println!("{}: valid (namespace {:?})", path.display(), config.vehicle.namespace);
+            Ok(ExitCode::SUCCESS)
+        }
+        other => bail!("unknown command {other:?}\n{USAGE}"),
+    }
+}
+
+fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut scenario_path: Option<PathBuf> = None;
+    let mut config_path: Option<PathBuf> = None;
+    let mut runs: usize = 1;
+    let mut seed: Option<u64> = None;
+    let mut json = false;
+    let mut threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Long("scenario") => scenario_path = Some(parser.value()?.into()),
+            Long("config") => config_path = Some(parser.value()?.into()),
+            Long("runs") => runs = parser.value()?.parse().context("--runs")?,
+            Long("seed") => seed = Some(parser.value()?.parse().context("--seed")?),
+            Long("threads") => threads = parser.value()?.parse().context("--threads")?,
+            Long("json") => json = true,
+            other => bail!("{}\n{USAGE}", other.unexpected()),
+        }
+    }
+    let Some(scenario_path) = scenario_path else { bail!("sim needs --scenario FILE\n{USAGE}") };
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let scenario = Scenario::load(&scenario_path)?;
+    let base = match &config_path {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let config = scenario.config_over(&base, &scenario_path.display().to_string())?;
+    let seed = seed.unwrap_or(scenario.seed);
+    let name = scenario.name.clone();
+    let setup = Setup::new(scenario, config);
+    let results = lockstep::campaign(&setup, seed, runs, threads)?;
+    let report = CampaignReport::new(&name, seed, &results);
+    if json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", report.to_table());
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,460 @@
+//! Scenario files: one simulated flight (or a Monte Carlo campaign of it) — the Carrier's
+//! trajectory, the Follower's start, wind, the camera, the state source, the velocity controller,
+//! the seed, and `[config]` overrides of the graph's configuration.
+//!
+//! Keys a trajectory needs must be given (no silent default for a geometry); keys documented for
+//! other trajectories are accepted and unused, so the documented block can be copied whole.
+
+use crate::config::{Config, ConfigError};
+use remora_control::VelocityController;
+use remora_core::check::{Checker, InvalidValues};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Where the Carrier state used by guidance comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StateSource {
+    /// Camera measurements fused by the Carrier estimator (the paper's §V-D flights).
+    Vision,
+    /// The true Carrier state, as the motion-capture runs of the paper's Table II.
+    Mocap,
+}
+
+/// The shape of the Carrier's path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrajectoryKind {
+    Hover,
+    Line,
+    Circle,
+    Lemniscate,
+    Waypoints,
+}
+
+/// `[carrier]`: trajectory and deck.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CarrierSpec {
+    pub trajectory: TrajectoryKind,
+    /// m, ENU: centre of a hover, circle or lemniscate.
+    pub center: Option<[f64; 3]>,
+    /// m: circle radius; lemniscate half-width.
+    pub radius: Option<f64>,
+    /// rad/s: angular rate along a circle or lemniscate (counter-clockwise positive).
+    pub omega: Option<f64>,
+    /// rad: initial phase of a circle (0 = [c_x + r, c_y, c_z], counter-clockwise). Default 0.
+    #[serde(default)]
+    pub phase: f64,
+    /// m, ENU: start of a line.
+    pub start: Option<[f64; 3]>,
+    /// m/s, ENU: velocity along a line.
+    pub velocity: Option<[f64; 3]>,
+    /// m, ENU: corners of a waypoint polyline (at least 2).
+    pub points: Option<Vec<[f64; 3]>>,
+    /// m/s: speed along the waypoints.
+    pub speed: Option<f64>,
+    /// m: radius of the landing deck (a disk centred on the Carrier position).
+    pub deck_radius: f64,
+    /// deg: amplitude of the deck's roll/pitch wobble. Default: the world model's.
+    pub wobble_deg: Option<f64>,
+}
+
+/// `[follower]`: initial state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FollowerSpec {
+    /// m, ENU: initial position (at rest, level).
+    pub position: [f64; 3],
+    /// rad, ENU: initial yaw (0 = facing east). Default 0.
+    #[serde(default)]
+    pub yaw: f64,
+}
+
+/// `[wind]`: disturbance acting on the Follower.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WindSpec {
+    /// m/s², ENU: constant disturbance acceleration.
+    pub mean: [f64; 3],
+    /// m/s²: standard deviation of the gusts (an Ornstein–Uhlenbeck acceleration per axis).
+    pub gust_std: f64,
+    /// s: correlation time of the gusts.
+    pub gust_tau_s: f64,
+}
+
+impl Default for WindSpec {
+    fn default() -> Self {
+        Self { mean: [0.0; 3], gust_std: 0.0, gust_tau_s: 1.0 }
+    }
+}
+
+/// Which camera the simulation uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraKind {
+    /// The statistical measurement model (rate, latency, bias, noise, dropouts, field of view).
+    #[default]
+    Measurement,
+    /// Rendered pixels and the real ArUco detector (SITL only).
+    Render,
+}
+
+/// `[camera]`: every value not given is the camera model's default (the paper's Table I QVGA).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraSpec {
+    pub model: CameraKind,
+    /// px: [width, height].
+    pub resolution: Option<[u32; 2]>,
+    /// Hz: measurement (detection) rate.
+    pub rate_hz: Option<f64>,
+    /// s: capture → measurement available.
+    pub latency_s: Option<f64>,
+    /// Probability that a measurement is lost.
+    pub dropout_prob: Option<f64>,
+    /// deg: horizontal field of view.
+    pub fov_deg: Option<f64>,
+    /// m, per ENU axis: standard deviation of the measured relative position.
+    pub noise_std: Option<[f64; 3]>,
+    /// m, per ENU axis: bias of the measured relative position.
+    pub bias: Option<[f64; 3]>,
+    /// m: side of the ArUco marker.
+    pub marker_size_m: Option<f64>,
+}
+
+/// One scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    /// Seed of the first run; run k of a campaign uses seed + k.
+    pub seed: u64,
+    /// s: simulated time limit; not landed by then is a timeout.
+    pub duration_s: f64,
+    pub state_source: StateSource,
+    pub velocity_controller: VelocityController,
+    pub carrier: CarrierSpec,
+    pub follower: FollowerSpec,
+    #[serde(default)]
+    pub wind: WindSpec,
+    #[serde(default)]
+    pub camera: CameraSpec,
+    /// Overrides of the graph configuration, merged over it (same keys as the config file).
+    #[serde(default)]
+    pub config: toml::Table,
+}
+
+/// A scenario that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{origin}: invalid TOML: {message}")]
+    Syntax { origin: String, message: String },
+    #[error("{origin}: {key}: {message}")]
+    Key { origin: String, key: String, message: String },
+    #[error("{origin}: invalid values:\n{values}")]
+    Values { origin: String, values: InvalidValues },
+    #[error("{origin}: [config] overrides: {source}")]
+    Config { origin: String, source: ConfigError },
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file (its `[config]` overrides included, against the
+    /// default configuration).
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Read { path: path.display().to_string(), source })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates a scenario; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let value: toml::Table = text.parse().map_err(|e: toml::de::Error| ScenarioError::Syntax {
+            origin: origin.to_string(),
+            message: e.message().to_string(),
+        })?;
+        let scenario: Scenario = serde_path_to_error::deserialize(toml::Value::Table(value))
+            .map_err(|e| ScenarioError::Key {
+                origin: origin.to_string(),
+                key: e.path().to_string(),
+                message: e.inner().to_string(),
+            })?;
+        scenario
+            .validate()
+            .map_err(|values| ScenarioError::Values { origin: origin.to_string(), values })?;
+        scenario.config_over(&Config::default(), origin)?;
+        Ok(scenario)
+    }
+
+    /// The configuration this scenario flies with: `base` with the `[config]` overrides, and the
+    /// scenario's `velocity_controller` (which wins over `control.velocity_controller`).
+    pub fn config_over(&self, base: &Config, origin: &str) -> Result<Config, ScenarioError> {
+        let mut config = base
+            .with_overrides(&self.config, origin)
+            .map_err(|source| ScenarioError::Config { origin: origin.to_string(), source })?;
+        config.control.velocity_controller = self.velocity_controller;
+        Ok(config)
+    }
+
+    /// Checks every value; returns all the invalid ones.
+    pub fn validate(&self) -> Result<(), InvalidValues> {
+        let mut c = Checker::new();
+        if self.name.trim().is_empty() {
+            c.fail("name", "must not be empty");
+        }
+        c.positive("duration_s", self.duration_s);
+        c.section("carrier", |s| self.carrier.validate(s));
+        c.section("follower", |s| s.finite("position", &self.follower.position));
+        c.section("follower", |s| s.finite("yaw", &[self.follower.yaw]));
+        c.section("wind", |s| {
+            s.finite("mean", &self.wind.mean);
+            s.non_negative("gust_std", self.wind.gust_std);
+            s.positive("gust_tau_s", self.wind.gust_tau_s);
+        });
+        c.section("camera", |s| self.camera.validate(s));
+        c.finish()
+    }
+}
+
+fn required<'a, T>(c: &mut Checker, key: &str, value: &'a Option<T>, kind: &str) -> Option<&'a T> {
+    if value.is_none() {
+        c.fail(key, format!("is required for trajectory = \"{kind}\""));
+    }
+    value.as_ref()
+}
+
+impl CarrierSpec {
+    fn validate(&self, c: &mut Checker) {
+        c.positive("deck_radius", self.deck_radius);
+        c.finite("phase", &[self.phase]);
+        if let Some(w) = self.wobble_deg {
+            c.in_range("wobble_deg", w, 0.0, 15.0);
+        }
+        let kind = format!("{:?}", self.trajectory).to_lowercase();
+        match self.trajectory {
+            TrajectoryKind::Hover => {
+                if let Some(p) = required(c, "center", &self.center, &kind) {
+                    c.finite("center", p);
+                }
+            }
+            TrajectoryKind::Line => {
+                if let Some(p) = required(c, "start", &self.start, &kind) {
+                    c.finite("start", p);
+                }
+                if let Some(v) = required(c, "velocity", &self.velocity, &kind) {
+                    c.finite("velocity", v);
+                }
+            }
+            TrajectoryKind::Circle | TrajectoryKind::Lemniscate => {
+                if let Some(p) = required(c, "center", &self.center, &kind) {
+                    c.finite("center", p);
+                }
+                if let Some(r) = required(c, "radius", &self.radius, &kind) {
+                    c.positive("radius", *r);
+                }
+                if let Some(w) = required(c, "omega", &self.omega, &kind) {
+                    c.in_range("omega", *w, -5.0, 5.0);
+                }
+            }
+            TrajectoryKind::Waypoints => {
+                if let Some(points) = required(c, "points", &self.points, &kind) {
+                    if points.len() < 2 {
+                        c.fail("points", format!("needs at least 2 points (got {})", points.len()));
+                    }
+                    for p in points {
+                        c.finite("points", p);
+                    }
+                }
+                if let Some(s) = required(c, "speed", &self.speed, &kind) {
+                    c.positive("speed", *s);
+                }
+            }
+        }
+    }
+}
+
+impl CameraSpec {
+    fn validate(&self, c: &mut Checker) {
+        if let Some([w, h]) = self.resolution {
+            if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+                c.fail("resolution", format!("each side must be in [16, 8192] px (got [{w}, {h}])"));
+            }
+        }
+        if let Some(v) = self.rate_hz {
+            c.in_range("rate_hz", v, 0.1, 1000.0);
+        }
+        if let Some(v) = self.latency_s {
+            c.in_range("latency_s", v, 0.0, 1.0);
+        }
+        if let Some(v) = self.dropout_prob {
+            c.in_range("dropout_prob", v, 0.0, 1.0);
+        }
+        if let Some(v) = self.fov_deg {
+            c.in_range("fov_deg", v, 1.0, 179.0);
+        }
+        if let Some(v) = self.noise_std {
+            for x in v {
+                c.in_range("noise_std", x, 0.0, 10.0);
+            }
+        }
+        if let Some(v) = self.bias {
+            c.finite("bias", &v);
+        }
+        if let Some(v) = self.marker_size_m {
+            c.positive("marker_size_m", v);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DOC_EXAMPLE: &str = r#"
+name = "paper-circle-025-vision"
+seed = 1
+duration_s = 40.0
+state_source = "vision"
+velocity_controller = "adaptive"
+[carrier]
+trajectory = "circle"
+center = [0.0, 0.0, 1.0]
+radius = 1.0
+omega = 0.25
+start = [0.0, 0.0, 1.0]
+velocity = [0.4, 0.0, 0.0]
+points = [[0,0,1],[2,0,1]]
+speed = 0.5
+deck_radius = 0.25
+[follower]
+position = [0.0, 0.75, 2.5]
+[wind]
+mean = [0.0, 0.0, 0.0]
+gust_std = 0.0
+[camera]
+resolution = [320, 240]
+rate_hz = 30.0
+latency_s = 0.03
+dropout_prob = 0.0
+"#;
+
+    #[test]
+    fn the_documented_example_loads() {
+        let s = Scenario::from_toml_str(DOC_EXAMPLE, "doc").unwrap();
+        assert_eq!(s.carrier.trajectory, TrajectoryKind::Circle);
+        assert_eq!(s.state_source, StateSource::Vision);
+        assert_eq!(s.camera.rate_hz, Some(30.0));
+    }
+
+    #[test]
+    fn unknown_key_is_refused_with_its_path() {
+        let text = DOC_EXAMPLE.replace("radius = 1.0", "radius = 1.0\nradious = 2.0");
+        let err = Scenario::from_toml_str(&text, "s.toml").unwrap_err();
+        match &err {
+            ScenarioError::Key { key, message, .. } => {
+                assert!(key.starts_with("carrier"), "{key}");
+                assert!(message.contains("radious"), "{message}");
+            }
+            other => panic!("expected a key error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn missing_geometry_is_named() {
+        let text = DOC_EXAMPLE.replace("omega = 0.25\n", "");
+        let msg = Scenario::from_toml_str(&text, "s").unwrap_err().to_string();
+        assert!(msg.contains("carrier.omega: is required for trajectory = \"circle\""), "{msg}");
+    }
+
+    #[test]
+    fn bad_values_are_all_named_with_range() {
+        let text = DOC_EXAMPLE
+            .replace("dropout_prob = 0.0", "dropout_prob = 1.5")
+            .replace("deck_radius = 0.25", "deck_radius = -0.25");
+        let msg = Scenario::from_toml_str(&text, "s").unwrap_err().to_string();
+        assert!(msg.contains("camera.dropout_prob: must be in [0, 1] (got 1.5)"), "{msg}");
+        assert!(msg.contains("carrier.deck_radius: must be a finite number > 0"), "{msg}");
+    }
+
+    #[test]
+    fn config_overrides_are_checked_like_the_config() {
+        let text = format!("{DOC_EXAMPLE}\n[config.guidance]\nr_m = 0.05\nr_t = 0.08\n");
+        let s = Scenario::from_toml_str(&text, "s").unwrap();
+        let config = s.config_over(&Config::default(), "s").unwrap();
+        assert_eq!(config.guidance.r_t, 0.08);
+        let bad = format!("{DOC_EXAMPLE}\n[config.guidance]\nrm = 0.05\n");
+        let msg = Scenario::from_toml_str(&bad, "s").unwrap_err().to_string();
+        assert!(msg.contains("guidance.rm") || msg.contains("rm"), "{msg}");
+    }
+}
+
+impl Scenario {
+    /// The world model's parameters for this scenario (the physics rate and the Follower's
+    /// airframe are the world model's defaults: a 1 kg, thrust-to-weight 2 multirotor).
+    pub fn world_params(&self) -> remora_sim::WorldParams {
+        use remora_sim::CarrierTrajectory as T;
+        let c = &self.carrier;
+        let center = c.center.unwrap_or_default();
+        let trajectory = match c.trajectory {
+            TrajectoryKind::Hover => T::Hover { center },
+            TrajectoryKind::Line => T::Line {
+                start: c.start.unwrap_or_default(),
+                velocity: c.velocity.unwrap_or_default(),
+            },
+            TrajectoryKind::Circle => T::Circle {
+                center,
+                radius: c.radius.unwrap_or_default(),
+                omega: c.omega.unwrap_or_default(),
+                phase: c.phase,
+            },
+            TrajectoryKind::Lemniscate => T::Lemniscate {
+                center,
+                half_width: c.radius.unwrap_or_default(),
+                omega: c.omega.unwrap_or_default(),
+            },
+            TrajectoryKind::Waypoints => T::Waypoints {
+                points: c.points.clone().unwrap_or_default(),
+                speed: c.speed.unwrap_or_default(),
+                smoothing_s: 1.0,
+            },
+        };
+        let mut carrier = remora_sim::CarrierParams {
+            trajectory,
+            deck_radius_m: c.deck_radius,
+            ..Default::default()
+        };
+        if let Some(w) = c.wobble_deg {
+            carrier.wobble.roll_amplitude_rad = w.to_radians();
+            carrier.wobble.pitch_amplitude_rad = w.to_radians();
+        }
+        let wind = remora_sim::WindParams {
+            mean_m_s2: self.wind.mean,
+            gust_std_m_s2: [self.wind.gust_std; 3],
+            gust_time_constant_s: self.wind.gust_tau_s,
+        };
+        remora_sim::WorldParams { carrier, wind, ..Default::default() }
+    }
+
+    /// The camera measurement model's parameters: the scenario's `[camera]` values over the
+    /// model's defaults, mounted as `estimator` assumes (a calibrated camera).
+    pub fn camera_params(&self, estimator: &remora_estimator::EstimatorParams) -> remora_sim::CameraModelParams {
+        let d = remora_sim::CameraModelParams::default();
+        let s = &self.camera;
+        remora_sim::CameraModelParams {
+            resolution_px: s.resolution.unwrap_or(d.resolution_px),
+            horizontal_fov_deg: s.fov_deg.unwrap_or(d.horizontal_fov_deg),
+            rate_hz: s.rate_hz.unwrap_or(d.rate_hz),
+            latency_s: s.latency_s.unwrap_or(d.latency_s),
+            dropout_prob: s.dropout_prob.unwrap_or(d.dropout_prob),
+            bias_enu_m: s.bias.unwrap_or(d.bias_enu_m),
+            noise_std_enu_m: s.noise_std.unwrap_or(d.noise_std_enu_m),
+            marker_size_m: s.marker_size_m.unwrap_or(d.marker_size_m),
+            mount: remora_sim::CameraMount {
+                rotation_body_to_camera: estimator.camera_rotation_body,
+                offset_body_m: estimator.camera_offset_body_m,
+            },
+        }
+    }
+}
