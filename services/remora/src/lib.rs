@@ -4,5 +4,6 @@
 //!   tuning); deterministic for a seed.
 //! - [`report`]: the landing metrics of DESIGN.md §7, per run and over a campaign.
 
+pub mod estimator_metrics;
 pub mod lockstep;
 pub mod report;

@@ -5,6 +5,7 @@
 //! and control 250 Hz, estimator `estimator.rate_hz`, guidance `guidance.rate_hz`. The Follower
 //! state given to the laws is the true one (the autopilot's estimate, paper Assumption 1.3).
 
+use crate::estimator_metrics::EstimatorMetrics;
 use crate::report::{Outcome, RunMetrics, Running};
 use remora_config::{Config, Scenario, StateSource};
 use remora_control::{Controller, ControllerInputs, VelocityReference};
@@ -29,7 +30,12 @@ impl Setup {
     pub fn new(scenario: Scenario, config: Config) -> Self {
         let world = scenario.world_params();
         let camera = scenario.camera_params(&config.estimator);
-        Self { scenario, config, world, camera }
+        Self {
+            scenario,
+            config,
+            world,
+            camera,
+        }
     }
 }
 
@@ -49,10 +55,13 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let guidance_div = divider(physics_hz, config.guidance.rate_hz);
     let control_dt = control_div as f64 * dt;
 
-    let mut start = FollowerState::hovering(Vec3::from(scenario.follower.position), &setup.world.follower);
+    let mut start = FollowerState::hovering(
+        Vec3::from(scenario.follower.position),
+        &setup.world.follower,
+    );
     start.attitude = Quat::from_euler_angles(0.0, 0.0, scenario.follower.yaw);
-    let mut world = World::new(&setup.world, start, seed)
-        .map_err(|e| anyhow::anyhow!("world model: {e}"))?;
+    let mut world =
+        World::new(&setup.world, start, seed).map_err(|e| anyhow::anyhow!("world model: {e}"))?;
     let mut camera = CameraModel::new(&setup.camera, seed);
     let mut estimator = CarrierEstimator::new(config.estimator.clone())
         .map_err(|e| anyhow::anyhow!("estimator: {e}"))?;
@@ -61,13 +70,14 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let mass = setup.world.follower.mass_kg;
 
     let mut reference = VelocityReference::hover();
-    let mut command = RateThrustCommand::from_specific_thrust(Vec3::zeros(), remora_core::GRAVITY_M_S2, mass);
+    let mut command =
+        RateThrustCommand::from_specific_thrust(Vec3::zeros(), remora_core::GRAVITY_M_S2, mass);
     let mut carrier_estimate: Option<(Vec3, Vec3)> = None;
     let mut armed = true;
     let mut land_time: Option<f64> = None;
     let mut final_inplane = None;
     let mut inplane = Running::default();
-    let mut est_err = [Running::default(); 3];
+    let mut est_metrics = EstimatorMetrics::new(estimator_div as f64 * dt, scenario.duration_s);
     let mut max_rate = 0.0_f64;
     let mut max_descent = 0.0_f64;
     let mut switches = 0;
@@ -102,14 +112,19 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 StateSource::Vision => {
                     let e = estimator.estimate_at(t);
                     if e.position_enu_m.iter().all(|x| x.is_finite()) {
-                        if matches!(e.status, remora_estimator::EstimatorStatus::Tracking) {
-                            let d = e.position_enu_m - truth.carrier_position_m;
-                            for k in 0..3 {
-                                est_err[k].push(d[k]);
-                            }
+                        if e.status == remora_estimator::EstimatorStatus::Tracking {
+                            est_metrics.push(
+                                e.position_enu_m,
+                                e.velocity_enu_m_s,
+                                truth.carrier_position_m,
+                                truth.carrier_velocity_m_s,
+                            );
+                        } else {
+                            est_metrics.gap();
                         }
                         Some((e.position_enu_m, e.velocity_enu_m_s))
                     } else {
+                        est_metrics.gap();
                         None
                     }
                 }
@@ -145,14 +160,22 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 control_dt,
             );
             max_rate = max_rate.max(rt.body_rate_flu_rad_s.norm());
-            command = RateThrustCommand::from_specific_thrust(rt.body_rate_flu_rad_s, rt.thrust_specific_m_s2, mass);
+            command = RateThrustCommand::from_specific_thrust(
+                rt.body_rate_flu_rad_s,
+                rt.thrust_specific_m_s2,
+                mass,
+            );
         }
         if let Some(event) = world.step(dt, &command, armed) {
             end_time = t + dt;
             match event {
                 ContactEvent::Touchdown(td) => {
                     touchdown_offset = Some(td.offset_m);
-                    outcome = if td.armed || land_time.is_none() { Outcome::Crashed } else { Outcome::Landed };
+                    outcome = if td.armed || land_time.is_none() {
+                        Outcome::Crashed
+                    } else {
+                        Outcome::Landed
+                    };
                 }
                 ContactEvent::GroundContact(_) => outcome = Outcome::Crashed,
             }
@@ -160,15 +183,6 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
         }
     }
 
-    let (estimator_error_mean_m, estimator_error_std_m) =
-        if scenario.state_source == StateSource::Vision && est_err[0].count() > 0 {
-            (
-                Some([est_err[0].mean(), est_err[1].mean(), est_err[2].mean()]),
-                Some([est_err[0].std(), est_err[1].std(), est_err[2].std()]),
-            )
-        } else {
-            (None, None)
-        };
     Ok(RunMetrics {
         seed,
         outcome,
@@ -179,8 +193,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
         inplane_error_std_m: inplane.std(),
         mode_switches: switches,
         touchdown_offset_m: touchdown_offset,
-        estimator_error_mean_m,
-        estimator_error_std_m,
+        estimator: est_metrics.finish(),
         max_body_rate_cmd_rad_s: max_rate,
         max_descent_speed_m_s: max_descent,
         end_time_s: end_time,
@@ -189,7 +202,12 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
 
 /// `runs` runs with seeds `seed`, `seed + 1`, ... on `threads` threads; results in seed order,
 /// so the output does not depend on the thread count.
-pub fn campaign(setup: &Setup, seed: u64, runs: usize, threads: usize) -> anyhow::Result<Vec<RunMetrics>> {
+pub fn campaign(
+    setup: &Setup,
+    seed: u64,
+    runs: usize,
+    threads: usize,
+) -> anyhow::Result<Vec<RunMetrics>> {
     let threads = threads.clamp(1, runs.max(1));
     let mut results: Vec<Option<anyhow::Result<RunMetrics>>> = (0..runs).map(|_| None).collect();
     std::thread::scope(|s| {
@@ -205,5 +223,8 @@ pub fn campaign(setup: &Setup, seed: u64, runs: usize, threads: usize) -> anyhow
             });
         }
     });
-    results.into_iter().map(|r| r.expect("every run is filled")).collect()
+    results
+        .into_iter()
+        .map(|r| r.expect("every run is filled"))
+        .collect()
 }

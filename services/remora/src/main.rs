@@ -53,7 +53,11 @@ fn run() -> anyhow::Result<ExitCode> {
                 _ => bail!("check-config needs a FILE\n{USAGE}"),
             };
             let config = Config::load(&path)?;
-            println!("{}: valid (namespace {:?})", path.display(), config.vehicle.namespace);
+            println!(
+                "{}: valid (namespace {:?})",
+                path.display(),
+                config.vehicle.namespace
+            );
             Ok(ExitCode::SUCCESS)
         }
         other => bail!("unknown command {other:?}\n{USAGE}"),
@@ -67,7 +71,9 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     let mut runs: usize = 1;
     let mut seed: Option<u64> = None;
     let mut json = false;
-    let mut threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     while let Some(arg) = parser.next()? {
         match arg {
             Long("scenario") => scenario_path = Some(parser.value()?.into()),
@@ -79,7 +85,9 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             other => bail!("{}\n{USAGE}", other.unexpected()),
         }
     }
-    let Some(scenario_path) = scenario_path else { bail!("sim needs --scenario FILE\n{USAGE}") };
+    let Some(scenario_path) = scenario_path else {
+        bail!("sim needs --scenario FILE\n{USAGE}")
+    };
     if runs == 0 {
         bail!("--runs must be at least 1");
     }

@@ -2,6 +2,7 @@
 //!
 //! All metrics come from ground truth, not from the estimate.
 
+use crate::estimator_metrics::EstimatorRunMetrics;
 use serde::Serialize;
 
 /// How a run ended.
@@ -36,10 +37,8 @@ pub struct RunMetrics {
     pub mode_switches: u32,
     /// m: horizontal distance from the deck centre at touchdown (None without touchdown).
     pub touchdown_offset_m: Option<f64>,
-    /// m, ENU: mean of (estimated − true) Carrier position over the run (vision only).
-    pub estimator_error_mean_m: Option<[f64; 3]>,
-    /// m, ENU: standard deviation of the same.
-    pub estimator_error_std_m: Option<[f64; 3]>,
+    /// Carrier estimate against truth while tracking (vision only).
+    pub estimator: Option<EstimatorRunMetrics>,
     /// rad/s: largest commanded body-rate norm.
     pub max_body_rate_cmd_rad_s: f64,
     /// m/s: largest true descent speed relative to the deck before land mode.
@@ -64,7 +63,11 @@ impl Summary {
             return None;
         }
         v.sort_by(|a, b| a.total_cmp(b));
-        Some(Self { median: quantile(&v, 0.5), p95: quantile(&v, 0.95), max: v[v.len() - 1] })
+        Some(Self {
+            median: quantile(&v, 0.5),
+            p95: quantile(&v, 0.95),
+            max: v[v.len() - 1],
+        })
     }
 }
 
@@ -80,6 +83,28 @@ pub fn quantile(sorted: &[f64], q: f64) -> f64 {
 pub struct MeanStd {
     pub mean: [f64; 3],
     pub std: [f64; 3],
+}
+
+impl MeanStd {
+    /// The average of per-run (mean, σ) pairs; None for no runs.
+    fn average(items: impl Iterator<Item = ([f64; 3], [f64; 3])>) -> Option<Self> {
+        let mut sum = MeanStd {
+            mean: [0.0; 3],
+            std: [0.0; 3],
+        };
+        let mut n = 0.0;
+        for (mean, std) in items {
+            for k in 0..3 {
+                sum.mean[k] += mean[k];
+                sum.std[k] += std[k];
+            }
+            n += 1.0;
+        }
+        (n > 0.0).then(|| MeanStd {
+            mean: sum.mean.map(|x| x / n),
+            std: sum.std.map(|x| x / n),
+        })
+    }
 }
 
 /// A campaign: `runs` runs of one scenario with seeds seed, seed + 1, ...
@@ -98,8 +123,16 @@ pub struct CampaignReport {
     pub touchdown_offset_m: Option<Summary>,
     pub max_body_rate_cmd_rad_s: Option<Summary>,
     pub max_descent_speed_m_s: Option<Summary>,
-    /// Mean over runs of each run's mean error, and mean over runs of each run's σ, per axis.
+    /// Carrier position error, m, ENU: mean over runs of each run's mean, and of each run's σ.
     pub estimator_error_m: Option<MeanStd>,
+    /// Carrier velocity error, m/s, ENU: the same.
+    pub estimator_velocity_error_m_s: Option<MeanStd>,
+    /// RMS of ‖position error‖ per run, m.
+    pub estimator_position_rms_m: Option<Summary>,
+    /// RMS of ‖velocity error‖ per run, m/s.
+    pub estimator_velocity_rms_m_s: Option<Summary>,
+    /// Velocity lag per run, s (the delay best aligning estimated and true velocity).
+    pub velocity_lag_s: Option<Summary>,
 }
 
 /// How many runs ended each way.
@@ -123,26 +156,25 @@ impl CampaignReport {
             }
         }
         let successes = runs.iter().filter(|r| r.success).count();
-        let est: Vec<_> = runs
-            .iter()
-            .filter_map(|r| Some((r.estimator_error_mean_m?, r.estimator_error_std_m?)))
-            .collect();
-        let estimator_error_m = (!est.is_empty()).then(|| {
-            let n = est.len() as f64;
-            let mut m = MeanStd { mean: [0.0; 3], std: [0.0; 3] };
-            for (mean, std) in &est {
-                for k in 0..3 {
-                    m.mean[k] += mean[k] / n;
-                    m.std[k] += std[k] / n;
-                }
-            }
-            m
-        });
+        let est: Vec<&EstimatorRunMetrics> =
+            runs.iter().filter_map(|r| r.estimator.as_ref()).collect();
+        let estimator_error_m = MeanStd::average(
+            est.iter()
+                .map(|e| (e.position_error_mean_m, e.position_error_std_m)),
+        );
+        let estimator_velocity_error_m_s = MeanStd::average(
+            est.iter()
+                .map(|e| (e.velocity_error_mean_m_s, e.velocity_error_std_m_s)),
+        );
         Self {
             scenario: scenario.to_string(),
             runs: runs.len(),
             seed,
-            success_rate: if runs.is_empty() { 0.0 } else { successes as f64 / runs.len() as f64 },
+            success_rate: if runs.is_empty() {
+                0.0
+            } else {
+                successes as f64 / runs.len() as f64
+            },
             outcomes,
             ttl_s: Summary::of(runs.iter().filter_map(|r| r.ttl_s)),
             final_inplane_error_m: Summary::of(runs.iter().filter_map(|r| r.final_inplane_error_m)),
@@ -153,6 +185,10 @@ impl CampaignReport {
             max_body_rate_cmd_rad_s: Summary::of(runs.iter().map(|r| r.max_body_rate_cmd_rad_s)),
             max_descent_speed_m_s: Summary::of(runs.iter().map(|r| r.max_descent_speed_m_s)),
             estimator_error_m,
+            estimator_velocity_error_m_s,
+            estimator_position_rms_m: Summary::of(est.iter().map(|e| e.position_error_rms_m)),
+            estimator_velocity_rms_m_s: Summary::of(est.iter().map(|e| e.velocity_error_rms_m_s)),
+            velocity_lag_s: Summary::of(est.iter().filter_map(|e| e.velocity_lag_s)),
         }
     }
 
@@ -171,7 +207,10 @@ impl CampaignReport {
             self.outcomes.crashed,
             self.outcomes.timeout
         ));
-        out.push_str(&format!("{:<32} {:>10} {:>10} {:>10}\n", "metric", "median", "p95", "max"));
+        out.push_str(&format!(
+            "{:<32} {:>10} {:>10} {:>10}\n",
+            "metric", "median", "p95", "max"
+        ));
         let rows: [(&str, Option<Summary>); 8] = [
             ("TTL [s]", self.ttl_s),
             ("||e_perp(t_f)|| [m]", self.final_inplane_error_m),
@@ -189,6 +228,21 @@ impl CampaignReport {
                     s.median, s.p95, s.max
                 )),
                 None => out.push_str(&format!("{name:<32} {:>10} {:>10} {:>10}\n", "-", "-", "-")),
+            }
+        }
+        for (name, s) in [
+            ("estimator position RMS [m]", self.estimator_position_rms_m),
+            (
+                "estimator velocity RMS [m/s]",
+                self.estimator_velocity_rms_m_s,
+            ),
+            ("estimator velocity lag [s]", self.velocity_lag_s),
+        ] {
+            if let Some(s) = s {
+                out.push_str(&format!(
+                    "{name:<32} {:>10.4} {:>10.4} {:>10.4}\n",
+                    s.median, s.p95, s.max
+                ));
             }
         }
         if let Some(e) = self.estimator_error_m {
@@ -224,7 +278,11 @@ impl Running {
     }
     /// Population standard deviation (0 for fewer than 2 values).
     pub fn std(&self) -> f64 {
-        if self.n < 2 { 0.0 } else { (self.m2 / self.n as f64).sqrt() }
+        if self.n < 2 {
+            0.0
+        } else {
+            (self.m2 / self.n as f64).sqrt()
+        }
     }
 }
 

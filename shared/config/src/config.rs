@@ -18,7 +18,9 @@ pub struct VehicleConfig {
 
 impl Default for VehicleConfig {
     fn default() -> Self {
-        Self { namespace: "follower".to_string() }
+        Self {
+            namespace: "follower".to_string(),
+        }
     }
 }
 
@@ -33,7 +35,10 @@ impl VehicleConfig {
         if !ok {
             c.fail(
                 "namespace",
-                format!("must be 1-32 characters of [a-z0-9_-] (got {:?})", self.namespace),
+                format!(
+                    "must be 1-32 characters of [a-z0-9_-] (got {:?})",
+                    self.namespace
+                ),
             );
         }
     }
@@ -56,51 +61,72 @@ pub struct Config {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{origin}: invalid TOML: {message}")]
     Syntax { origin: String, message: String },
     /// A key that does not exist or a value of the wrong type, named by its dotted path.
     #[error("{origin}: {key}: {message}")]
-    Key { origin: String, key: String, message: String },
+    Key {
+        origin: String,
+        key: String,
+        message: String,
+    },
     /// Values of the right type outside their allowed range (every one found).
     #[error("{origin}: invalid values:\n{values}")]
-    Values { origin: String, values: InvalidValues },
+    Values {
+        origin: String,
+        values: InvalidValues,
+    },
 }
 
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
     /// Parses and validates a configuration; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ConfigError::Syntax {
-                origin: origin.to_string(),
-                message: e.message().to_string(),
-            })?;
+        let table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ConfigError::Syntax {
+                    origin: origin.to_string(),
+                    message: e.message().to_string(),
+                })?;
         Self::from_table(table, origin)
     }
 
     /// Builds and validates a configuration from an already parsed TOML table.
     pub fn from_table(table: toml::Table, origin: &str) -> Result<Self, ConfigError> {
-        let config: Config = serde_path_to_error::deserialize(toml::Value::Table(table))
-            .map_err(|e| ConfigError::Key {
-                origin: origin.to_string(),
-                key: e.path().to_string(),
-                message: e.inner().to_string(),
+        let config: Config =
+            serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+                ConfigError::Key {
+                    origin: origin.to_string(),
+                    key: e.path().to_string(),
+                    message: e.inner().to_string(),
+                }
             })?;
-        config.validate().map_err(|values| ConfigError::Values { origin: origin.to_string(), values })?;
+        config.validate().map_err(|values| ConfigError::Values {
+            origin: origin.to_string(),
+            values,
+        })?;
         Ok(config)
     }
 
     /// This configuration with `overrides` merged over it (tables merged key by key, other values
     /// replaced), then validated as a whole.
-    pub fn with_overrides(&self, overrides: &toml::Table, origin: &str) -> Result<Self, ConfigError> {
+    pub fn with_overrides(
+        &self,
+        overrides: &toml::Table,
+        origin: &str,
+    ) -> Result<Self, ConfigError> {
         let mut base = toml::Table::try_from(self).expect("a Config always serialises to TOML");
         merge(&mut base, overrides);
         Self::from_table(base, origin)
@@ -148,7 +174,10 @@ mod tests {
 
     #[test]
     fn an_empty_file_is_the_defaults() {
-        assert_eq!(Config::from_toml_str("", "empty").unwrap(), Config::default());
+        assert_eq!(
+            Config::from_toml_str("", "empty").unwrap(),
+            Config::default()
+        );
     }
 
     #[test]
@@ -171,11 +200,15 @@ mod tests {
 
     #[test]
     fn out_of_range_values_are_all_reported_with_key_and_range() {
-        let text = "[guidance]\nk3 = -1.0\nr_m = 0.2\nr_t = 0.1\n[vehicle]\nnamespace = \"Bad Name\"\n";
+        let text =
+            "[guidance]\nk3 = -1.0\nr_m = 0.2\nr_t = 0.1\n[vehicle]\nnamespace = \"Bad Name\"\n";
         let err = Config::from_toml_str(text, "t").unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("guidance.k3: must be"), "{msg}");
-        assert!(msg.contains("guidance.r_m: must be < guidance.r_t"), "{msg}");
+        assert!(
+            msg.contains("guidance.r_m: must be < guidance.r_t"),
+            "{msg}"
+        );
         assert!(msg.contains("vehicle.namespace"), "{msg}");
     }
 
@@ -187,7 +220,10 @@ mod tests {
         assert_eq!(merged.guidance.r_m, 0.05);
         assert_eq!(merged.guidance.k_perp, base.guidance.k_perp);
         let bad: toml::Table = "[guidance]\nr_m = 0.5\n".parse().unwrap();
-        let msg = base.with_overrides(&bad, "scenario").unwrap_err().to_string();
+        let msg = base
+            .with_overrides(&bad, "scenario")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("guidance.r_m"), "{msg}");
     }
 }

@@ -85,7 +85,11 @@ pub struct WindSpec {
 
 impl Default for WindSpec {
     fn default() -> Self {
-        Self { mean: [0.0; 3], gust_std: 0.0, gust_tau_s: 1.0 }
+        Self {
+            mean: [0.0; 3],
+            gust_std: 0.0,
+            gust_tau_s: 1.0,
+        }
     }
 }
 
@@ -149,13 +153,23 @@ pub struct Scenario {
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     #[error("cannot read {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{origin}: invalid TOML: {message}")]
     Syntax { origin: String, message: String },
     #[error("{origin}: {key}: {message}")]
-    Key { origin: String, key: String, message: String },
+    Key {
+        origin: String,
+        key: String,
+        message: String,
+    },
     #[error("{origin}: invalid values:\n{values}")]
-    Values { origin: String, values: InvalidValues },
+    Values {
+        origin: String,
+        values: InvalidValues,
+    },
     #[error("{origin}: [config] overrides: {source}")]
     Config { origin: String, source: ConfigError },
 }
@@ -164,17 +178,21 @@ impl Scenario {
     /// Reads and validates a scenario file (its `[config]` overrides included, against the
     /// default configuration).
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ScenarioError::Read { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
     /// Parses and validates a scenario; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let value: toml::Table = text.parse().map_err(|e: toml::de::Error| ScenarioError::Syntax {
-            origin: origin.to_string(),
-            message: e.message().to_string(),
-        })?;
+        let value: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ScenarioError::Syntax {
+                    origin: origin.to_string(),
+                    message: e.message().to_string(),
+                })?;
         let scenario: Scenario = serde_path_to_error::deserialize(toml::Value::Table(value))
             .map_err(|e| ScenarioError::Key {
                 origin: origin.to_string(),
@@ -183,7 +201,10 @@ impl Scenario {
             })?;
         scenario
             .validate()
-            .map_err(|values| ScenarioError::Values { origin: origin.to_string(), values })?;
+            .map_err(|values| ScenarioError::Values {
+                origin: origin.to_string(),
+                values,
+            })?;
         scenario.config_over(&Config::default(), origin)?;
         Ok(scenario)
     }
@@ -193,7 +214,10 @@ impl Scenario {
     pub fn config_over(&self, base: &Config, origin: &str) -> Result<Config, ScenarioError> {
         let mut config = base
             .with_overrides(&self.config, origin)
-            .map_err(|source| ScenarioError::Config { origin: origin.to_string(), source })?;
+            .map_err(|source| ScenarioError::Config {
+                origin: origin.to_string(),
+                source,
+            })?;
         config.control.velocity_controller = self.velocity_controller;
         Ok(config)
     }
@@ -206,7 +230,9 @@ impl Scenario {
         }
         c.positive("duration_s", self.duration_s);
         c.section("carrier", |s| self.carrier.validate(s));
-        c.section("follower", |s| s.finite("position", &self.follower.position));
+        c.section("follower", |s| {
+            s.finite("position", &self.follower.position)
+        });
         c.section("follower", |s| s.finite("yaw", &[self.follower.yaw]));
         c.section("wind", |s| {
             s.finite("mean", &self.wind.mean);
@@ -261,7 +287,10 @@ impl CarrierSpec {
             TrajectoryKind::Waypoints => {
                 if let Some(points) = required(c, "points", &self.points, &kind) {
                     if points.len() < 2 {
-                        c.fail("points", format!("needs at least 2 points (got {})", points.len()));
+                        c.fail(
+                            "points",
+                            format!("needs at least 2 points (got {})", points.len()),
+                        );
                     }
                     for p in points {
                         c.finite("points", p);
@@ -279,7 +308,10 @@ impl CameraSpec {
     fn validate(&self, c: &mut Checker) {
         if let Some([w, h]) = self.resolution {
             if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
-                c.fail("resolution", format!("each side must be in [16, 8192] px (got [{w}, {h}])"));
+                c.fail(
+                    "resolution",
+                    format!("each side must be in [16, 8192] px (got [{w}, {h}])"),
+                );
             }
         }
         if let Some(v) = self.rate_hz {
@@ -365,7 +397,10 @@ dropout_prob = 0.0
     fn missing_geometry_is_named() {
         let text = DOC_EXAMPLE.replace("omega = 0.25\n", "");
         let msg = Scenario::from_toml_str(&text, "s").unwrap_err().to_string();
-        assert!(msg.contains("carrier.omega: is required for trajectory = \"circle\""), "{msg}");
+        assert!(
+            msg.contains("carrier.omega: is required for trajectory = \"circle\""),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -374,8 +409,14 @@ dropout_prob = 0.0
             .replace("dropout_prob = 0.0", "dropout_prob = 1.5")
             .replace("deck_radius = 0.25", "deck_radius = -0.25");
         let msg = Scenario::from_toml_str(&text, "s").unwrap_err().to_string();
-        assert!(msg.contains("camera.dropout_prob: must be in [0, 1] (got 1.5)"), "{msg}");
-        assert!(msg.contains("carrier.deck_radius: must be a finite number > 0"), "{msg}");
+        assert!(
+            msg.contains("camera.dropout_prob: must be in [0, 1] (got 1.5)"),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("carrier.deck_radius: must be a finite number > 0"),
+            "{msg}"
+        );
     }
 
     #[test]
@@ -434,12 +475,19 @@ impl Scenario {
             gust_std_m_s2: [self.wind.gust_std; 3],
             gust_time_constant_s: self.wind.gust_tau_s,
         };
-        remora_sim::WorldParams { carrier, wind, ..Default::default() }
+        remora_sim::WorldParams {
+            carrier,
+            wind,
+            ..Default::default()
+        }
     }
 
     /// The camera measurement model's parameters: the scenario's `[camera]` values over the
     /// model's defaults, mounted as `estimator` assumes (a calibrated camera).
-    pub fn camera_params(&self, estimator: &remora_estimator::EstimatorParams) -> remora_sim::CameraModelParams {
+    pub fn camera_params(
+        &self,
+        estimator: &remora_estimator::EstimatorParams,
+    ) -> remora_sim::CameraModelParams {
         let d = remora_sim::CameraModelParams::default();
         let s = &self.camera;
         remora_sim::CameraModelParams {
