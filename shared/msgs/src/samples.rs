@@ -22,6 +22,15 @@ macro_rules! impl_message {
                 self.check()
             }
         }
+
+        impl $ty {
+            /// Checks that every float is finite, every enum/boolean is defined, every
+            /// quaternion is unit within [`crate::QUATERNION_NORM_TOLERANCE`] and every
+            /// documented range holds (also available as [`Message::validate`]).
+            pub fn validate(&self) -> Result<(), SampleError> {
+                self.check()
+            }
+        }
     };
 }
 

@@ -1,0 +1,284 @@
+//! Camera frames: `[u8]` slices with a [`FrameHeader`] user header, zero-copy on the receiving
+//! side.
+
+use crate::pubsub::PublisherId;
+use crate::qos::SubscriberOptions;
+use crate::{BusError, Ipc, now_ns};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::AllocationStrategy;
+use iceoryx2::sample::Sample;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use remora_msgs::FrameHeader;
+use std::time::Duration;
+
+/// How a [`FramePublisher`] sizes its shared memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FramePublisherOptions {
+    /// Largest frame payload, bytes (e.g. 640 × 480 for GRAY8 VGA). Fixed: a larger frame is
+    /// refused with `LoanError::ExceedsMaxLoanSize`. Memory ≈ this × `FRAME_QOS`
+    /// (4 subscribers × (4 + 2) + 2 ≈ 26 slots).
+    pub max_frame_bytes: usize,
+}
+
+/// Publishes camera frames on `remora/<namespace>/camera_frame`.
+#[derive(Debug)]
+pub struct FramePublisher {
+    service: String,
+    publisher: IoxPublisher<Ipc, [u8], FrameHeader>,
+    notifier: Notifier<Ipc>,
+    max_frame_bytes: usize,
+    seq: u64,
+}
+
+impl FramePublisher {
+    pub(crate) fn new(
+        service: String,
+        pubsub: &publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>,
+        events: &event::PortFactory<Ipc>,
+        options: FramePublisherOptions,
+    ) -> Result<Self, BusError> {
+        if options.max_frame_bytes == 0 {
+            return Err(BusError::InvalidOptions {
+                service,
+                reason: "max_frame_bytes must be at least 1".to_owned(),
+            });
+        }
+        let publisher = pubsub
+            .publisher_builder()
+            .initial_max_slice_len(options.max_frame_bytes)
+            .allocation_strategy(AllocationStrategy::Static)
+            .create()
+            .map_err(|source| BusError::CreatePublisher {
+                service: service.clone(),
+                source,
+            })?;
+        let notifier =
+            events
+                .notifier_builder()
+                .create()
+                .map_err(|source| BusError::CreateNotifier {
+                    service: service.clone(),
+                    source,
+                })?;
+        Ok(Self {
+            service,
+            publisher,
+            notifier,
+            max_frame_bytes: options.max_frame_bytes,
+            seq: 0,
+        })
+    }
+
+    /// Copies `pixels` into shared memory (loan_slice_uninit, write, send) with `header`, whose
+    /// `header.seq`/`header.publish_ns` are stamped here, then notifies. The header is
+    /// validated against `pixels.len()` first (a malformed frame is refused, not sent).
+    pub fn publish(&mut self, header: FrameHeader, pixels: &[u8]) -> Result<u64, BusError> {
+        header
+            .validate_with_payload(pixels.len())
+            .map_err(|source| BusError::InvalidFrame {
+                service: self.service.clone(),
+                source,
+            })?;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(pixels.len())
+            .map_err(|source| BusError::Loan {
+                service: self.service.clone(),
+                source,
+            })?;
+        let seq = self.seq + 1;
+        let h = sample.user_header_mut();
+        *h = header;
+        h.header.seq = seq;
+        h.header.publish_ns = now_ns();
+        sample
+            .write_from_slice(pixels)
+            .send()
+            .map_err(|source| BusError::Send {
+                service: self.service.clone(),
+                source,
+            })?;
+        self.seq = seq;
+        self.notify()?;
+        Ok(seq)
+    }
+
+    /// Renders straight into shared memory: loans `header.required_len()` bytes (zeroed),
+    /// lets `fill` write the pixels, stamps and sends. For a renderer that can draw in place.
+    pub fn publish_with(
+        &mut self,
+        header: FrameHeader,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<u64, BusError> {
+        let len = header.required_len();
+        header
+            .validate_with_payload(len)
+            .map_err(|source| BusError::InvalidFrame {
+                service: self.service.clone(),
+                source,
+            })?;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|source| BusError::Loan {
+                service: self.service.clone(),
+                source,
+            })?
+            .write_from_fn(|_| 0u8);
+        fill(sample.payload_mut());
+        let seq = self.seq + 1;
+        let h = sample.user_header_mut();
+        *h = header;
+        h.header.seq = seq;
+        h.header.publish_ns = now_ns();
+        sample.send().map_err(|source| BusError::Send {
+            service: self.service.clone(),
+            source,
+        })?;
+        self.seq = seq;
+        self.notify()?;
+        Ok(seq)
+    }
+
+    fn notify(&self) -> Result<(), BusError> {
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|source| BusError::Notify {
+                service: self.service.clone(),
+                source,
+            })
+    }
+
+    /// The largest frame this publisher accepts, bytes.
+    pub fn max_frame_bytes(&self) -> usize {
+        self.max_frame_bytes
+    }
+
+    /// Sequence number of the last frame published, 0 if none.
+    pub fn last_seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// `remora/<namespace>/camera_frame`.
+    pub fn service_name(&self) -> &str {
+        &self.service
+    }
+}
+
+/// A received frame, still in shared memory: reading it copies nothing. It occupies one of
+/// the subscriber's `subscriber_max_borrowed_samples` (2) slots until dropped, so drop it when
+/// done and never keep more than two.
+#[derive(Debug)]
+pub struct Frame {
+    sample: Sample<Ipc, [u8], FrameHeader>,
+    received_ns: u64,
+}
+
+impl Frame {
+    /// The frame header as published.
+    pub fn header(&self) -> &FrameHeader {
+        self.sample.user_header()
+    }
+    /// The pixel bytes, in shared memory.
+    pub fn pixels(&self) -> &[u8] {
+        self.sample.payload()
+    }
+    /// Who published it.
+    pub fn publisher(&self) -> PublisherId {
+        PublisherId(self.sample.origin().value())
+    }
+    /// CLOCK_MONOTONIC ns when it was taken out of the buffer.
+    pub fn received_ns(&self) -> u64 {
+        self.received_ns
+    }
+}
+
+/// Receives camera frames; its listener wakes a [`crate::Waiter`].
+#[derive(Debug)]
+pub struct FrameSubscriber {
+    service: String,
+    subscriber: IoxSubscriber<Ipc, [u8], FrameHeader>,
+    listener: Listener<Ipc>,
+}
+
+impl FrameSubscriber {
+    pub(crate) fn new(
+        service: String,
+        pubsub: &publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>,
+        events: &event::PortFactory<Ipc>,
+        options: SubscriberOptions,
+    ) -> Result<Self, BusError> {
+        let listener =
+            events
+                .listener_builder()
+                .create()
+                .map_err(|source| BusError::CreateListener {
+                    service: service.clone(),
+                    source,
+                })?;
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(options.buffer_size)
+            .history_request(options.history)
+            .create()
+            .map_err(|source| BusError::CreateSubscriber {
+                service: service.clone(),
+                source,
+            })?;
+        Ok(Self {
+            service,
+            subscriber,
+            listener,
+        })
+    }
+
+    /// The oldest buffered frame, or `None`. Does not block.
+    pub fn receive(&self) -> Result<Option<Frame>, BusError> {
+        let sample = self
+            .subscriber
+            .receive()
+            .map_err(|source| BusError::Receive {
+                service: self.service.clone(),
+                source,
+            })?;
+        Ok(sample.map(|sample| Frame {
+            sample,
+            received_ns: now_ns(),
+        }))
+    }
+
+    /// Empties the buffer and returns the newest frame (older ones are released).
+    pub fn latest(&self) -> Result<Option<Frame>, BusError> {
+        let mut last = None;
+        while let Some(frame) = self.receive()? {
+            last = Some(frame); // drops the previous one, freeing its slot
+        }
+        Ok(last)
+    }
+
+    /// Blocks until a publisher notifies or `timeout` passes; see [`crate::Subscriber::wait`].
+    pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
+        let n = self
+            .listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|source| BusError::ListenerWait {
+                service: self.service.clone(),
+                source,
+            })?;
+        Ok(n > 0)
+    }
+
+    /// `remora/<namespace>/camera_frame`.
+    pub fn service_name(&self) -> &str {
+        &self.service
+    }
+
+    /// The listener of the topic's event service.
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+}

@@ -1,0 +1,236 @@
+//! Fixed-size samples: a stamping publisher that notifies, a subscriber with a listener.
+
+use crate::qos::SubscriberOptions;
+use crate::{BusError, Ipc, now_ns};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use remora_msgs::Message;
+use std::time::Duration;
+
+/// Identity of one publisher port (iceoryx2's `UniquePublisherId`); a restarted process gets a
+/// new one, so sequence numbers are tracked per publisher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct PublisherId(pub u128);
+
+/// Publishes `T` on one topic and wakes the topic's listeners.
+#[derive(Debug)]
+pub struct Publisher<T: Message> {
+    service: String,
+    publisher: IoxPublisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
+    seq: u64,
+}
+
+impl<T: Message> Publisher<T> {
+    pub(crate) fn new(
+        service: String,
+        pubsub: &publish_subscribe::PortFactory<Ipc, T, ()>,
+        events: &event::PortFactory<Ipc>,
+    ) -> Result<Self, BusError> {
+        let publisher =
+            pubsub
+                .publisher_builder()
+                .create()
+                .map_err(|source| BusError::CreatePublisher {
+                    service: service.clone(),
+                    source,
+                })?;
+        let notifier =
+            events
+                .notifier_builder()
+                .create()
+                .map_err(|source| BusError::CreateNotifier {
+                    service: service.clone(),
+                    source,
+                })?;
+        Ok(Self {
+            service,
+            publisher,
+            notifier,
+            seq: 0,
+        })
+    }
+
+    /// Sets `header.seq` (1, 2, 3, … per publisher) and `header.publish_ns` (now), sends the
+    /// sample to every connected subscriber, then notifies their listeners. `stamp_ns` and
+    /// `origin_ns` are the caller's. Returns the sequence number given. The sample is not
+    /// validated here: consumers' [`crate::InputGate`]s do that.
+    pub fn publish(&mut self, mut payload: T) -> Result<u64, BusError> {
+        let seq = self.seq + 1;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|source| BusError::Loan {
+                service: self.service.clone(),
+                source,
+            })?;
+        let header = payload.header_mut();
+        header.seq = seq;
+        header.publish_ns = now_ns();
+        sample
+            .write_payload(payload)
+            .send()
+            .map_err(|source| BusError::Send {
+                service: self.service.clone(),
+                source,
+            })?;
+        self.seq = seq;
+        self.notifier.notify().map_err(|source| BusError::Notify {
+            service: self.service.clone(),
+            source,
+        })?;
+        Ok(seq)
+    }
+
+    /// Sends `payload` with its header untouched (`seq`, `publish_ns` as given) and notifies:
+    /// for log replay and fault-injection tests. Does not advance [`Publisher::last_seq`].
+    pub fn publish_verbatim(&mut self, payload: T) -> Result<(), BusError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|source| BusError::Loan {
+                service: self.service.clone(),
+                source,
+            })?;
+        sample
+            .write_payload(payload)
+            .send()
+            .map_err(|source| BusError::Send {
+                service: self.service.clone(),
+                source,
+            })?;
+        self.notifier.notify().map_err(|source| BusError::Notify {
+            service: self.service.clone(),
+            source,
+        })?;
+        Ok(())
+    }
+
+    /// Sequence number of the last sample published, 0 if none.
+    pub fn last_seq(&self) -> u64 {
+        self.seq
+    }
+
+    /// `remora/<namespace>/<topic>`.
+    pub fn service_name(&self) -> &str {
+        &self.service
+    }
+
+    /// This publisher's identity, as subscribers see it in [`Received::publisher`].
+    pub fn id(&self) -> PublisherId {
+        PublisherId(self.publisher.id().value())
+    }
+}
+
+/// One received sample, copied out of shared memory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Received<T> {
+    /// The sample as published (header stamped by the publisher).
+    pub sample: T,
+    /// Who published it.
+    pub publisher: PublisherId,
+    /// CLOCK_MONOTONIC ns when it was taken out of the buffer.
+    pub received_ns: u64,
+}
+
+/// Receives `T` on one topic; its listener wakes a [`crate::Waiter`] when samples arrive.
+#[derive(Debug)]
+pub struct Subscriber<T: Message> {
+    service: String,
+    subscriber: IoxSubscriber<Ipc, T, ()>,
+    listener: Listener<Ipc>,
+}
+
+impl<T: Message> Subscriber<T> {
+    pub(crate) fn new(
+        service: String,
+        pubsub: &publish_subscribe::PortFactory<Ipc, T, ()>,
+        events: &event::PortFactory<Ipc>,
+        options: SubscriberOptions,
+    ) -> Result<Self, BusError> {
+        // listener first: a notification sent between the two creations is not lost
+        let listener =
+            events
+                .listener_builder()
+                .create()
+                .map_err(|source| BusError::CreateListener {
+                    service: service.clone(),
+                    source,
+                })?;
+        // history_request must be explicit: iceoryx2's default is the service's history size
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(options.buffer_size)
+            .history_request(options.history)
+            .create()
+            .map_err(|source| BusError::CreateSubscriber {
+                service: service.clone(),
+                source,
+            })?;
+        Ok(Self {
+            service,
+            subscriber,
+            listener,
+        })
+    }
+
+    /// The oldest buffered sample, or `None` if the buffer is empty. Does not block.
+    pub fn receive(&self) -> Result<Option<Received<T>>, BusError> {
+        let sample = self
+            .subscriber
+            .receive()
+            .map_err(|source| BusError::Receive {
+                service: self.service.clone(),
+                source,
+            })?;
+        Ok(sample.map(|s| Received {
+            sample: *s.payload(),
+            publisher: PublisherId(s.origin().value()),
+            received_ns: now_ns(),
+        }))
+    }
+
+    /// Calls `f` on every buffered sample, oldest first; returns how many.
+    pub fn drain(&self, mut f: impl FnMut(Received<T>)) -> Result<usize, BusError> {
+        let mut n = 0;
+        while let Some(rx) = self.receive()? {
+            f(rx);
+            n += 1;
+        }
+        Ok(n)
+    }
+
+    /// Empties the buffer and returns the newest sample, if any.
+    pub fn latest(&self) -> Result<Option<Received<T>>, BusError> {
+        let mut last = None;
+        self.drain(|rx| last = Some(rx))?;
+        Ok(last)
+    }
+
+    /// Blocks until a publisher notifies or `timeout` passes (for a service with a single
+    /// input; several inputs: use a [`crate::Waiter`]). Consumes the pending notifications;
+    /// returns whether there were any. Drain with [`Subscriber::receive`] afterwards.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
+        let n = self
+            .listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|source| BusError::ListenerWait {
+                service: self.service.clone(),
+                source,
+            })?;
+        Ok(n > 0)
+    }
+
+    /// `remora/<namespace>/<topic>`.
+    pub fn service_name(&self) -> &str {
+        &self.service
+    }
+
+    /// The listener of the topic's event service.
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+}
