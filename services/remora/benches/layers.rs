@@ -1,0 +1,219 @@
+//! Benchmarks of the flight core (not tests: they print distributions, they assert nothing).
+//!
+//! - the cost of one step of each layer — estimator (predict + fuse), guidance, control
+//!   (velocity + attitude), world model — p50 / p99 / max in ns;
+//! - the lockstep speed: wall time of whole simulated landings, and the real-time factor;
+//! - heap allocations per control step (a counting global allocator), which must be 0.
+//!
+//! Run: `cargo bench -p remora --bench layers`.
+
+// The counting allocator needs `unsafe impl GlobalAlloc`; nothing else here is unsafe.
+#![allow(unsafe_code)]
+
+use remora::lockstep::{self, Setup};
+use remora_config::{Config, Scenario};
+use remora_control::{Controller, ControllerInputs, VelocityReference};
+use remora_core::{Quat, Vec3};
+use remora_estimator::{CarrierEstimator, FollowerSample, MarkerObservation};
+use remora_guidance::Guidance;
+use remora_sim::{FollowerState, RateThrustCommand, World};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::hint::black_box;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+struct Counting;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn print_distribution(name: &str, mut ns: Vec<f64>) {
+    ns.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| ns[((p * ns.len() as f64).ceil() as usize).clamp(1, ns.len()) - 1];
+    println!(
+        "{name:<34} n={:<7} p50 {:>9.0} ns  p99 {:>9.0} ns  max {:>9.0} ns",
+        ns.len(),
+        q(0.5),
+        q(0.99),
+        ns[ns.len() - 1]
+    );
+}
+
+/// Times `f` once per call, `n` calls.
+fn time_each(n: usize, mut f: impl FnMut(usize)) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            let t0 = Instant::now();
+            f(i);
+            t0.elapsed().as_nanos() as f64
+        })
+        .collect()
+}
+
+fn main() {
+    println!(
+        "machine: {} cores, {}",
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(0),
+        std::env::consts::ARCH
+    );
+    let config = Config::default();
+    let n = 20_000;
+
+    // Estimator: one predict-to-now (estimate_at) and one fusion of a measurement.
+    let mut est = CarrierEstimator::new(config.estimator.clone()).unwrap();
+    let pose = |t: f64| FollowerSample {
+        t_s: t,
+        position_enu_m: Vec3::new(0.1 * t, 0.0, 2.5),
+        velocity_enu_m_s: Vec3::new(0.1, 0.0, 0.0),
+        attitude: Quat::identity(),
+    };
+    let marker = |t: f64| MarkerObservation {
+        capture_s: t,
+        position_camera_m: Vec3::new(0.0, 0.0, 1.5 + 0.001 * (t * 7.0).sin()),
+    };
+    for i in 0..10 {
+        est.push_follower(pose(i as f64 * 0.004)).unwrap();
+    }
+    let mut t = 0.04;
+    print_distribution(
+        "estimator fuse (predict+update)",
+        time_each(n, |_| {
+            t += 0.004;
+            est.push_follower(pose(t)).unwrap();
+            black_box(est.fuse(&marker(t)).ok());
+        }),
+    );
+    print_distribution(
+        "estimator estimate_at (predict)",
+        time_each(n, |i| {
+            black_box(est.estimate_at(t + i as f64 * 1e-4));
+        }),
+    );
+
+    // Guidance.
+    let mut guidance = Guidance::new(config.guidance.clone());
+    print_distribution(
+        "guidance update",
+        time_each(n, |i| {
+            let s = i as f64 * 1e-3;
+            black_box(guidance.update(
+                Vec3::new(s.sin(), 0.75, 2.5),
+                Vec3::new(0.0, 1.0, 1.0),
+                Vec3::new(-0.25, 0.0, 0.0),
+            ));
+        }),
+    );
+
+    // Control (velocity + attitude).
+    let mut controller = Controller::new(config.control.clone());
+    let reference = VelocityReference::from(&Guidance::new(config.guidance.clone()).update(
+        Vec3::new(0.0, 0.75, 2.5),
+        Vec3::new(0.0, 1.0, 1.0),
+        Vec3::new(-0.25, 0.0, 0.0),
+    ));
+    print_distribution(
+        "control step (velocity+attitude)",
+        time_each(n, |i| {
+            let s = i as f64 * 1e-3;
+            black_box(controller.step(
+                &ControllerInputs {
+                    follower_velocity_enu: Vec3::new(0.1 * s.sin(), 0.0, 0.0),
+                    follower_attitude: Quat::from_euler_angles(0.05 * s.cos(), 0.0, 0.0),
+                    reference,
+                    heading_enu_rad: 0.0,
+                },
+                0.004,
+            ));
+        }),
+    );
+
+    // World model, one 500 Hz physics step.
+    let world_params = remora_sim::WorldParams::default();
+    let mut world = World::new(
+        &world_params,
+        FollowerState::hovering(Vec3::new(0.0, 0.0, 2.5), &world_params.follower),
+        1,
+    )
+    .unwrap();
+    let hover =
+        RateThrustCommand::from_specific_thrust(Vec3::zeros(), remora_core::GRAVITY_M_S2, 1.0);
+    print_distribution(
+        "world step (500 Hz)",
+        time_each(n, |_| {
+            black_box(world.step(0.002, &hover, true));
+        }),
+    );
+
+    // Allocations per control step: a full layer chain, many steps.
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for i in 0..10_000 {
+        let tt = t + i as f64 * 0.004;
+        let _ = est.push_follower(pose(tt));
+        let _ = est.fuse(&marker(tt));
+        let e = est.estimate_at(tt);
+        let g = guidance.update(
+            Vec3::new(0.0, 0.75, 2.5),
+            e.position_enu_m,
+            e.velocity_enu_m_s,
+        );
+        let rt = controller.step(
+            &ControllerInputs {
+                follower_velocity_enu: Vec3::zeros(),
+                follower_attitude: Quat::identity(),
+                reference: VelocityReference::from(&g),
+                heading_enu_rad: 0.0,
+            },
+            0.004,
+        );
+        black_box(world.step(
+            0.004,
+            &RateThrustCommand::from_specific_thrust(
+                rt.body_rate_flu_rad_s,
+                rt.thrust_specific_m_s2,
+                1.0,
+            ),
+            true,
+        ));
+    }
+    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    println!("heap allocations over 10000 estimator+guidance+control+world steps: {allocations}");
+
+    // Lockstep speed: whole landings.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    for name in [
+        "paper-circle-025-mocap",
+        "paper-circle-025-vision",
+        "paper-line-040-vision",
+    ] {
+        let scenario = Scenario::load(&root.join(format!("{name}.toml"))).unwrap();
+        let config = scenario.config_over(&Config::default(), name).unwrap();
+        let setup = Setup::new(scenario, config);
+        let mut simulated = Vec::new();
+        let wall = time_each(200, |i| {
+            let r = lockstep::run(&setup, 1 + i as u64).unwrap();
+            simulated.push(r.end_time_s);
+        });
+        let total_sim: f64 = simulated.iter().sum();
+        let total_wall: f64 = wall.iter().sum::<f64>() * 1e-9;
+        print_distribution(&format!("lockstep run {name} (wall)"), wall.clone());
+        println!(
+            "{:<34} simulated {:.1} s per run on average, real-time factor {:.0}x, a 20 s landing in {:.2} ms",
+            "",
+            total_sim / simulated.len() as f64,
+            total_sim / total_wall,
+            20.0 / (total_sim / total_wall) * 1e3
+        );
+    }
+}

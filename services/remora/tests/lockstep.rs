@@ -1,0 +1,177 @@
+//! Lockstep simulator: the paper's runs land, campaigns are deterministic, and the command line
+//! reports bad input with the key.
+
+use remora::lockstep::{self, Setup};
+use remora::report::{CampaignReport, Outcome};
+use remora_config::{Config, Scenario};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scenario_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios")
+        .join(format!("{name}.toml"))
+}
+
+fn setup(name: &str) -> Setup {
+    let scenario = Scenario::load(&scenario_path(name)).unwrap();
+    let config = scenario.config_over(&Config::default(), name).unwrap();
+    Setup::new(scenario, config)
+}
+
+fn campaign(name: &str, runs: usize) -> CampaignReport {
+    let s = setup(name);
+    let results = lockstep::campaign(&s, s.scenario.seed, runs, 2).unwrap();
+    CampaignReport::new(name, s.scenario.seed, &results)
+}
+
+#[test]
+fn motion_capture_circles_land_in_the_papers_time() {
+    // GIVEN the Table II runs (motion capture, adaptive law) WHEN simulated
+    // THEN every run lands, with a TTL within 20 % of the paper's 5.82 s / 6.05 s.
+    for (name, paper_ttl) in [
+        ("paper-circle-025-mocap", 5.82),
+        ("paper-circle-040-mocap", 6.05),
+    ] {
+        let r = campaign(name, 4);
+        assert_eq!(r.success_rate, 1.0, "{name}: {r:?}");
+        let ttl = r.ttl_s.unwrap().median;
+        assert!(
+            (ttl - paper_ttl).abs() <= 0.2 * paper_ttl,
+            "{name}: TTL {ttl} vs {paper_ttl}"
+        );
+    }
+}
+
+#[test]
+fn vision_landings_touch_down_on_the_deck() {
+    // GIVEN the vision scenarios (camera model with Table I bias and noise + estimator)
+    // WHEN 30 runs each THEN all land, near the deck centre.
+    for name in ["paper-circle-025-vision", "paper-line-040-vision"] {
+        let r = campaign(name, 30);
+        assert!(r.success_rate >= 0.95, "{name}: {}", r.to_table());
+        assert!(
+            r.touchdown_offset_m.unwrap().p95 <= 0.12,
+            "{name}: {}",
+            r.to_table()
+        );
+        let e = r.estimator_error_m.unwrap();
+        // The Table I bias shows up in the estimate (a filter that ignored the camera would not).
+        assert!(e.mean[2] > 0.02 && e.mean[2] < 0.07, "{e:?}");
+    }
+}
+
+#[test]
+fn the_baseline_pid_lands_too() {
+    for name in ["paper-circle-025-mocap-pid", "paper-circle-040-mocap-pid"] {
+        let r = campaign(name, 2);
+        assert_eq!(r.success_rate, 1.0, "{name}: {}", r.to_table());
+    }
+}
+
+#[test]
+fn a_bad_landing_is_reported_as_one() {
+    // GIVEN a deck too small to land on with this camera bias WHEN simulated
+    // THEN the runs are not counted as landings.
+    let mut s = setup("paper-circle-025-vision");
+    s.world.carrier.deck_radius_m = 0.01;
+    let results = lockstep::campaign(&s, 1, 5, 2).unwrap();
+    assert!(
+        results
+            .iter()
+            .all(|r| r.outcome == Outcome::Crashed && !r.success),
+        "{results:?}"
+    );
+}
+
+#[test]
+fn same_seed_same_result_whatever_the_thread_count() {
+    let s = setup("paper-circle-025-vision");
+    let a = lockstep::campaign(&s, 7, 6, 1).unwrap();
+    let b = lockstep::campaign(&s, 7, 6, 2).unwrap();
+    assert_eq!(a, b);
+    let c = lockstep::campaign(&s, 8, 6, 2).unwrap();
+    assert_ne!(a, c, "a different seed must give a different campaign");
+}
+
+fn remora(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_remora"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn cli_json_is_byte_identical_for_a_seed_and_has_the_keys() {
+    let path = scenario_path("paper-circle-025-vision");
+    let path = path.to_str().unwrap();
+    let args = [
+        "sim",
+        "--scenario",
+        path,
+        "--runs",
+        "4",
+        "--seed",
+        "3",
+        "--json",
+    ];
+    let a = remora(&args);
+    let b = remora(&args);
+    assert!(a.status.success(), "{}", String::from_utf8_lossy(&a.stderr));
+    assert_eq!(a.stdout, b.stdout);
+    let v: serde_json::Value = serde_json::from_slice(&a.stdout).unwrap();
+    for key in ["scenario", "runs", "success_rate"] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    for key in [
+        "ttl_s",
+        "final_inplane_error_m",
+        "inplane_error_mean_m",
+        "inplane_error_std_m",
+        "mode_switches",
+        "touchdown_offset_m",
+    ] {
+        for q in ["median", "p95", "max"] {
+            assert!(v[key][q].is_number(), "missing {key}.{q} in {v}");
+        }
+    }
+    assert_eq!(v["estimator_error_m"]["mean"].as_array().unwrap().len(), 3);
+    assert_eq!(v["estimator_error_m"]["std"].as_array().unwrap().len(), 3);
+    assert_eq!(v["runs"], 4);
+}
+
+#[test]
+fn cli_names_the_bad_key_and_exits_non_zero() {
+    let dir = std::env::temp_dir().join(format!("remora-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = std::fs::read_to_string(scenario_path("paper-circle-025-vision")).unwrap();
+    let cases = [
+        (
+            good.replace("radius = 1.0", "radius = 1.0\nradios = 1.0"),
+            "radios",
+        ),
+        (good.replace("r_m = 0.05", "r_m = 0.5"), "guidance.r_m"),
+        (
+            good.replace("dropout_prob = 0.0", "dropout_prob = 2.0"),
+            "camera.dropout_prob",
+        ),
+        (
+            good.replace("omega = 0.25", "omega = \"fast\""),
+            "carrier.omega",
+        ),
+    ];
+    for (i, (text, key)) in cases.iter().enumerate() {
+        let path = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = remora(&["sim", "--scenario", path.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "case {i} accepted");
+        assert!(stderr.contains(key), "case {i}: {stderr}");
+        assert!(out.stdout.is_empty(), "case {i} printed a report");
+    }
+    let config = dir.join("bad.toml");
+    std::fs::write(&config, "[control]\nk_v = [3.0, -1.0, 3.0]\n").unwrap();
+    let out = remora(&["check-config", config.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("control.k_v"));
+}
