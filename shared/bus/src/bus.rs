@@ -244,6 +244,9 @@ fn load_config(path: Option<&PathBuf>) -> Result<Config, BusError> {
     Config::from_file(&file).map_err(invalid)
 }
 
+/// How long [`remove_dead_nodes`] waits for another process cleaning the same dead node.
+const CLEANUP_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// What one [`remove_dead_nodes`] pass found and did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CleanupReport {
@@ -253,7 +256,8 @@ pub struct CleanupReport {
     pub dead: usize,
     /// Dead nodes whose resources this pass removed (or found already removed).
     pub removed: usize,
-    /// Dead nodes that could not be removed (permissions, another cleaner busy, version).
+    /// Dead nodes that could not be removed (permissions, another iceoryx2 version, another
+    /// cleaner still busy after 1 s).
     pub failed: usize,
     /// Nodes that are inaccessible or in an undefined state.
     pub other: usize,
@@ -272,7 +276,8 @@ pub fn remove_dead_nodes(config: &Config) -> Result<CleanupReport, BusError> {
             NodeState::Alive(_) => report.alive += 1,
             NodeState::Dead(view) => {
                 report.dead += 1;
-                match view.try_remove_stale_resources() {
+                // blocking: if another process is cleaning this node, wait for it to finish
+                match view.blocking_remove_stale_resources(CLEANUP_WAIT) {
                     Ok(()) | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {
                         report.removed += 1
                     }

@@ -49,7 +49,8 @@ pub struct SubscriberOptions {
     /// Samples buffered between two drains, 1..=`subscriber_max_buffer_size`.
     pub buffer_size: usize,
     /// Samples published before this subscriber connected that it wants delivered,
-    /// 0..=`history_size` (delivered on the publisher's next send).
+    /// 0..=`history_size`. iceoryx2 delivers them on the publisher's next send (not on
+    /// connection), ahead of the new sample: the buffer must hold `history + 1`.
     pub history: usize,
 }
 
@@ -65,11 +66,12 @@ impl SubscriberOptions {
     }
 
     /// Only the newest sample matters (commands, status, references read at the consumer's own
-    /// rate): buffer 1, and the last sample published before connecting is delivered.
+    /// rate): buffer 1, no history. (History would not help here: iceoryx2 delivers it on the
+    /// publisher's next send, together with the new sample, and a buffer of 1 keeps the new.)
     pub const fn latest() -> Self {
         Self {
             buffer_size: 1,
-            history: 1,
+            history: 0,
         }
     }
 

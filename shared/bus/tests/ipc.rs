@@ -53,6 +53,10 @@ const TESTS: &[(&str, TestFn)] = &[
         waiter_reports_interval_ticks_and_missed_deadlines,
     ),
     (
+        "late_subscriber_with_history_gets_the_last_sample",
+        late_subscriber_with_history_gets_the_last_sample,
+    ),
+    (
         "dead_nodes_of_a_killed_process_are_removed",
         dead_nodes_of_a_killed_process_are_removed,
     ),
@@ -448,6 +452,32 @@ fn waiter_reports_interval_ticks_and_missed_deadlines(ns: &str) {
     assert!(wake.timed_out());
 }
 
+/// GIVEN a sample published before a subscriber with `history: 1` connects WHEN the
+/// publisher sends again THEN the subscriber receives the earlier sample first, then the new.
+fn late_subscriber_with_history_gets_the_last_sample(ns: &str) {
+    let bus = Bus::open(ns, "test-history").expect("bus");
+    let mut publisher = bus.publisher::<FollowerState>().expect("publisher");
+    publisher.publish(state(1)).expect("publish");
+    publisher.publish(state(2)).expect("publish");
+    let sub = bus
+        .subscriber::<FollowerState>(SubscriberOptions {
+            buffer_size: 4,
+            history: 1,
+        })
+        .expect("subscriber");
+    let before_next_send = sub.receive().expect("receive");
+    // iceoryx2 0.10 delivers history on the publisher's next send, not on connection
+    assert!(
+        before_next_send.is_none(),
+        "iceoryx2 history delivery changed"
+    );
+    publisher.publish(state(3)).expect("publish");
+    let mut got: Vec<_> = before_next_send.into_iter().collect();
+    got.extend(std::iter::from_fn(|| sub.receive().expect("receive")));
+    let seqs: Vec<u64> = got.iter().map(|rx| rx.sample.header.seq).collect();
+    assert_eq!(seqs, [2, 3], "history (the last sample) then the new one");
+}
+
 /// GIVEN a peer process holding a node and a publisher WHEN it is SIGKILLed THEN a cleanup
 /// pass leaves no node of that process behind.
 fn dead_nodes_of_a_killed_process_are_removed(ns: &str) {
@@ -461,7 +491,7 @@ fn dead_nodes_of_a_killed_process_are_removed(ns: &str) {
     // another process on this host may clean it first (iceoryx2 cleans dead nodes whenever a
     // node is created): what matters is that none is left afterwards
     let report = remove_dead_nodes(&config).expect("cleanup");
-    assert_eq!(report.failed, 0, "{report:?}");
+    assert_eq!(report.removed + report.failed, report.dead, "{report:?}");
     assert_eq!(
         nodes_of(pid, &config),
         (0, 0),
