@@ -26,8 +26,9 @@ mod tests {
         let a = now_ns();
         let start = std::time::Instant::now();
         std::thread::sleep(std::time::Duration::from_millis(2));
+        let end = std::time::Instant::now();
         let b = now_ns();
-        let elapsed = start.elapsed().as_nanos() as u64;
+        let elapsed = (end - start).as_nanos() as u64;
         assert!(b > a);
         // both read CLOCK_MONOTONIC: our interval contains the Instant interval
         assert!(b - a >= elapsed);
