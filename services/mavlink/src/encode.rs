@@ -122,7 +122,8 @@ pub fn set_attitude_target(
             allowed: "[0, inf) m/s²".to_string(),
         });
     }
-    let w_frd = flu_to_frd(&w);
+    // `+ 0.0` turns the −0.0 of a negated zero into +0.0 on the wire.
+    let w_frd = flu_to_frd(&w).add_scalar(0.0);
     Ok(SET_ATTITUDE_TARGET_DATA {
         time_boot_ms,
         q: [1.0, 0.0, 0.0, 0.0],
