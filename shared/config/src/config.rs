@@ -4,8 +4,9 @@ use remora_control::ControlParams;
 use remora_core::check::{Checker, InvalidValues};
 use remora_estimator::EstimatorParams;
 use remora_guidance::GuidanceParams;
+use remora_mavlink::MavlinkParams;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Identity of the vehicle the graph runs on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,6 +45,241 @@ impl VehicleConfig {
     }
 }
 
+/// The supervisor: startup, liveness, restarts, and the marker-loss policy (DESIGN.md §6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SupervisorParams {
+    /// Rate of the supervisor's decisions (SupervisorCommand), Hz, in [1, 200]. Default 20.
+    pub rate_hz: f64,
+    /// Marker unseen (estimator coasting) for longer than this → hold: no further descent,
+    /// back to synchronize, s, > 0. Default 0.5.
+    pub marker_hold_s: f64,
+    /// Marker unseen for longer than this → abort: climb to `safe_height_m` above the last known
+    /// deck and hand control back to the autopilot's position hold, s, > marker_hold_s.
+    /// Default 3.0.
+    pub marker_abort_s: f64,
+    /// Height above the deck that hold and abort climb to, m, > 0. Default 1.5 (= h_s(0)).
+    pub safe_height_m: f64,
+    /// Below this height above the deck an unseen marker means no descent at all, whatever the
+    /// hold time (the last metres are flown only on fresh measurements), m, ≥ 0. Default 0.4:
+    /// above the 0.17 m where the default camera loses the marker (Remark 9), below which the
+    /// approach is allowed to finish on the prediction.
+    pub blind_descent_floor_m: f64,
+    /// A process not ready (first sample out) this long after its start fails the startup, s.
+    /// Default 15.
+    pub ready_timeout_s: f64,
+    /// An output topic silent this long means its process is not alive, s, > 0. Default 0.5.
+    pub liveness_timeout_s: f64,
+    /// First restart delay of a crashed process, s, > 0; doubled at each restart. Default 0.2.
+    pub restart_backoff_s: f64,
+    /// Longest restart delay, s, ≥ restart_backoff_s. Default 5.
+    pub restart_backoff_max_s: f64,
+    /// Restarts allowed per process in one flight before it is given up (and the landing
+    /// aborted), ≥ 0. Default 5.
+    pub restart_limit: u32,
+}
+
+impl Default for SupervisorParams {
+    fn default() -> Self {
+        Self {
+            rate_hz: 20.0,
+            marker_hold_s: 0.5,
+            marker_abort_s: 3.0,
+            safe_height_m: 1.5,
+            blind_descent_floor_m: 0.4,
+            ready_timeout_s: 15.0,
+            liveness_timeout_s: 0.5,
+            restart_backoff_s: 0.2,
+            restart_backoff_max_s: 5.0,
+            restart_limit: 5,
+        }
+    }
+}
+
+impl SupervisorParams {
+    fn validate(&self, c: &mut Checker) {
+        c.in_range("rate_hz", self.rate_hz, 1.0, 200.0);
+        c.positive("marker_hold_s", self.marker_hold_s);
+        c.less_than(
+            "marker_hold_s",
+            self.marker_hold_s,
+            "marker_abort_s",
+            self.marker_abort_s,
+        );
+        c.positive("safe_height_m", self.safe_height_m);
+        c.non_negative("blind_descent_floor_m", self.blind_descent_floor_m);
+        c.positive("ready_timeout_s", self.ready_timeout_s);
+        c.positive("liveness_timeout_s", self.liveness_timeout_s);
+        c.positive("restart_backoff_s", self.restart_backoff_s);
+        if !(self.restart_backoff_max_s >= self.restart_backoff_s) {
+            c.fail(
+                "restart_backoff_max_s",
+                format!(
+                    "must be >= supervisor.restart_backoff_s = {} (got {})",
+                    self.restart_backoff_s, self.restart_backoff_max_s
+                ),
+            );
+        }
+    }
+}
+
+/// How old an input may be before a consumer treats its stream as dead (stale samples are
+/// rejected and counted, and nothing is computed from them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InputLimits {
+    /// FollowerState, s, > 0. Default 0.05 (10 periods at 200 Hz).
+    pub follower_state_max_age_s: f64,
+    /// CarrierEstimate, s, > 0. Default 0.1 (10 periods at 100 Hz).
+    pub carrier_estimate_max_age_s: f64,
+    /// VelocityReference, s, > 0. Default 0.1 (5 periods at 50 Hz).
+    pub velocity_reference_max_age_s: f64,
+    /// MarkerMeasurement (capture → arrival), s, > 0. Default 0.5.
+    pub marker_max_age_s: f64,
+    /// SupervisorCommand, s, > 0. Default 0.25 (5 periods at 20 Hz).
+    pub supervisor_command_max_age_s: f64,
+    /// AutopilotStatus, s, > 0. Default 0.5.
+    pub autopilot_status_max_age_s: f64,
+}
+
+impl Default for InputLimits {
+    fn default() -> Self {
+        Self {
+            follower_state_max_age_s: 0.05,
+            carrier_estimate_max_age_s: 0.1,
+            velocity_reference_max_age_s: 0.1,
+            marker_max_age_s: 0.5,
+            supervisor_command_max_age_s: 0.25,
+            autopilot_status_max_age_s: 0.5,
+        }
+    }
+}
+
+impl InputLimits {
+    fn validate(&self, c: &mut Checker) {
+        c.in_range(
+            "follower_state_max_age_s",
+            self.follower_state_max_age_s,
+            1e-3,
+            10.0,
+        );
+        c.in_range(
+            "carrier_estimate_max_age_s",
+            self.carrier_estimate_max_age_s,
+            1e-3,
+            10.0,
+        );
+        c.in_range(
+            "velocity_reference_max_age_s",
+            self.velocity_reference_max_age_s,
+            1e-3,
+            10.0,
+        );
+        c.in_range("marker_max_age_s", self.marker_max_age_s, 1e-3, 10.0);
+        c.in_range(
+            "supervisor_command_max_age_s",
+            self.supervisor_command_max_age_s,
+            1e-3,
+            10.0,
+        );
+        c.in_range(
+            "autopilot_status_max_age_s",
+            self.autopilot_status_max_age_s,
+            1e-3,
+            10.0,
+        );
+    }
+
+    /// Seconds → nanoseconds.
+    pub fn ns(seconds: f64) -> u64 {
+        (seconds * 1e9) as u64
+    }
+}
+
+/// The simulated autopilot of SITL (the `sim` process): a PX4-like MAVLink endpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SitlParams {
+    /// Where the simulated autopilot sends (it talks first, as PX4 does to its onboard link):
+    /// `udpout:HOST:PORT`, the bridge's `mavlink.endpoint` being `udpin:HOST:PORT`.
+    pub endpoint: String,
+    /// Rate of the state streams (ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY), Hz,
+    /// in [10, 1000]. Default 200.
+    pub state_rate_hz: f64,
+    /// HEARTBEAT rate, Hz. Default 1.
+    pub heartbeat_hz: f64,
+    /// Rate of GroundTruth on iceoryx2, Hz. Default 200.
+    pub ground_truth_rate_hz: f64,
+    /// Offboard engages only after setpoints faster than this for `offboard_min_stream_s`, Hz.
+    /// Default 2 (PX4).
+    pub offboard_min_rate_hz: f64,
+    /// s. Default 1 (PX4).
+    pub offboard_min_stream_s: f64,
+    /// No setpoint for this long in offboard → failsafe to position hold, s. Default 1
+    /// (PX4's COM_OF_LOSS_T).
+    pub setpoint_loss_timeout_s: f64,
+    /// Normalised thrust that hovers the simulated airframe, (0, 1). Default 0.5.
+    pub hover_thrust: f64,
+}
+
+impl Default for SitlParams {
+    fn default() -> Self {
+        Self {
+            endpoint: "udpout:127.0.0.1:14540".to_string(),
+            state_rate_hz: 200.0,
+            heartbeat_hz: 1.0,
+            ground_truth_rate_hz: 200.0,
+            offboard_min_rate_hz: 2.0,
+            offboard_min_stream_s: 1.0,
+            setpoint_loss_timeout_s: 1.0,
+            hover_thrust: 0.5,
+        }
+    }
+}
+
+impl SitlParams {
+    fn validate(&self, c: &mut Checker) {
+        if !(self.endpoint.starts_with("udpout:") || self.endpoint.starts_with("udpin:")) {
+            c.fail(
+                "endpoint",
+                format!(
+                    "must be udpout:HOST:PORT or udpin:HOST:PORT (got {:?})",
+                    self.endpoint
+                ),
+            );
+        }
+        c.in_range("state_rate_hz", self.state_rate_hz, 10.0, 1000.0);
+        c.in_range("heartbeat_hz", self.heartbeat_hz, 0.1, 50.0);
+        c.in_range(
+            "ground_truth_rate_hz",
+            self.ground_truth_rate_hz,
+            10.0,
+            1000.0,
+        );
+        c.positive("offboard_min_rate_hz", self.offboard_min_rate_hz);
+        c.positive("offboard_min_stream_s", self.offboard_min_stream_s);
+        c.positive("setpoint_loss_timeout_s", self.setpoint_loss_timeout_s);
+        c.in_range("hover_thrust", self.hover_thrust, 0.05, 0.95);
+    }
+}
+
+/// The flight recorder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecorderParams {
+    /// Folder of the flight logs (one MCAP file per flight). Default `runs` (relative to the
+    /// working directory; `/var/lib/remora/flights` on the vehicle).
+    pub directory: PathBuf,
+}
+
+impl Default for RecorderParams {
+    fn default() -> Self {
+        Self {
+            directory: PathBuf::from("runs"),
+        }
+    }
+}
+
 /// The whole graph's configuration. Every section defaults to the paper's values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -55,6 +291,16 @@ pub struct Config {
     pub guidance: GuidanceParams,
     /// Velocity and attitude layers (paper §III-B, §III-C).
     pub control: ControlParams,
+    /// The MAVLink bridge.
+    pub mavlink: MavlinkParams,
+    /// Supervisor and failsafes.
+    pub supervisor: SupervisorParams,
+    /// Freshness limits of every consumer's inputs.
+    pub inputs: InputLimits,
+    /// The simulated autopilot (SITL only).
+    pub sitl: SitlParams,
+    /// The flight recorder.
+    pub recorder: RecorderParams,
 }
 
 /// A configuration that cannot be used: where and why.
@@ -139,6 +385,10 @@ impl Config {
         c.section("estimator", |s| self.estimator.validate(s));
         c.section("guidance", |s| self.guidance.validate(s));
         c.section("control", |s| self.control.validate(s));
+        c.section("mavlink", |s| self.mavlink.validate(s));
+        c.section("supervisor", |s| self.supervisor.validate(s));
+        c.section("inputs", |s| self.inputs.validate(s));
+        c.section("sitl", |s| self.sitl.validate(s));
         c.finish()
     }
 

@@ -9,9 +9,12 @@
 //! configuration it is run with and validated the same way.
 
 mod config;
+pub mod graph;
 mod scenario;
 
-pub use config::{Config, ConfigError, VehicleConfig};
+pub use config::{
+    Config, ConfigError, InputLimits, RecorderParams, SitlParams, SupervisorParams, VehicleConfig,
+};
 pub use scenario::{
     CameraKind, CameraSpec, CarrierSpec, FollowerSpec, Scenario, ScenarioError, StateSource,
     TrajectoryKind, WindSpec,

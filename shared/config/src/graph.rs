@@ -1,0 +1,242 @@
+//! The process graph: which processes exist, what each reads and writes, in which order they
+//! start. The supervisor, `remora graph` and the systemd units (deploy/systemd) agree with this
+//! one table; a test checks the units against it.
+
+/// How a process is started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Runtime {
+    /// A Rust binary of this workspace, `target/<profile>/<binary>` or on `PATH`.
+    Rust,
+    /// A module of the Python vision package, run with the project's virtual environment:
+    /// `python -m <binary>`.
+    Python,
+}
+
+/// When a process belongs to the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// On the vehicle and in SITL.
+    Flight,
+    /// Only in SITL (the simulated autopilot and world, the simulated camera).
+    SitlOnly,
+    /// On the vehicle only (the real camera's vision process; in SITL the vision process runs
+    /// on rendered frames, see [`CAMERA_RENDER`]).
+    VehicleOnly,
+}
+
+/// One process of the graph.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProcessSpec {
+    /// Short name: the supervisor's key, the systemd unit `remora-<name>.service`, the fault
+    /// injection's `process = "..."`.
+    pub name: &'static str,
+    /// Binary (Rust) or module (Python).
+    pub binary: &'static str,
+    pub runtime: Runtime,
+    pub role: Role,
+    /// Topics it subscribes to.
+    pub inputs: &'static [&'static str],
+    /// Topics it publishes. The first one is its readiness signal: ready = first sample out.
+    pub outputs: &'static [&'static str],
+    /// Processes that must be ready before this one starts.
+    pub after: &'static [&'static str],
+    /// Nominal publishing rate of its first output, Hz (0: event-driven, as its inputs).
+    pub rate_hz: f64,
+}
+
+use remora_msgs::{
+    TOPIC_AUTOPILOT_STATUS as AUTOPILOT_STATUS, TOPIC_CAMERA_FRAME as CAMERA_FRAME,
+    TOPIC_CARRIER_ESTIMATE as CARRIER_ESTIMATE, TOPIC_FOLLOWER_STATE as FOLLOWER_STATE,
+    TOPIC_GROUND_TRUTH as GROUND_TRUTH, TOPIC_MARKER as MARKER, TOPIC_RATE_THRUST as RATE_THRUST,
+    TOPIC_SUPERVISOR_COMMAND as SUPERVISOR_COMMAND, TOPIC_VELOCITY_REFERENCE as VELOCITY_REFERENCE,
+};
+
+/// The simulated autopilot and world (SITL): MAVLink endpoint + GroundTruth.
+pub const SIM: ProcessSpec = ProcessSpec {
+    name: "sim",
+    binary: "remora-sim",
+    runtime: Runtime::Rust,
+    role: Role::SitlOnly,
+    inputs: &[],
+    outputs: &[GROUND_TRUTH],
+    after: &[],
+    rate_hz: 200.0,
+};
+
+/// The MAVLink bridge to the autopilot.
+pub const MAVLINK: ProcessSpec = ProcessSpec {
+    name: "mavlink",
+    binary: "remora-mavlink",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[RATE_THRUST, SUPERVISOR_COMMAND, CARRIER_ESTIMATE],
+    outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS],
+    after: &["sim"],
+    rate_hz: 200.0,
+};
+
+/// The camera measurement model (SITL, `[camera] model = "measurement"`).
+pub const CAMERA_MODEL: ProcessSpec = ProcessSpec {
+    name: "vision",
+    binary: "remora-camera-model",
+    runtime: Runtime::Rust,
+    role: Role::SitlOnly,
+    inputs: &[GROUND_TRUTH],
+    outputs: &[MARKER],
+    after: &["sim"],
+    rate_hz: 30.0,
+};
+
+/// The SITL camera with real pixels (`[camera] model = "render"`).
+pub const CAMERA_RENDER: ProcessSpec = ProcessSpec {
+    name: "camera",
+    binary: "remora_vision.render",
+    runtime: Runtime::Python,
+    role: Role::SitlOnly,
+    inputs: &[GROUND_TRUTH],
+    outputs: &[CAMERA_FRAME],
+    after: &["sim"],
+    rate_hz: 30.0,
+};
+
+/// The vision process: camera (or rendered frames) → ArUco → MarkerMeasurement.
+pub const VISION: ProcessSpec = ProcessSpec {
+    name: "vision",
+    binary: "remora_vision",
+    runtime: Runtime::Python,
+    role: Role::Flight,
+    inputs: &[CAMERA_FRAME],
+    outputs: &[MARKER],
+    after: &[],
+    rate_hz: 30.0,
+};
+
+pub const ESTIMATOR: ProcessSpec = ProcessSpec {
+    name: "estimator",
+    binary: "remora-estimator",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[MARKER, FOLLOWER_STATE],
+    outputs: &[CARRIER_ESTIMATE],
+    after: &["mavlink"],
+    rate_hz: 100.0,
+};
+
+pub const GUIDANCE: ProcessSpec = ProcessSpec {
+    name: "guidance",
+    binary: "remora-guidance",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[CARRIER_ESTIMATE, FOLLOWER_STATE, SUPERVISOR_COMMAND],
+    outputs: &[VELOCITY_REFERENCE],
+    after: &["estimator", "supervisor"],
+    rate_hz: 50.0,
+};
+
+pub const CONTROL: ProcessSpec = ProcessSpec {
+    name: "control",
+    binary: "remora-control",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[VELOCITY_REFERENCE, FOLLOWER_STATE, AUTOPILOT_STATUS],
+    outputs: &[RATE_THRUST],
+    after: &["guidance"],
+    rate_hz: 0.0,
+};
+
+pub const RECORDER: ProcessSpec = ProcessSpec {
+    name: "recorder",
+    binary: "remora-recorder",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[
+        FOLLOWER_STATE,
+        MARKER,
+        CARRIER_ESTIMATE,
+        VELOCITY_REFERENCE,
+        RATE_THRUST,
+        SUPERVISOR_COMMAND,
+        AUTOPILOT_STATUS,
+        GROUND_TRUTH,
+    ],
+    outputs: &[],
+    after: &[],
+    rate_hz: 0.0,
+};
+
+/// The supervisor (under systemd: monitor and failsafes only).
+pub const SUPERVISOR: ProcessSpec = ProcessSpec {
+    name: "supervisor",
+    binary: "remora-supervisor",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[
+        CARRIER_ESTIMATE,
+        AUTOPILOT_STATUS,
+        FOLLOWER_STATE,
+        VELOCITY_REFERENCE,
+        MARKER,
+    ],
+    outputs: &[SUPERVISOR_COMMAND],
+    after: &["mavlink"],
+    rate_hz: 20.0,
+};
+
+/// The processes of a SITL flight in start order, with the measurement-model camera or the
+/// rendering one. The supervisor is the caller of this list, not in it.
+pub fn sitl_processes(render: bool) -> Vec<ProcessSpec> {
+    let mut p = vec![RECORDER, SIM, MAVLINK];
+    if render {
+        p.push(CAMERA_RENDER);
+        p.push(VISION);
+    } else {
+        p.push(CAMERA_MODEL);
+    }
+    p.extend([ESTIMATOR, GUIDANCE, CONTROL]);
+    p
+}
+
+/// The processes on the vehicle (systemd units), the supervisor included.
+pub fn vehicle_processes() -> Vec<ProcessSpec> {
+    vec![
+        RECORDER, MAVLINK, VISION, ESTIMATOR, SUPERVISOR, GUIDANCE, CONTROL,
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_input_is_produced_and_starts_after_a_producer() {
+        for render in [false, true] {
+            let graph = sitl_processes(render);
+            for p in &graph {
+                for input in p.inputs {
+                    let producer = graph.iter().any(|q| q.outputs.contains(input))
+                        || SUPERVISOR.outputs.contains(input);
+                    assert!(producer, "{}: nobody publishes {input}", p.name);
+                }
+                for dep in p.after {
+                    assert!(
+                        graph.iter().any(|q| q.name == *dep) || *dep == "supervisor",
+                        "{}: unknown dependency {dep}",
+                        p.name
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn names_are_unique() {
+        let graph = vehicle_processes();
+        for (i, p) in graph.iter().enumerate() {
+            assert!(
+                graph[i + 1..].iter().all(|q| q.name != p.name),
+                "{}",
+                p.name
+            );
+        }
+    }
+}
