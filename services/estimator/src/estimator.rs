@@ -8,10 +8,10 @@
 //! Symbols (inside the algorithm only): x state, P its covariance, F transition, Q process
 //! noise, H measurement matrix, R measurement noise, z innovation, Z its covariance, K gain.
 
+use crate::filter::{Kalman, PositionMeasurement, TrackFilter};
 use crate::history::{FollowerHistory, FollowerSample, HistoryError};
 use crate::model::{ConstantVelocity, MotionModel};
 use crate::params::EstimatorParams;
-use nalgebra::{SMatrix, SVector};
 use remora_core::check::{Checker, InvalidValues};
 use remora_core::{Mat3, Vec3};
 use std::fmt;
@@ -202,26 +202,24 @@ impl std::error::Error for Rejection {}
 
 /// The filter's state at its time.
 #[derive(Debug, Clone, Copy)]
-struct Track<const N: usize> {
+struct Track<S> {
     /// Capture time of the last fused measurement (s).
     t_s: f64,
-    /// State estimate x̂⁺ (position ENU m, velocity ENU m/s, model states).
-    x: SVector<f64, N>,
-    /// Its covariance P⁺.
-    p: SMatrix<f64, N, N>,
+    /// The filter state x̂⁺, P⁺ (per mode for an IMM).
+    state: S,
     /// Measurements used since (re-)initialisation (1 after initialisation).
     fused: u32,
 }
 
-/// The Carrier estimator with motion model `M` of state dimension `N`.
-/// [`CarrierEstimator`] is the paper's constant-velocity filter.
+/// The Carrier estimator around the filter `F` (one Kalman filter on a motion model, or an
+/// IMM). [`CarrierEstimator`] is the paper's constant-velocity filter.
 #[derive(Debug, Clone)]
-pub struct Estimator<M, const N: usize> {
+pub struct Estimator<F: TrackFilter> {
     params: EstimatorParams,
     camera: CameraMount,
-    model: M,
+    filter: F,
     history: FollowerHistory,
-    track: Option<Track<N>>,
+    track: Option<Track<F::State>>,
     reject_streak: u32,
     accepted: u64,
     rejected_by: RejectionCounts,
@@ -230,27 +228,35 @@ pub struct Estimator<M, const N: usize> {
 }
 
 /// The paper's filter: constant-velocity model, state [x_t, v_t].
-pub type CarrierEstimator = Estimator<ConstantVelocity, 6>;
+pub type CarrierEstimator = Estimator<Kalman<ConstantVelocity, 6>>;
 
-impl Estimator<ConstantVelocity, 6> {
-    /// The paper's constant-velocity estimator. Refuses invalid parameters (keys as in
-    /// [`EstimatorParams::validate`], without a section).
+impl Estimator<Kalman<ConstantVelocity, 6>> {
+    /// The paper's constant-velocity estimator (whatever `params.model` says). Refuses invalid
+    /// parameters (keys as in [`EstimatorParams::validate`], without a section).
     pub fn new(params: EstimatorParams) -> Result<Self, InvalidValues> {
         let model = ConstantVelocity {
             q_v: params.q_v,
             nominal_dt_s: params.nominal_dt_s(),
         };
-        Self::with_model(params, model)
+        Self::with_filter(params, Kalman { model })
     }
 }
 
-impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
-    /// An estimator with any motion model whose state starts with position and velocity.
+impl<M: MotionModel<N>, const N: usize> Estimator<Kalman<M, N>> {
+    /// An estimator with one Kalman filter on any motion model whose state starts with
+    /// position and velocity.
     pub fn with_model(params: EstimatorParams, model: M) -> Result<Self, InvalidValues> {
         assert!(
             N >= 6,
             "a motion model's state starts with position and velocity"
         );
+        Self::with_filter(params, Kalman { model })
+    }
+}
+
+impl<F: TrackFilter> Estimator<F> {
+    /// An estimator around any filter.
+    pub fn with_filter(params: EstimatorParams, filter: F) -> Result<Self, InvalidValues> {
         let mut c = Checker::new();
         params.validate(&mut c);
         c.finish()?;
@@ -261,7 +267,7 @@ impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
                 params.follower_max_extrapolation_s,
             ),
             params,
-            model,
+            filter,
             track: None,
             reject_streak: 0,
             accepted: 0,
@@ -276,6 +282,11 @@ impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
         &self.params
     }
 
+    /// The filter (model and its parameters).
+    pub fn filter(&self) -> &F {
+        &self.filter
+    }
+
     /// The camera mounting and measurement model in use.
     pub fn camera(&self) -> &CameraMount {
         &self.camera
@@ -286,9 +297,9 @@ impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
         &self.history
     }
 
-    /// The filter's time (s), state and covariance, if initialised (for logs and golden tests).
-    pub fn state(&self) -> Option<(f64, &SVector<f64, N>, &SMatrix<f64, N, N>)> {
-        self.track.as_ref().map(|t| (t.t_s, &t.x, &t.p))
+    /// The filter's time (s) and state, if initialised (for logs and golden tests).
+    pub fn state(&self) -> Option<(f64, &F::State)> {
+        self.track.as_ref().map(|t| (t.t_s, &t.state))
     }
 
     /// Forgets the track (the next measurement initialises); keeps the Follower history and
@@ -354,15 +365,14 @@ impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
         };
         if let Some(reason) = init {
             let position = self.camera.invert(&follower, &y);
-            let (x, p) = self.model.initial(
+            let state = self.filter.initial(
                 &position,
                 self.params.r_meas,
                 self.params.initial_velocity_std_m_s.powi(2),
             );
             self.track = Some(Track {
                 t_s: m.capture_s,
-                x,
-                p,
+                state,
                 fused: 1,
             });
             self.reject_streak = 0;
@@ -372,61 +382,36 @@ impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
         let track = self.track.as_ref().expect("initialised above");
 
         // Prediction to the capture time (eqs. 43–44).
-        let (x, p) = self.predict(track, m.capture_s);
+        let predicted = self.filter.predict(&track.state, m.capture_s - track.t_s);
 
-        // Innovation and its covariance: z = y − h(x̂⁻), Z = H P⁻ Hᵀ + R.
-        let mut h = SMatrix::<f64, 3, N>::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&self.camera.jacobian_position(&follower));
-        let position: Vec3 = x.fixed_rows::<3>(0).into_owned();
-        let z = y - self.camera.measure(&follower, &position);
-        let r = Mat3::identity() * self.params.r_meas;
-        let zz = h * p * h.transpose() + r;
-        let Some(chol) = zz.cholesky() else {
+        // The measurement, linear in the Carrier position: y = H p + c, H = C_bc R_fᵀ.
+        let measurement = PositionMeasurement {
+            y,
+            h: self.camera.jacobian_position(&follower),
+            offset: self.camera.measure(&follower, &Vec3::zeros()),
+            r: Mat3::identity() * self.params.r_meas,
+        };
+        // Gate (eq. 47) on the normalised innovation squared zᵀ Z⁻¹ z.
+        let Some(nis) = self.filter.nis(&predicted, &measurement) else {
             return Err(Rejection::NonFinite);
         };
-        let zinv_z = chol.solve(&z);
-        let nis = z.dot(&zinv_z);
-        if !nis.is_finite() {
-            return Err(Rejection::NonFinite);
-        }
-        // Gate (eq. 47).
         if nis > self.params.gate_chi2 {
             self.reject_streak = self.reject_streak.saturating_add(1);
             return Err(Rejection::Gated { nis });
         }
 
-        // Correction (eqs. 45–46): K = P⁻ Hᵀ Z⁻¹, x̂⁺ = x̂⁻ + K z, P⁺ in Joseph form
-        // (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ, equal to eq. 46 but kept symmetric and positive.
-        let pht = p * h.transpose();
-        let k = pht * chol.inverse();
-        let x_new = x + k * z;
-        let i_kh = SMatrix::<f64, N, N>::identity() - k * h;
-        let p_new = i_kh * p * i_kh.transpose() + k * r * k.transpose();
-        let p_new = (p_new + p_new.transpose()) * 0.5;
-        if !x_new.iter().all(|v| v.is_finite()) || !p_new.iter().all(|v| v.is_finite()) {
+        // Correction (eqs. 45–46).
+        let Some(state) = self.filter.update(&predicted, &measurement) else {
             return Err(Rejection::NonFinite);
-        }
+        };
         let fused = track.fused.saturating_add(1);
         self.track = Some(Track {
             t_s: m.capture_s,
-            x: x_new,
-            p: p_new,
+            state,
             fused,
         });
         self.reject_streak = 0;
         Ok(Fused::Updated { nis })
-    }
-
-    /// x̂⁻ and P⁻ of `track` at `t_s` (no prediction backwards: dt is clamped at 0).
-    fn predict(&self, track: &Track<N>, t_s: f64) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
-        let dt = (t_s - track.t_s).max(0.0);
-        if dt == 0.0 {
-            return (track.x, track.p);
-        }
-        let (x, f) = self.model.predict(&track.x, dt);
-        let p = f * track.p * f.transpose() + self.model.process_noise(&track.x, dt);
-        (x, p)
     }
 
     /// The Carrier state predicted to `now_s` (s), without changing the filter. If `now_s`
@@ -455,7 +440,10 @@ impl<M: MotionModel<N>, const N: usize> Estimator<M, N> {
             e.status = EstimatorStatus::Lost;
             return e;
         }
-        let (x, p) = self.predict(track, now_s);
+        let predicted = self
+            .filter
+            .predict(&track.state, (now_s - track.t_s).max(0.0));
+        let (x, p) = self.filter.moments(&predicted);
         e.position_enu_m = x.fixed_rows::<3>(0).into_owned();
         e.velocity_enu_m_s = x.fixed_rows::<3>(3).into_owned();
         e.position_std_m = Vec3::new(p[(0, 0)], p[(1, 1)], p[(2, 2)]).map(f64::sqrt);

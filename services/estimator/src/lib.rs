@@ -8,25 +8,35 @@
 //! - a track **status** (initializing / tracking / coasting / lost), the age of the last accepted
 //!   measurement, and counts of accepted and rejected measurements by reason;
 //! - re-initialisation after loss or after a streak of gated-out measurements;
-//! - the motion model behind a trait ([`MotionModel`]), so richer models can sit beside the
-//!   paper's constant-velocity one.
+//! - motion models beside the paper's constant velocity, chosen by `estimator.model`
+//!   ([`CarrierFilter`]): constant acceleration, a coordinated turn (EKF, turn rate in the
+//!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md).
 //!
 //! No clock, no I/O, no allocation per step: times are passed in (s, f64), matrices are
 //! fixed-size, the history is a fixed-capacity ring.
 //!
-//! Use: [`CarrierEstimator::new`] with [`EstimatorParams`]; [`Estimator::push_follower`] for
-//! every Follower state; [`Estimator::fuse`] for every marker measurement;
-//! [`Estimator::estimate_at`] at the publication rate and after every fusion.
+//! Use: [`CarrierFilter::new`] with [`EstimatorParams`] (or [`CarrierEstimator::new`] for the
+//! paper's filter); `push_follower` for every Follower state; `fuse` for every marker
+//! measurement; `estimate_at` at the publication rate and after every fusion.
 
+mod carrier_filter;
 mod estimator;
+mod filter;
 mod history;
 mod model;
 mod params;
 
+pub use carrier_filter::{CaEstimator, CarrierFilter, CtEstimator, ImmEstimator};
 pub use estimator::{
     CameraMount, CarrierEstimate, CarrierEstimator, Estimator, EstimatorStatus, Fused, InitReason,
     MarkerObservation, Rejection, RejectionCounts,
 };
+pub use filter::{Gaussian, Imm, ImmState, Kalman, Moments, PositionMeasurement, TrackFilter};
 pub use history::{FOLLOWER_HISTORY_CAPACITY, FollowerHistory, FollowerSample, HistoryError};
-pub use model::{ConstantVelocity, MotionModel};
-pub use params::EstimatorParams;
+pub use model::{
+    ConstantAcceleration, ConstantVelocity, CoordinatedTurn, MotionModel, StraightWithTurnRate,
+    TURN_RATE,
+};
+pub use params::{
+    ConstantAccelerationParams, CoordinatedTurnParams, EstimatorParams, ImmParams, ModelKind,
+};

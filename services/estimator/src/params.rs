@@ -8,11 +8,176 @@ use remora_core::Mat3;
 use remora_core::check::Checker;
 use serde::{Deserialize, Serialize};
 
+/// Which motion model the Carrier estimator runs (`estimator.model`). See
+/// `docs/estimator-models.md` for the comparison the default was chosen from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    /// The paper's constant velocity, state [x, v] (6): noise `q_v`.
+    Cv,
+    /// Constant acceleration, state [x, v, a] (9): noise `[estimator.ca]`.
+    Ca,
+    /// Coordinated turn, state [x, v, ω] (7), horizontal turn at rate ω, vertical constant
+    /// velocity; an extended Kalman filter: noise `[estimator.ct]`.
+    Ct,
+    /// Interacting multiple models: CV (noise `q_v`, ω carried) and CT (noise
+    /// `[estimator.ct]`) on the state [x, v, ω], mixed by `[estimator.imm]`.
+    #[default]
+    Imm,
+}
+
+impl ModelKind {
+    /// The name used in configuration files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Cv => "cv",
+            ModelKind::Ca => "ca",
+            ModelKind::Ct => "ct",
+            ModelKind::Imm => "imm",
+        }
+    }
+}
+
+/// `[estimator.ca]`: the constant-acceleration model (white-noise jerk, discretised exactly).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConstantAccelerationParams {
+    /// Power spectral density of the white jerk driving the acceleration, per axis (m²/s⁵):
+    /// Q over dt is q·[[dt⁵/20, dt⁴/8, dt³/6], [dt⁴/8, dt³/3, dt²/2], [dt³/6, dt²/2, dt]] per
+    /// axis. Valid: finite, > 0.
+    pub jerk_psd_m2_s5: f64,
+    /// Standard deviation (m/s², per axis) of the Carrier acceleration at (re-)initialisation
+    /// (acceleration set to 0). Valid: finite, > 0.
+    pub initial_accel_std_m_s2: f64,
+}
+
+impl Default for ConstantAccelerationParams {
+    fn default() -> Self {
+        Self {
+            jerk_psd_m2_s5: 0.05,
+            initial_accel_std_m_s2: 0.5,
+        }
+    }
+}
+
+/// `[estimator.ct]`: the coordinated-turn model (horizontal turn at the rate ω in the state,
+/// vertical constant velocity), also the turning mode of the IMM.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CoordinatedTurnParams {
+    /// Power spectral density of the white acceleration on each velocity axis (m²/s³), beside
+    /// the turn: Q over dt is q·[[dt³/3, dt²/2], [dt²/2, dt]] per axis. Covers speed changes and
+    /// the vertical motion. Valid: finite, > 0.
+    pub accel_psd_m2_s3: f64,
+    /// Power spectral density of the white turn-rate acceleration (rad²/s³): the turn rate is a
+    /// random walk, variance q·dt over dt. Valid: finite, > 0.
+    pub turn_rate_psd_rad2_s3: f64,
+    /// Standard deviation (rad/s) of the turn rate at (re-)initialisation (turn rate set to 0).
+    /// Valid: finite, > 0.
+    pub initial_turn_rate_std_rad_s: f64,
+}
+
+impl Default for CoordinatedTurnParams {
+    fn default() -> Self {
+        Self {
+            accel_psd_m2_s3: 0.002,
+            turn_rate_psd_rad2_s3: 0.01,
+            initial_turn_rate_std_rad_s: 0.5,
+        }
+    }
+}
+
+/// `[estimator.imm]`: the interacting-multiple-model filter of the CV and CT modes (in this
+/// order in every array).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImmParams {
+    /// Markov transition matrix of the mode over one second (row-stochastic, dimensionless):
+    /// `transition_per_s[i][j]` is the probability of being in mode j one second after being in
+    /// mode i. For a step of dt seconds the filter uses Π^dt (exact for this 2-state chain), so
+    /// the behaviour does not depend on the camera rate. Valid: entries in (0, 1), rows summing
+    /// to 1 (within 1e-9), Π₀₁ + Π₁₀ < 1.
+    pub transition_per_s: [[f64; 2]; 2],
+    /// Mode probabilities [CV, CT] at (re-)initialisation. Valid: entries in (0, 1), summing to
+    /// 1 (within 1e-9).
+    pub initial_probabilities: [f64; 2],
+}
+
+impl Default for ImmParams {
+    fn default() -> Self {
+        Self {
+            transition_per_s: [[0.9, 0.1], [0.1, 0.9]],
+            initial_probabilities: [0.5, 0.5],
+        }
+    }
+}
+
+impl ConstantAccelerationParams {
+    fn validate(&self, c: &mut Checker) {
+        c.positive("jerk_psd_m2_s5", self.jerk_psd_m2_s5);
+        c.positive("initial_accel_std_m_s2", self.initial_accel_std_m_s2);
+    }
+}
+
+impl CoordinatedTurnParams {
+    fn validate(&self, c: &mut Checker) {
+        c.positive("accel_psd_m2_s3", self.accel_psd_m2_s3);
+        c.positive("turn_rate_psd_rad2_s3", self.turn_rate_psd_rad2_s3);
+        c.positive(
+            "initial_turn_rate_std_rad_s",
+            self.initial_turn_rate_std_rad_s,
+        );
+    }
+}
+
+/// True if every entry is in (0, 1) and they sum to 1 within 1e-9.
+fn is_probability_vector(v: &[f64; 2]) -> bool {
+    v.iter().all(|p| p.is_finite() && *p > 0.0 && *p < 1.0) && (v[0] + v[1] - 1.0).abs() <= 1e-9
+}
+
+impl ImmParams {
+    fn validate(&self, c: &mut Checker) {
+        let t = &self.transition_per_s;
+        if !t.iter().all(is_probability_vector) {
+            c.fail(
+                "transition_per_s",
+                format!("rows must have entries in (0, 1) summing to 1 (got {t:?})"),
+            );
+        } else if t[0][1] + t[1][0] >= 1.0 {
+            c.fail(
+                "transition_per_s",
+                format!(
+                    "the switching probabilities must sum to < 1 over a second (got {} + {})",
+                    t[0][1], t[1][0]
+                ),
+            );
+        }
+        if !is_probability_vector(&self.initial_probabilities) {
+            c.fail(
+                "initial_probabilities",
+                format!(
+                    "entries must be in (0, 1) and sum to 1 (got {:?})",
+                    self.initial_probabilities
+                ),
+            );
+        }
+    }
+}
+
 /// Tuning and mounting of the Carrier estimator. Every field has a unit and a valid range;
 /// [`EstimatorParams::validate`] refuses values outside it, naming the key.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EstimatorParams {
+    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"` or `"imm"`. Default `"imm"`, chosen
+    /// from the sweep in docs/estimator-models.md.
+    pub model: ModelKind,
+    /// Constant-acceleration model noise (used when `model = "ca"`).
+    pub ca: ConstantAccelerationParams,
+    /// Coordinated-turn model noise (used when `model = "ct"` or `"imm"`).
+    pub ct: CoordinatedTurnParams,
+    /// IMM mode transitions and initial probabilities (used when `model = "imm"`).
+    pub imm: ImmParams,
     /// Velocity process noise variance per nominal step (m²/s² added to each velocity axis every
     /// `1 / rate_hz` seconds), the paper's Q = diag(0, q_v I). For a step of `dt` seconds it is
     /// scaled by `dt · rate_hz`. Paper: 1e-4. Valid: finite, > 0.
@@ -65,6 +230,10 @@ impl Default for EstimatorParams {
     fn default() -> Self {
         let c = remora_core::frames::down_camera_from_body();
         Self {
+            model: ModelKind::default(),
+            ca: ConstantAccelerationParams::default(),
+            ct: CoordinatedTurnParams::default(),
+            imm: ImmParams::default(),
             q_v: 1e-4,
             r_meas: 1e-2,
             gate_chi2: 7.815,
@@ -162,6 +331,9 @@ impl EstimatorParams {
             0.0,
             0.1,
         );
+        c.section("ca", |s| self.ca.validate(s));
+        c.section("ct", |s| self.ct.validate(s));
+        c.section("imm", |s| self.imm.validate(s));
     }
 }
 
@@ -198,6 +370,20 @@ mod tests {
     fn validate_names_each_bad_key() {
         // GIVEN parameters with every field wrong
         let p = EstimatorParams {
+            model: ModelKind::Cv,
+            ca: ConstantAccelerationParams {
+                jerk_psd_m2_s5: 0.0,
+                initial_accel_std_m_s2: f64::NAN,
+            },
+            ct: CoordinatedTurnParams {
+                accel_psd_m2_s3: -1.0,
+                turn_rate_psd_rad2_s3: f64::INFINITY,
+                initial_turn_rate_std_rad_s: 0.0,
+            },
+            imm: ImmParams {
+                transition_per_s: [[0.9, 0.2], [0.1, 0.9]],
+                initial_probabilities: [1.0, 0.0],
+            },
             q_v: -1.0,
             r_meas: 0.0,
             gate_chi2: f64::NAN,
@@ -226,6 +412,13 @@ mod tests {
             "max_reject_streak",
             "follower_history_s",
             "follower_max_extrapolation_s",
+            "ca.jerk_psd_m2_s5",
+            "ca.initial_accel_std_m_s2",
+            "ct.accel_psd_m2_s3",
+            "ct.turn_rate_psd_rad2_s3",
+            "ct.initial_turn_rate_std_rad_s",
+            "imm.transition_per_s",
+            "imm.initial_probabilities",
         ] {
             let full = format!("estimator.{key}:");
             assert_eq!(
@@ -234,7 +427,7 @@ mod tests {
                 "{key} in {errors:#?}"
             );
         }
-        assert_eq!(errors.len(), 11, "{errors:#?}");
+        assert_eq!(errors.len(), 18, "{errors:#?}");
     }
 
     #[test]
@@ -246,5 +439,47 @@ mod tests {
         let errors = errors_of(&p);
         assert_eq!(errors.len(), 1);
         assert!(errors[0].starts_with("estimator.camera_rotation_body:"));
+    }
+}
+
+#[cfg(test)]
+mod model_tests {
+    use super::*;
+
+    #[test]
+    fn the_model_is_chosen_by_a_lowercase_name() {
+        // GIVEN an `[estimator]` table naming each model, with one noise key
+        for (name, kind) in [
+            ("cv", ModelKind::Cv),
+            ("ca", ModelKind::Ca),
+            ("ct", ModelKind::Ct),
+            ("imm", ModelKind::Imm),
+        ] {
+            let text = format!("model = \"{name}\"\n[ct]\naccel_psd_m2_s3 = 0.01\n");
+            // WHEN parsed
+            let p: EstimatorParams = toml::from_str(&text).unwrap();
+            // THEN the model is that one and the other keys keep their defaults
+            assert_eq!(p.model, kind);
+            assert_eq!(kind.name(), name);
+            assert_eq!(p.ct.accel_psd_m2_s3, 0.01);
+            assert_eq!(
+                p.ct.turn_rate_psd_rad2_s3,
+                CoordinatedTurnParams::default().turn_rate_psd_rad2_s3
+            );
+        }
+        // AND an unknown model or key is refused
+        assert!(toml::from_str::<EstimatorParams>("model = \"kalman\"").is_err());
+        assert!(toml::from_str::<EstimatorParams>("[ct]\nq = 1.0").is_err());
+    }
+
+    #[test]
+    fn imm_transition_rows_must_be_stochastic() {
+        let mut p = EstimatorParams::default();
+        p.imm.transition_per_s = [[0.4, 0.6], [0.6, 0.4]];
+        let mut c = Checker::new();
+        p.validate(&mut c);
+        let e = c.finish().unwrap_err();
+        assert_eq!(e.0.len(), 1);
+        assert_eq!(e.0[0].key, "imm.transition_per_s");
     }
 }

@@ -10,7 +10,7 @@ use crate::report::{Outcome, RunMetrics, Running};
 use remora_config::{Config, Scenario, StateSource};
 use remora_control::{Controller, ControllerInputs, VelocityReference};
 use remora_core::{Quat, Vec3};
-use remora_estimator::{CarrierEstimator, FollowerSample, MarkerObservation};
+use remora_estimator::{CarrierFilter, FollowerSample, MarkerObservation};
 use remora_guidance::{Guidance, Mode};
 use remora_sim::{CameraModel, ContactEvent, FollowerState, RateThrustCommand, World};
 
@@ -63,7 +63,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let mut world =
         World::new(&setup.world, start, seed).map_err(|e| anyhow::anyhow!("world model: {e}"))?;
     let mut camera = CameraModel::new(&setup.camera, seed);
-    let mut estimator = CarrierEstimator::new(config.estimator.clone())
+    let mut estimator = CarrierFilter::new(config.estimator.clone())
         .map_err(|e| anyhow::anyhow!("estimator: {e}"))?;
     let mut guidance = Guidance::new(config.guidance.clone());
     let mut controller = Controller::new(config.control.clone());
