@@ -20,7 +20,8 @@ pub enum AutopilotKind {
 }
 
 /// MAVLink 2 message signing.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Default: no key file, not required, link id 0.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SigningParams {
     /// File holding the 32-byte secret key (raw bytes, exactly 32). `None`: no signing. The
@@ -32,16 +33,6 @@ pub struct SigningParams {
     pub require: bool,
     /// Link id written into outgoing signatures, 0..=255.
     pub link_id: u8,
-}
-
-impl Default for SigningParams {
-    fn default() -> Self {
-        Self {
-            key_file: None,
-            require: false,
-            link_id: 0,
-        }
-    }
 }
 
 /// Parameters of the MAVLink bridge.

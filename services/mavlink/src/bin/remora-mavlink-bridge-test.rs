@@ -201,7 +201,10 @@ fn main() -> Result<()> {
         if now >= next_cmd_ns && now < cmd_stop {
             n_cmd += 1;
             let mut rate = script.rate_flu;
-            if script.nan_every.is_some_and(|n| n > 0 && n_cmd % n == 0) {
+            if script
+                .nan_every
+                .is_some_and(|n| n > 0 && n_cmd.is_multiple_of(n))
+            {
                 rate.x = f64::NAN;
             }
             let cmd = RateThrustIn {
