@@ -11,11 +11,12 @@
 mod config;
 pub mod graph;
 mod scenario;
+pub mod service;
 
 pub use config::{
     Config, ConfigError, InputLimits, RecorderParams, SitlParams, SupervisorParams, VehicleConfig,
 };
 pub use scenario::{
-    CameraKind, CameraSpec, CarrierSpec, FollowerSpec, Scenario, ScenarioError, StateSource,
-    TrajectoryKind, WindSpec,
+    CameraKind, CameraSpec, CarrierSpec, Fault, FaultKind, FollowerSpec, Scenario, ScenarioError,
+    StateSource, TrajectoryKind, WindSpec,
 };

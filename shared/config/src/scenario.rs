@@ -127,6 +127,76 @@ pub struct CameraSpec {
     pub marker_size_m: Option<f64>,
 }
 
+/// What a fault does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// SIGKILL `process` at `at_s` (the supervisor restarts it).
+    Kill,
+    /// The camera sees no marker from `at_s` for `duration_s`.
+    MarkerLoss,
+    /// `process` stops producing for `duration_s` without dying (SIGSTOP, then SIGCONT).
+    Stall,
+    /// The autopilot link drops from `at_s` for `duration_s`.
+    LinkLoss,
+}
+
+/// `[[faults]]`: one injected fault. Times are from the start of the landing (t = 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    pub kind: FaultKind,
+    /// For `kill` and `stall`: "estimator" | "guidance" | "control" | "mavlink" | "vision" |
+    /// "recorder".
+    pub process: Option<String>,
+    /// s after the landing start.
+    pub at_s: f64,
+    /// s; for `marker_loss`, `stall`, `link_loss`. A marker loss may be permanent:
+    /// `duration_s = inf` is not TOML, so give a duration longer than the scenario.
+    pub duration_s: Option<f64>,
+}
+
+/// Processes a fault may name.
+pub const FAULT_PROCESSES: [&str; 6] = [
+    "estimator",
+    "guidance",
+    "control",
+    "mavlink",
+    "vision",
+    "recorder",
+];
+
+impl Fault {
+    fn validate(&self, c: &mut Checker) {
+        c.non_negative("at_s", self.at_s);
+        let needs_process = matches!(self.kind, FaultKind::Kill | FaultKind::Stall);
+        match (&self.process, needs_process) {
+            (Some(p), true) if !FAULT_PROCESSES.contains(&p.as_str()) => c.fail(
+                "process",
+                format!("must be one of {FAULT_PROCESSES:?} (got {p:?})"),
+            ),
+            (None, true) => c.fail("process", "is required for this kind of fault"),
+            (Some(_), false) => c.fail(
+                "process",
+                "is only allowed for kind = \"kill\" or \"stall\"",
+            ),
+            _ => {}
+        }
+        match (self.duration_s, self.kind) {
+            (None, FaultKind::MarkerLoss | FaultKind::Stall | FaultKind::LinkLoss) => {
+                c.fail("duration_s", "is required for this kind of fault")
+            }
+            (Some(d), _) => c.positive("duration_s", d),
+            _ => {}
+        }
+    }
+
+    /// True while the fault is active at `t_s` (a kill is an instant).
+    pub fn active_at(&self, t_s: f64) -> bool {
+        t_s >= self.at_s && t_s < self.at_s + self.duration_s.unwrap_or(0.0)
+    }
+}
+
 /// One scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -144,6 +214,9 @@ pub struct Scenario {
     pub wind: WindSpec,
     #[serde(default)]
     pub camera: CameraSpec,
+    /// Faults to inject.
+    #[serde(default)]
+    pub faults: Vec<Fault>,
     /// Overrides of the graph configuration, merged over it (same keys as the config file).
     #[serde(default)]
     pub config: toml::Table,
@@ -240,6 +313,9 @@ impl Scenario {
             s.positive("gust_tau_s", self.wind.gust_tau_s);
         });
         c.section("camera", |s| self.camera.validate(s));
+        for (i, f) in self.faults.iter().enumerate() {
+            c.section(&format!("faults[{i}]"), |s| f.validate(s));
+        }
         c.finish()
     }
 }
@@ -417,6 +493,22 @@ dropout_prob = 0.0
             msg.contains("carrier.deck_radius: must be a finite number > 0"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn faults_are_parsed_and_checked() {
+        let text = format!(
+            "{DOC_EXAMPLE}\n[[faults]]\nkind = \"kill\"\nprocess = \"control\"\nat_s = 4.0\n[[faults]]\nkind = \"marker_loss\"\nat_s = 3.0\nduration_s = 1.0\n"
+        );
+        let s = Scenario::from_toml_str(&text, "s").unwrap();
+        assert_eq!(s.faults.len(), 2);
+        assert!(s.faults[1].active_at(3.5) && !s.faults[1].active_at(4.0));
+        let bad = format!(
+            "{DOC_EXAMPLE}\n[[faults]]\nkind = \"kill\"\nprocess = \"camera\"\nat_s = 4.0\n[[faults]]\nkind = \"stall\"\nprocess = \"guidance\"\nat_s = 1.0\n"
+        );
+        let msg = Scenario::from_toml_str(&bad, "s").unwrap_err().to_string();
+        assert!(msg.contains("faults[0].process: must be one of"), "{msg}");
+        assert!(msg.contains("faults[1].duration_s: is required"), "{msg}");
     }
 
     #[test]

@@ -1,0 +1,162 @@
+//! The command line every service binary shares:
+//!
+//! ```text
+//! remora-<name> [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]
+//! ```
+//! `--config`: the graph configuration (default: the built-in defaults). `--scenario`: a scenario
+//! whose `[config]` overrides are merged over it (SITL), and which the simulated processes fly.
+//! `--namespace` overrides `vehicle.namespace`. `--check-config` validates and exits.
+
+use crate::{Config, Scenario};
+use std::path::PathBuf;
+
+/// Parsed service arguments.
+#[derive(Debug, Clone, Default)]
+pub struct ServiceArgs {
+    pub config: Option<PathBuf>,
+    pub scenario: Option<PathBuf>,
+    pub namespace: Option<String>,
+    pub check_config: bool,
+    pub version: bool,
+    /// Arguments the service defines itself (`--output FILE` of the recorder, ...), in order.
+    pub extra: Vec<(String, String)>,
+}
+
+/// What a service runs with.
+#[derive(Debug, Clone)]
+pub struct ServiceSetup {
+    pub config: Config,
+    pub scenario: Option<Scenario>,
+}
+
+impl ServiceArgs {
+    /// Parses `std::env::args`; `extra_keys` are the `--key VALUE` options the service accepts
+    /// beyond the common ones.
+    pub fn from_env(extra_keys: &[&str]) -> Result<Self, String> {
+        Self::parse(std::env::args_os().skip(1), extra_keys)
+    }
+
+    pub fn parse(
+        args: impl IntoIterator<Item = std::ffi::OsString>,
+        extra_keys: &[&str],
+    ) -> Result<Self, String> {
+        use lexopt::prelude::*;
+        let mut out = ServiceArgs::default();
+        let mut parser = lexopt::Parser::from_args(args);
+        let value = |p: &mut lexopt::Parser| -> Result<String, String> {
+            p.value()
+                .map_err(|e| e.to_string())?
+                .into_string()
+                .map_err(|v| format!("not UTF-8: {v:?}"))
+        };
+        while let Some(arg) = parser.next().map_err(|e| e.to_string())? {
+            match arg {
+                Long("config") => out.config = Some(value(&mut parser)?.into()),
+                Long("scenario") => out.scenario = Some(value(&mut parser)?.into()),
+                Long("namespace") => out.namespace = Some(value(&mut parser)?),
+                Long("check-config") => out.check_config = true,
+                Long("version") => out.version = true,
+                Long(key) if extra_keys.contains(&key) => {
+                    let key = key.to_string();
+                    out.extra.push((key, value(&mut parser)?));
+                }
+                other => return Err(other.unexpected().to_string()),
+            }
+        }
+        Ok(out)
+    }
+
+    /// The value of an extra option.
+    pub fn extra(&self, key: &str) -> Option<&str> {
+        self.extra
+            .iter()
+            .rev()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// Loads and validates the configuration (and the scenario, with its overrides).
+    pub fn load(&self) -> Result<ServiceSetup, String> {
+        let base = match &self.config {
+            Some(p) => Config::load(p).map_err(|e| e.to_string())?,
+            None => Config::default(),
+        };
+        let (mut config, scenario) = match &self.scenario {
+            Some(p) => {
+                let s = Scenario::load(p).map_err(|e| e.to_string())?;
+                (
+                    s.config_over(&base, &p.display().to_string())
+                        .map_err(|e| e.to_string())?,
+                    Some(s),
+                )
+            }
+            None => (base, None),
+        };
+        if let Some(ns) = &self.namespace {
+            config.vehicle.namespace = ns.clone();
+            config.validate().map_err(|e| format!("--namespace: {e}"))?;
+        }
+        Ok(ServiceSetup { config, scenario })
+    }
+}
+
+/// The standard start of a service `main`: parse, answer `--version` / `--check-config`, load.
+/// Returns `None` when the process should exit 0 now; exits with status 2 and a message naming
+/// the problem on bad arguments or configuration.
+pub fn start(name: &str, extra_keys: &[&str]) -> Option<(ServiceArgs, ServiceSetup)> {
+    let fail = |msg: String| -> ! {
+        eprintln!("{name}: error: {msg}");
+        std::process::exit(2)
+    };
+    let args = ServiceArgs::from_env(extra_keys).unwrap_or_else(|e| {
+        fail(format!(
+            "{e}\nusage: {name} [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]{}",
+            extra_keys.iter().map(|k| format!(" [--{k} VALUE]")).collect::<String>()
+        ))
+    });
+    if args.version {
+        println!("{name} {}", env!("CARGO_PKG_VERSION"));
+        return None;
+    }
+    let setup = args.load().unwrap_or_else(|e| fail(e));
+    if args.check_config {
+        println!(
+            "{name}: configuration valid (namespace {:?})",
+            setup.config.vehicle.namespace
+        );
+        return None;
+    }
+    Some((args, setup))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<ServiceArgs, String> {
+        ServiceArgs::parse(args.iter().map(std::ffi::OsString::from), &["output"])
+    }
+
+    #[test]
+    fn common_and_extra_options() {
+        let a = parse(&[
+            "--config",
+            "c.toml",
+            "--namespace",
+            "t1",
+            "--output",
+            "x.mcap",
+        ])
+        .unwrap();
+        assert_eq!(a.config.as_deref(), Some(std::path::Path::new("c.toml")));
+        assert_eq!(a.namespace.as_deref(), Some("t1"));
+        assert_eq!(a.extra("output"), Some("x.mcap"));
+        assert!(parse(&["--bogus"]).unwrap_err().contains("bogus"));
+    }
+
+    #[test]
+    fn a_bad_namespace_is_refused_with_the_key() {
+        let a = parse(&["--namespace", "Bad NS"]).unwrap();
+        assert!(a.load().unwrap_err().contains("vehicle.namespace"));
+    }
+}
