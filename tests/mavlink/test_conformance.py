@@ -302,6 +302,59 @@ def test_non_finite_commands_are_refused_not_sent(spawn, port):
 
 
 # --------------------------------------------------------------------------------------------
+# Decoding (pymavlink encodes NED/FRD, the bridge reports ENU/FLU)
+
+
+def send_state(m, kind):
+    """The Follower 2 m north, 1 m east, 3 m up, nose north (NED identity), moving north at
+    1 m/s, yawing clockwise seen from above at 0.5 rad/s (FRD +z)."""
+    if kind == "odometry":
+        m.mav.odometry_send(
+            5_000_000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD,
+            2.0, 1.0, -3.0, [1.0, 0.0, 0.0, 0.0], 1.0, 0.0, 0.0, 0.0, 0.0, 0.5,
+            [math.nan] * 21, [math.nan] * 21,
+        )
+    elif kind == "odometry_nan":
+        m.mav.odometry_send(
+            6_000_000, mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD,
+            math.nan, 1.0, -3.0, [1.0, 0.0, 0.0, 0.0], 1.0, 0.0, 0.0, 0.0, 0.0, 0.5,
+            [math.nan] * 21, [math.nan] * 21,
+        )
+    else:
+        m.mav.local_position_ned_send(5000, 2.0, 1.0, -3.0, 1.0, 0.0, 0.0)
+        m.mav.attitude_quaternion_send(5010, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5)
+
+
+@pytest.mark.parametrize("kind", ["odometry", "local_position_attitude"])
+def test_follower_state_is_decoded_into_enu_flu(spawn, port, kind):
+    m = autopilot(port)
+    b = spawn(port, "--duration-s", 1.5)
+    state = {"sent": 0}
+
+    def hb(t):
+        if t > 0.3 and state["sent"] < 3:
+            state["sent"] += 1
+            send_state(m, kind)
+            if state["sent"] == 3:
+                send_state(m, "odometry_nan")  # rejected: the state stays the good one
+        return (ARMED, 0)
+
+    collect(m, 1.8, heartbeat=hb)
+    stats = b.finish()
+    s = stats["follower_state"]
+    assert s is not None, stats
+    assert s["position_enu"] == pytest.approx([1.0, 2.0, 3.0], abs=1e-6)
+    assert s["velocity_enu"] == pytest.approx([0.0, 1.0, 0.0], abs=1e-6)
+    assert s["body_rate_flu"] == pytest.approx([0.0, 0.0, -0.5], abs=1e-6)
+    # Nose north is ENU yaw +90°: q = (cos 45°, 0, 0, sin 45°) up to sign.
+    c = math.sqrt(0.5)
+    w = s["attitude_wxyz"]
+    assert w == pytest.approx([c, 0, 0, c], abs=1e-6) or w == pytest.approx([-c, 0, 0, -c], abs=1e-6)
+    assert s["time_boot_ms"] == (5000 if kind == "odometry" else 5010)
+    assert stats["decode"]["rejected_nonfinite"] == 1
+
+
+# --------------------------------------------------------------------------------------------
 # Modes and disarm
 
 

@@ -4,7 +4,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | the endpoint (autopilot messages), the script (arguments) | the endpoint (bridge output); at exit one JSON line of counters on stdout |
+//! | the endpoint (autopilot messages), the script (arguments) | the endpoint (bridge output); at exit one JSON line on stdout: counters, last autopilot status and Follower state |
 //!
 //! ```text
 //! remora-mavlink-bridge-test --endpoint udpout:127.0.0.1:14600 --duration-s 4 \
@@ -186,6 +186,7 @@ fn main() -> Result<()> {
     let cmd_stop = script.command_stop_s.map_or(u64::MAX, t_ns);
     let mut next_cmd_ns = cmd_start;
     let mut n_cmd: u64 = 0;
+    let mut last_state = None;
     loop {
         let now = now_ns();
         if now >= end_ns {
@@ -195,7 +196,7 @@ fn main() -> Result<()> {
             match d {
                 Decoded::Status(s) => bridge.on_status(&s),
                 Decoded::CommandAck(a) => bridge.on_ack(&a),
-                Decoded::FollowerState(_) => {}
+                Decoded::FollowerState(s) => last_state = Some(s),
             }
         }
         if now >= next_cmd_ns && now < cmd_stop {
@@ -244,6 +245,17 @@ fn main() -> Result<()> {
             "heartbeat_seen": status.last_heartbeat_ns.is_some(),
         },
         "landing": bridge.landing(),
+        "follower_state": last_state.map(|s| {
+            let q = s.attitude.quaternion();
+            serde_json::json!({
+                "time_boot_ms": s.time_boot_ms,
+                "source": format!("{:?}", s.source),
+                "position_enu": [s.position_enu.x, s.position_enu.y, s.position_enu.z],
+                "velocity_enu": [s.velocity_enu.x, s.velocity_enu.y, s.velocity_enu.z],
+                "attitude_wxyz": [q.w, q.i, q.j, q.k],
+                "body_rate_flu": [s.body_rate_flu.x, s.body_rate_flu.y, s.body_rate_flu.z],
+            })
+        }),
         "commands_generated": n_cmd,
     });
     println!("{report}");
