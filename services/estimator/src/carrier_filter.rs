@@ -85,7 +85,10 @@ impl CarrierFilter {
                         turn_rate_psd: ct.turn_rate_psd,
                         initial_turn_rate_var: ct.initial_turn_rate_var,
                     },
-                    b: ct,
+                    b: CoordinatedTurn {
+                        accel_psd: params.imm.turn_accel_psd_m2_s3,
+                        ..ct
+                    },
                     transition_per_s: params.imm.transition_per_s,
                     initial_probabilities: params.imm.initial_probabilities,
                 };

@@ -98,6 +98,12 @@ pub struct ImmParams {
     /// the behaviour does not depend on the camera rate. Valid: entries in (0, 1), rows summing
     /// to 1 (within 1e-9), Π₀₁ + Π₁₀ < 1.
     pub transition_per_s: [[f64; 2]; 2],
+    /// White acceleration spectral density per axis (m²/s³) of the IMM's coordinated-turn mode
+    /// (its other noise is `[estimator.ct]`'s). Default 0.002, below the CV mode's
+    /// (`q_v · rate_hz` = 0.01): the turn mode is the quiet, turning one, the CV mode takes
+    /// speed changes. Raising it to 0.02 or 0.05 hands the slow ω = 0.25 circle back to the CV
+    /// mode (velocity lag 0.57 / 0.62 s, docs/estimator-models.md). Valid: finite, > 0.
+    pub turn_accel_psd_m2_s3: f64,
     /// Mode probabilities [CV, CT] at (re-)initialisation. Valid: entries in (0, 1), summing to
     /// 1 (within 1e-9).
     pub initial_probabilities: [f64; 2],
@@ -107,6 +113,7 @@ impl Default for ImmParams {
     fn default() -> Self {
         Self {
             transition_per_s: [[0.9, 0.1], [0.1, 0.9]],
+            turn_accel_psd_m2_s3: 0.002,
             initial_probabilities: [0.5, 0.5],
         }
     }
@@ -152,6 +159,7 @@ impl ImmParams {
                 ),
             );
         }
+        c.positive("turn_accel_psd_m2_s3", self.turn_accel_psd_m2_s3);
         if !is_probability_vector(&self.initial_probabilities) {
             c.fail(
                 "initial_probabilities",
@@ -382,6 +390,7 @@ mod tests {
             },
             imm: ImmParams {
                 transition_per_s: [[0.9, 0.2], [0.1, 0.9]],
+                turn_accel_psd_m2_s3: 0.0,
                 initial_probabilities: [1.0, 0.0],
             },
             q_v: -1.0,
@@ -418,6 +427,7 @@ mod tests {
             "ct.turn_rate_psd_rad2_s3",
             "ct.initial_turn_rate_std_rad_s",
             "imm.transition_per_s",
+            "imm.turn_accel_psd_m2_s3",
             "imm.initial_probabilities",
         ] {
             let full = format!("estimator.{key}:");
@@ -427,7 +437,7 @@ mod tests {
                 "{key} in {errors:#?}"
             );
         }
-        assert_eq!(errors.len(), 18, "{errors:#?}");
+        assert_eq!(errors.len(), 19, "{errors:#?}");
     }
 
     #[test]
