@@ -1,0 +1,183 @@
+//! Field-by-field conversions between remora-msgs samples and plain values (the Python dicts of
+//! the extension module, the JSON lines of `remora-marker-echo`). No PyO3 here.
+
+use remora_msgs::{GroundTruth, Header, MarkerMeasurement, SampleError};
+use serde_json::{Value, json};
+
+/// The producer's fields of a [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerFields {
+    /// Capture time of the processed frame, CLOCK_MONOTONIC ns (`stamp_ns`).
+    pub stamp_ns: u64,
+    /// Capture time of the frame whose information it carries (normally = `stamp_ns`).
+    pub origin_ns: u64,
+    pub detected: bool,
+    /// Deck centre in the camera frame (OpenCV), m.
+    pub position_camera_m: [f64; 3],
+    pub reprojection_error_px: f64,
+    pub quality: f64,
+    pub marker_id: u32,
+    pub flags: u32,
+}
+
+impl MarkerFields {
+    /// The sample, validated ([`MarkerMeasurement::validate`]: finite, ranges, flags, z > 0 when
+    /// detected). A non-detection must carry zero measurement fields.
+    pub fn to_sample(&self) -> Result<MarkerMeasurement, SampleError> {
+        let header = Header::stamped(self.stamp_ns, self.origin_ns);
+        let m = if self.detected {
+            MarkerMeasurement {
+                header,
+                position_camera_m: self.position_camera_m,
+                reprojection_error_px: self.reprojection_error_px,
+                quality: self.quality,
+                marker_id: self.marker_id,
+                flags: self.flags,
+                detected: 1,
+                reserved: [0; 7],
+            }
+        } else {
+            let m = MarkerMeasurement::no_detection(header);
+            // the measurement fields of a non-detection are defined as zero: refuse others
+            // rather than silently dropping what the caller meant to send
+            let given = MarkerMeasurement {
+                position_camera_m: self.position_camera_m,
+                reprojection_error_px: self.reprojection_error_px,
+                quality: self.quality,
+                marker_id: self.marker_id,
+                flags: self.flags,
+                ..m
+            };
+            given.validate()?;
+            if given != m {
+                return Err(SampleError::OutOfRange {
+                    field: "detected",
+                    value: 0.0,
+                    expected: "1 when measurement fields are given (a non-detection carries zeros)",
+                });
+            }
+            m
+        };
+        m.validate()?;
+        Ok(m)
+    }
+}
+
+fn header_json(h: &Header) -> Value {
+    json!({"seq": h.seq, "stamp_ns": h.stamp_ns, "origin_ns": h.origin_ns, "publish_ns": h.publish_ns})
+}
+
+/// Every field of a received [`MarkerMeasurement`] (floats in shortest round-trip form, so a
+/// JSON reader gets the identical f64).
+pub fn marker_json(m: &MarkerMeasurement) -> Value {
+    json!({
+        "type": "remora.MarkerMeasurement.v1",
+        "header": header_json(&m.header),
+        "position_camera_m": m.position_camera_m,
+        "reprojection_error_px": m.reprojection_error_px,
+        "quality": m.quality,
+        "marker_id": m.marker_id,
+        "flags": m.flags,
+        "detected": m.detected,
+        "reserved": m.reserved,
+    })
+}
+
+/// Every field of a [`GroundTruth`].
+pub fn ground_truth_json(g: &GroundTruth) -> Value {
+    json!({
+        "type": "remora.GroundTruth.v1",
+        "header": header_json(&g.header),
+        "sim_time_s": g.sim_time_s,
+        "follower_position_enu_m": g.follower_position_enu_m,
+        "follower_velocity_enu_m_s": g.follower_velocity_enu_m_s,
+        "follower_attitude_enu_flu": g.follower_attitude_enu_flu,
+        "follower_body_rate_flu_rad_s": g.follower_body_rate_flu_rad_s,
+        "carrier_position_enu_m": g.carrier_position_enu_m,
+        "carrier_velocity_enu_m_s": g.carrier_velocity_enu_m_s,
+        "carrier_acceleration_enu_m_s2": g.carrier_acceleration_enu_m_s2,
+        "carrier_attitude_enu_flu": g.carrier_attitude_enu_flu,
+        "deck_radius_m": g.deck_radius_m,
+        "armed": g.armed,
+        "contact": g.contact,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn detection() -> MarkerFields {
+        MarkerFields {
+            stamp_ns: 10,
+            origin_ns: 10,
+            detected: true,
+            position_camera_m: [0.1, -0.2, 1.5],
+            reprojection_error_px: 0.3,
+            quality: 0.9,
+            marker_id: 7,
+            flags: remora_msgs::MARKER_FLAG_SUBPIXEL,
+        }
+    }
+
+    #[test]
+    fn a_detection_converts_field_for_field() {
+        let m = detection().to_sample().unwrap();
+        assert_eq!(m.position_camera_m, [0.1, -0.2, 1.5]);
+        assert_eq!((m.marker_id, m.flags, m.detected), (7, 1, 1));
+        assert_eq!((m.header.stamp_ns, m.header.origin_ns, m.header.seq), (10, 10, 0));
+    }
+
+    #[test]
+    fn non_finite_values_are_refused() {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut f = detection();
+            f.position_camera_m[0] = bad;
+            assert!(matches!(f.to_sample(), Err(SampleError::NonFinite { .. })));
+            let mut f = detection();
+            f.reprojection_error_px = bad;
+            assert!(f.to_sample().is_err());
+            let mut f = detection();
+            f.detected = false;
+            f.position_camera_m = [0.0, 0.0, bad];
+            f.reprojection_error_px = 0.0;
+            f.quality = 0.0;
+            f.marker_id = 0;
+            f.flags = 0;
+            assert!(f.to_sample().is_err(), "non-detection with {bad}");
+        }
+    }
+
+    #[test]
+    fn a_non_detection_must_carry_zeros() {
+        let mut f = detection();
+        f.detected = false;
+        assert!(f.to_sample().is_err());
+        let f = MarkerFields {
+            detected: false,
+            position_camera_m: [0.0; 3],
+            reprojection_error_px: 0.0,
+            quality: 0.0,
+            marker_id: 0,
+            flags: 0,
+            ..detection()
+        };
+        assert_eq!(f.to_sample().unwrap().detected, 0);
+    }
+
+    #[test]
+    fn behind_the_camera_is_refused() {
+        let mut f = detection();
+        f.position_camera_m[2] = -1.0;
+        assert!(f.to_sample().is_err());
+    }
+
+    #[test]
+    fn json_keeps_every_float_exactly() {
+        let mut f = detection();
+        f.position_camera_m = [0.1 + 0.2, 1.0 / 3.0, 2.0_f64.sqrt()];
+        let j = marker_json(&f.to_sample().unwrap());
+        let back: Vec<f64> = serde_json::from_value(j["position_camera_m"].clone()).unwrap();
+        assert_eq!(back, f.position_camera_m.to_vec());
+    }
+}

@@ -1,0 +1,23 @@
+//! remora-pyext: the vision process's shared-memory ports, as a Python extension module
+//! (`remora_vision._bus`, PyO3, feature `python`), built from the one definition of every
+//! message (remora-msgs) and the project's iceoryx2 glue (remora-bus).
+//!
+//! | Python | reads / writes | topic |
+//! |---|---|---|
+//! | `Bus(namespace, node)` | one iceoryx2 node; `close()` drops it (no dead node at exit) | |
+//! | `Bus.marker_publisher()` | writes `MarkerMeasurement`, validated (non-finite → `ValueError`, nothing sent) | `marker` |
+//! | `Bus.marker_subscriber()` | reads `MarkerMeasurement` as a dict (tests, tools) | `marker` |
+//! | `Bus.ground_truth_subscriber()` | reads `GroundTruth` as a dict (the SITL camera) | `ground_truth` |
+//! | `Bus.ground_truth_publisher()` | writes `GroundTruth` from a dict (tests) | `ground_truth` |
+//! | `Bus.frame_publisher(max_frame_bytes)` | writes camera frames (`[u8]` + `FrameHeader`) | `camera_frame` |
+//! | `Bus.frame_subscriber()` | reads frames; a `Frame` is a numpy-compatible read-only view on the sample (`__array_interface__`, zero copy) | `camera_frame` |
+//! | `now_ns()` | CLOCK_MONOTONIC ns (= `time.monotonic_ns()`), the clock of every stamp | |
+//!
+//! Without feature `python` this crate is pure Rust (what `cargo test --workspace` builds): the
+//! field-by-field conversions shared with the module, and the `remora-marker-echo` binary that
+//! the cross-language test uses as the Rust subscriber.
+
+pub mod convert;
+
+#[cfg(feature = "python")]
+mod python;
