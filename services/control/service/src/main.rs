@@ -1,0 +1,157 @@
+//! remora-control: the inner loop (adaptive velocity layer and geometric attitude layer,
+//! DESIGN.md §4) as a process of the graph.
+//!
+//! | dir | topic | type | rate | buffer / gate |
+//! |---|---|---|---|---|
+//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16); `inputs.follower_state_max_age_s` |
+//! | in | `velocity_reference` | VelocityReference | 50 Hz | latest (1); `inputs.velocity_reference_max_age_s` |
+//! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | latest (1); `inputs.autopilot_status_max_age_s` |
+//! | out | `rate_thrust` | RateThrustCommand | one per fresh FollowerState | stamp = state's, origin = reference's, mode copied |
+//!
+//! A command answers every admitted FollowerState while the newest reference is fresh and valid;
+//! otherwise nothing is published and the controller is reset (no wind-up across a gap). dt =
+//! difference of consecutive state stamps, in (0, 0.05] s. While the autopilot is not in
+//! offboard (or its status is stale) the controller is reset before each step: commands still
+//! flow (PX4 wants the stream before it engages offboard), adaptation starts only in offboard.
+//! A (re)started process starts from reset.
+//!
+//! stderr: one `ready` line once the ports are open, then reference/offboard changes and a
+//! rejection summary at most every 5 s. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus
+//! error, 2 on bad arguments or configuration.
+
+use anyhow::{Context, Result};
+use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_config::{Config, InputLimits, service};
+use remora_control_service::{ControlService, StepOutcome, fresh};
+use remora_msgs::{AutopilotStatus, FollowerState, RateThrustCommand, VelocityReference};
+use std::process::ExitCode;
+
+const NAME: &str = "remora-control";
+const REPORT_EVERY_NS: u64 = 5_000_000_000;
+
+fn main() -> ExitCode {
+    let Some((_args, setup)) = service::start(NAME, &[]) else {
+        return ExitCode::SUCCESS;
+    };
+    match run(&setup.config) {
+        Ok(()) => {
+            eprintln!("{NAME}: stopped");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{NAME}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(config: &Config) -> Result<()> {
+    let ns = &config.vehicle.namespace;
+    let limits = &config.inputs;
+    let bus = Bus::open(ns, "control").context("opening the bus")?;
+    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream())?;
+    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest())?;
+    let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest())?;
+    let mut commands = bus.publisher::<RateThrustCommand>()?;
+
+    let ref_age = InputLimits::ns(limits.velocity_reference_max_age_s);
+    let status_age = InputLimits::ns(limits.autopilot_status_max_age_s);
+    let mut state_gate = InputGate::new(
+        "follower_state",
+        InputLimits::ns(limits.follower_state_max_age_s),
+    );
+    let mut ref_gate = InputGate::new("velocity_reference", ref_age);
+    let mut status_gate = InputGate::new("autopilot_status", status_age);
+    let mut reference: Option<VelocityReference> = None;
+    let mut status: Option<AutopilotStatus> = None;
+    let mut law = ControlService::new(config.control.clone(), config.guidance.heading_enu_rad);
+
+    let waitset = WaitSet::new()?;
+    let mut waiter = waitset.waiter();
+    let on_state = waiter.attach(&states)?;
+    waiter.attach(&references)?;
+    waiter.attach(&statuses)?;
+    eprintln!(
+        "{NAME}: ready (namespace {ns}, {:?} velocity law, publishing {})",
+        law.controller().kind(),
+        commands.service_name()
+    );
+
+    let mut was_commanding: Option<bool> = None;
+    let mut was_adapting = false;
+    let mut last_report_ns = now_ns();
+    let mut reported_rejections = 0;
+    loop {
+        let wake = waiter.wait()?;
+        if wake.shutdown_requested() {
+            break;
+        }
+        let now = now_ns();
+        if let Some(rx) = references.latest()?
+            && ref_gate.admit(&rx, now).is_ok()
+        {
+            reference = Some(rx.sample);
+        }
+        if let Some(rx) = statuses.latest()?
+            && status_gate.admit(&rx, now).is_ok()
+        {
+            status = Some(rx.sample);
+        }
+        if !wake.fired(on_state) {
+            continue;
+        }
+        while let Some(rx) = states.receive()? {
+            let now = now_ns();
+            if state_gate.admit(&rx, now).is_err() {
+                continue;
+            }
+            let offboard = fresh(status.as_ref(), now, status_age).is_some_and(|s| s.is_offboard());
+            let outcome = law.on_state(
+                &rx.sample,
+                fresh(reference.as_ref(), now, ref_age),
+                offboard,
+            );
+            let commanding = match outcome {
+                StepOutcome::Command { command, adapting } => {
+                    command
+                        .validate()
+                        .context("the controller produced an invalid command")?;
+                    let seq = commands.publish(command)?;
+                    if seq == 1 {
+                        eprintln!("{NAME}: first rate/thrust command published");
+                    }
+                    if adapting != was_adapting {
+                        eprintln!(
+                            "{NAME}: autopilot {} offboard: adaptation {}",
+                            if adapting { "in" } else { "not in" },
+                            if adapting { "running" } else { "held at reset" }
+                        );
+                        was_adapting = adapting;
+                    }
+                    true
+                }
+                StepOutcome::NoReference => false,
+            };
+            if was_commanding != Some(commanding) {
+                if commanding {
+                    eprintln!("{NAME}: fresh velocity reference: commanding");
+                } else {
+                    eprintln!("{NAME}: no fresh velocity reference: silent, controller reset");
+                }
+                was_commanding = Some(commanding);
+            }
+        }
+        let gates = [&state_gate, &ref_gate, &status_gate];
+        let rejections: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
+        if rejections != reported_rejections && now - last_report_ns >= REPORT_EVERY_NS {
+            let summary: Vec<String> = gates
+                .iter()
+                .map(|g| format!("{} {:?}", g.topic(), g.counters()))
+                .collect();
+            eprintln!("{NAME}: inputs rejected: {}", summary.join("; "));
+            reported_rejections = rejections;
+            last_report_ns = now;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,482 @@
+//! The guidance process's decisions, kept out of `main.rs` so they can be tested without a bus:
+//! when to publish a VelocityReference, what it is (the position layer, or the abort climb),
+//! and how the samples of the graph map onto [`remora_guidance::Guidance`].
+//!
+//! Time is injected (`now_ns`, CLOCK_MONOTONIC ns); nothing here reads a clock or a port.
+
+use remora_core::{Mat3, Vec3};
+use remora_guidance::{Guidance, GuidanceOutput, GuidanceParams, Mode};
+use remora_msgs::{
+    CarrierEstimate, CarrierStatus, FollowerState, GuidanceMode, Header, SupervisorCommand,
+    SupervisorState, VelocityReference,
+};
+
+/// Climb speed of the abort reference, m/s (never above the guidance's v_s).
+pub const ABORT_CLIMB_M_S: f64 = 0.5;
+
+/// The newest admitted sample of an input, and whether it is still fresh.
+#[derive(Debug, Clone, Copy)]
+pub struct Latest<T> {
+    sample: Option<T>,
+    stamp_ns: u64,
+    max_age_ns: u64,
+}
+
+impl<T: Copy> Latest<T> {
+    /// Nothing yet; samples older than `max_age_ns` (by their `stamp_ns`) are not fresh.
+    pub fn new(max_age_ns: u64) -> Self {
+        Self {
+            sample: None,
+            stamp_ns: 0,
+            max_age_ns,
+        }
+    }
+
+    /// Keeps `sample` (stamped `stamp_ns`) as the newest.
+    pub fn set(&mut self, sample: T, stamp_ns: u64) {
+        self.sample = Some(sample);
+        self.stamp_ns = stamp_ns;
+    }
+
+    /// The newest sample if its stamp is no older than the maximum age at `now_ns`.
+    pub fn fresh(&self, now_ns: u64) -> Option<&T> {
+        self.sample
+            .as_ref()
+            .filter(|_| now_ns.saturating_sub(self.stamp_ns) <= self.max_age_ns)
+    }
+}
+
+/// Why nothing is published this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Silence {
+    /// No fresh SupervisorCommand.
+    NoCommand,
+    /// The supervisor is idle or has handed control back.
+    NotCommanded,
+    /// No fresh FollowerState.
+    NoFollowerState,
+    /// No fresh CarrierEstimate (outside an abort).
+    NoEstimate,
+    /// The estimate is initializing or lost (outside an abort).
+    EstimateUnusable,
+}
+
+/// What guidance does this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Decision {
+    /// Publish nothing.
+    Silent(Silence),
+    /// Run the position layer; `hold`: no further descent ([`Guidance::hold`]).
+    Track { hold: bool },
+    /// Climb away from the deck ([`abort_reference`]), estimate or not.
+    Abort,
+}
+
+/// The decision from the fresh inputs (`None` = missing or stale).
+///
+/// Publishes only for a supervisor state Standby, Offboard, Hold or Abort and a fresh Follower
+/// state; outside an abort also only on a fresh estimate that is tracking or coasting. An abort
+/// is the state Abort or the `abort` flag; a hold is the state Hold or the `hold_descent` flag.
+pub fn decide(
+    command: Option<&SupervisorCommand>,
+    follower: Option<&FollowerState>,
+    estimate: Option<&CarrierEstimate>,
+) -> Decision {
+    let Some(command) = command else {
+        return Decision::Silent(Silence::NoCommand);
+    };
+    let state = command.state();
+    if !matches!(
+        state,
+        Some(
+            SupervisorState::Standby
+                | SupervisorState::Offboard
+                | SupervisorState::Hold
+                | SupervisorState::Abort
+        )
+    ) {
+        return Decision::Silent(Silence::NotCommanded);
+    }
+    if follower.is_none() {
+        return Decision::Silent(Silence::NoFollowerState);
+    }
+    if state == Some(SupervisorState::Abort) || command.aborts() {
+        return Decision::Abort;
+    }
+    let Some(estimate) = estimate else {
+        return Decision::Silent(Silence::NoEstimate);
+    };
+    if !usable(estimate) {
+        return Decision::Silent(Silence::EstimateUnusable);
+    }
+    Decision::Track {
+        hold: command.holds_descent() || state == Some(SupervisorState::Hold),
+    }
+}
+
+/// Tracking or coasting: an estimate guidance may steer by.
+pub fn usable(estimate: &CarrierEstimate) -> bool {
+    matches!(
+        estimate.status(),
+        Some(CarrierStatus::Tracking | CarrierStatus::Coasting)
+    )
+}
+
+/// The abort reference: climb straight up at min(v_s, [`ABORT_CLIMB_M_S`]) until the Follower
+/// is `safe_height_m` above the last known deck height, then hold (u_v = 0). Without any known
+/// deck height it holds. Mode synchronize, γ = −u_v (u_v = v_t − γ with v_t = 0), J = 0, v_t = 0.
+/// `follower_z_m`, `deck_z_m`: ENU heights, m.
+pub fn abort_reference(
+    params: &GuidanceParams,
+    follower_z_m: f64,
+    deck_z_m: Option<f64>,
+    safe_height_m: f64,
+) -> GuidanceOutput {
+    let height = deck_z_m.map(|d| follower_z_m - d);
+    let climb = match height {
+        Some(h) if h.is_finite() && h < safe_height_m => params.v_s.min(ABORT_CLIMB_M_S),
+        _ => 0.0,
+    };
+    let u_v = Vec3::new(0.0, 0.0, climb);
+    GuidanceOutput {
+        mode: Mode::Synchronize,
+        velocity_cmd_enu: u_v,
+        gamma_enu: -u_v,
+        gamma_jacobian: Mat3::zeros(),
+        carrier_velocity_enu: Vec3::zeros(),
+        position_error_enu: Vec3::new(0.0, 0.0, height.filter(|h| h.is_finite()).unwrap_or(0.0)),
+        sync_height_m: safe_height_m,
+        mode_switches: 0,
+        held: true,
+        heading_enu_rad: params.heading_enu_rad,
+        valid: true,
+    }
+}
+
+/// The Carrier position predicted from the estimate's stamp to `t_ns` at the estimated
+/// velocity (the estimate is ≤ `carrier_estimate_max_age_s` older than the Follower state).
+pub fn carrier_position_at(estimate: &CarrierEstimate, t_ns: u64) -> Vec3 {
+    let dt_s = (t_ns as f64 - estimate.header.stamp_ns as f64) * 1e-9;
+    estimate.position() + estimate.velocity() * dt_s
+}
+
+/// The sample of a guidance step: stamp = the Follower state's, origin = the estimate's.
+pub fn to_message(out: &GuidanceOutput, stamp_ns: u64, origin_ns: u64) -> VelocityReference {
+    let mode = match out.mode {
+        Mode::Synchronize => GuidanceMode::Synchronize,
+        Mode::Approach => GuidanceMode::Approach,
+        Mode::Land => GuidanceMode::Land,
+    };
+    VelocityReference::new(
+        Header::stamped(stamp_ns, origin_ns),
+        mode,
+        &out.velocity_cmd_enu,
+        &out.gamma_enu,
+        &out.gamma_jacobian,
+        &out.carrier_velocity_enu,
+        &out.position_error_enu,
+        out.sync_height_m.max(0.0),
+    )
+}
+
+/// The position layer with the supervisor's hold/abort applied, and the last known deck.
+#[derive(Debug, Clone)]
+pub struct GuidanceService {
+    guidance: Guidance,
+    /// Deck height (ENU z, m) and origin_ns of the last usable estimate.
+    last_deck: Option<(f64, u64)>,
+    aborting: bool,
+}
+
+impl GuidanceService {
+    pub fn new(params: GuidanceParams) -> Self {
+        Self {
+            guidance: Guidance::new(params),
+            last_deck: None,
+            aborting: false,
+        }
+    }
+
+    pub fn guidance(&self) -> &Guidance {
+        &self.guidance
+    }
+
+    /// Whether the last published step was an abort.
+    pub fn is_aborting(&self) -> bool {
+        self.aborting
+    }
+
+    /// Remembers the deck height of a usable estimate (for the abort climb).
+    pub fn note_estimate(&mut self, estimate: &CarrierEstimate) {
+        if usable(estimate) {
+            self.last_deck = Some((estimate.position_enu_m[2], estimate.header.origin_ns));
+        }
+    }
+
+    /// One tick: the reference to publish, if any. Inputs are the fresh ones (`None` = missing
+    /// or stale).
+    pub fn step(
+        &mut self,
+        command: Option<&SupervisorCommand>,
+        follower: Option<&FollowerState>,
+        estimate: Option<&CarrierEstimate>,
+    ) -> (Decision, Option<VelocityReference>) {
+        if let Some(e) = estimate {
+            self.note_estimate(e);
+        }
+        let decision = decide(command, follower, estimate);
+        let out = match (decision, command, follower) {
+            (Decision::Track { hold }, Some(_), Some(f)) => {
+                let e = estimate.expect("decide() tracks only with an estimate");
+                if hold && !self.guidance.is_held() {
+                    self.guidance.hold();
+                } else if !hold && self.guidance.is_held() {
+                    self.guidance.release();
+                }
+                self.aborting = false;
+                let x_t = carrier_position_at(e, f.header.stamp_ns);
+                let out = self.guidance.update(f.position(), x_t, e.velocity());
+                // A non-finite input gives the law's neutral output: publish nothing then.
+                out.valid
+                    .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
+            }
+            (Decision::Abort, Some(c), Some(f)) => {
+                if !self.aborting && !self.guidance.is_held() {
+                    // back to synchronize, no approach until released
+                    self.guidance.hold();
+                }
+                self.aborting = true;
+                let out = abort_reference(
+                    self.guidance.params(),
+                    f.position_enu_m[2],
+                    self.last_deck.map(|(z, _)| z),
+                    c.safe_height_m,
+                );
+                let origin = self.last_deck.map_or(0, |(_, o)| o);
+                Some(to_message(&out, f.header.stamp_ns, origin))
+            }
+            _ => None,
+        };
+        (decision, out.filter(|m| m.validate().is_ok()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use remora_core::Quat;
+
+    const MS: u64 = 1_000_000;
+
+    fn command(state: SupervisorState, hold: bool, abort: bool) -> SupervisorCommand {
+        SupervisorCommand::new(Header::stamped(100 * MS, 0), state, true, hold, abort, 1.5)
+    }
+
+    fn follower(stamp_ns: u64, position: Vec3) -> FollowerState {
+        FollowerState::new(
+            Header::stamped(stamp_ns, 0),
+            &position,
+            &Vec3::zeros(),
+            &Quat::identity(),
+            &Vec3::zeros(),
+        )
+    }
+
+    fn estimate(stamp_ns: u64, status: CarrierStatus, position: Vec3, v: Vec3) -> CarrierEstimate {
+        CarrierEstimate::new(
+            Header::stamped(stamp_ns, stamp_ns - 40 * MS),
+            status,
+            &position,
+            &v,
+            &Vec3::repeat(0.01),
+            &Vec3::repeat(0.01),
+            0.04,
+            10,
+            0,
+        )
+    }
+
+    #[test]
+    fn latest_is_fresh_only_within_its_age() {
+        let mut l = Latest::<u32>::new(10 * MS);
+        assert!(l.fresh(0).is_none());
+        l.set(7, 100 * MS);
+        assert_eq!(l.fresh(110 * MS), Some(&7));
+        assert!(l.fresh(111 * MS).is_none());
+    }
+
+    #[test]
+    fn publishes_only_when_commanded_with_fresh_state_and_usable_estimate() {
+        let f = follower(100 * MS, Vec3::new(0.0, 0.0, 2.0));
+        let e = estimate(
+            100 * MS,
+            CarrierStatus::Tracking,
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
+        let off = command(SupervisorState::Offboard, false, false);
+        // GIVEN no supervisor command THEN silence, whatever else is fresh
+        assert_eq!(
+            decide(None, Some(&f), Some(&e)),
+            Decision::Silent(Silence::NoCommand)
+        );
+        // GIVEN an idle or handed-back supervisor THEN silence
+        for s in [SupervisorState::Idle, SupervisorState::HandBack] {
+            assert_eq!(
+                decide(Some(&command(s, false, false)), Some(&f), Some(&e)),
+                Decision::Silent(Silence::NotCommanded)
+            );
+        }
+        assert_eq!(
+            decide(Some(&off), None, Some(&e)),
+            Decision::Silent(Silence::NoFollowerState)
+        );
+        assert_eq!(
+            decide(Some(&off), Some(&f), None),
+            Decision::Silent(Silence::NoEstimate)
+        );
+        for s in [CarrierStatus::Initializing, CarrierStatus::Lost] {
+            let e = estimate(100 * MS, s, Vec3::zeros(), Vec3::zeros());
+            assert_eq!(
+                decide(Some(&off), Some(&f), Some(&e)),
+                Decision::Silent(Silence::EstimateUnusable)
+            );
+        }
+        let coasting = estimate(
+            100 * MS,
+            CarrierStatus::Coasting,
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
+        for s in [SupervisorState::Standby, SupervisorState::Offboard] {
+            assert_eq!(
+                decide(Some(&command(s, false, false)), Some(&f), Some(&coasting)),
+                Decision::Track { hold: false }
+            );
+        }
+        // hold by flag or by state
+        assert_eq!(
+            decide(
+                Some(&command(SupervisorState::Offboard, true, false)),
+                Some(&f),
+                Some(&e)
+            ),
+            Decision::Track { hold: true }
+        );
+        assert_eq!(
+            decide(
+                Some(&command(SupervisorState::Hold, false, false)),
+                Some(&f),
+                Some(&e)
+            ),
+            Decision::Track { hold: true }
+        );
+        // abort by state or by flag, with a lost estimate or none at all
+        let lost = estimate(100 * MS, CarrierStatus::Lost, Vec3::zeros(), Vec3::zeros());
+        assert_eq!(
+            decide(
+                Some(&command(SupervisorState::Abort, false, false)),
+                Some(&f),
+                None
+            ),
+            Decision::Abort
+        );
+        assert_eq!(
+            decide(
+                Some(&command(SupervisorState::Offboard, false, true)),
+                Some(&f),
+                Some(&lost)
+            ),
+            Decision::Abort
+        );
+        // but never without a Follower state
+        assert_eq!(
+            decide(
+                Some(&command(SupervisorState::Abort, false, true)),
+                None,
+                None
+            ),
+            Decision::Silent(Silence::NoFollowerState)
+        );
+    }
+
+    #[test]
+    fn abort_climbs_until_safe_height_above_the_last_deck_then_holds() {
+        let p = GuidanceParams::default();
+        // GIVEN the deck last seen at z = 1 m, safe height 1.5 m
+        // WHEN the Follower is 0.4 m above it THEN climb at min(v_s, 0.5)
+        let out = abort_reference(&p, 1.4, Some(1.0), 1.5);
+        assert_eq!(out.velocity_cmd_enu, Vec3::new(0.0, 0.0, 0.5));
+        assert_eq!(out.gamma_enu, -out.velocity_cmd_enu);
+        assert_eq!(out.gamma_jacobian, Mat3::zeros());
+        assert_eq!(out.carrier_velocity_enu, Vec3::zeros());
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert!((out.position_error_enu.z - 0.4).abs() < 1e-12);
+        // AND a slower v_s bounds the climb
+        let slow = GuidanceParams {
+            v_s: 0.2,
+            ..GuidanceParams::default()
+        };
+        assert_eq!(
+            abort_reference(&slow, 1.4, Some(1.0), 1.5)
+                .velocity_cmd_enu
+                .z,
+            0.2
+        );
+        // WHEN at or above the safe height THEN hold: u_v = 0
+        for z in [2.5, 3.0] {
+            let out = abort_reference(&p, z, Some(1.0), 1.5);
+            assert_eq!(out.velocity_cmd_enu, Vec3::zeros());
+            assert_eq!(out.gamma_enu, Vec3::zeros());
+        }
+        // WHEN no deck was ever seen THEN hold
+        assert_eq!(
+            abort_reference(&p, 0.5, None, 1.5).velocity_cmd_enu,
+            Vec3::zeros()
+        );
+        // AND the sample is valid
+        assert!(to_message(&out, 5, 3).validate().is_ok());
+    }
+
+    #[test]
+    fn tracks_with_the_law_carries_origin_and_stamps_from_the_state() {
+        let mut s = GuidanceService::new(GuidanceParams::default());
+        let f = follower(100 * MS, Vec3::new(1.0, 0.0, 3.0));
+        let e = estimate(
+            95 * MS,
+            CarrierStatus::Tracking,
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::x(),
+        );
+        let c = command(SupervisorState::Offboard, false, false);
+        let (d, msg) = s.step(Some(&c), Some(&f), Some(&e));
+        assert_eq!(d, Decision::Track { hold: false });
+        let msg = msg.unwrap();
+        assert_eq!(msg.header.stamp_ns, 100 * MS);
+        assert_eq!(msg.header.origin_ns, e.header.origin_ns);
+        assert_eq!(msg.mode(), Some(GuidanceMode::Synchronize));
+        // e_p with the Carrier predicted 5 ms ahead at 1 m/s east
+        assert!((msg.position_error().x - (1.0 - 0.005)).abs() < 1e-9);
+        // the law: towards the deck (west) and down to h_s
+        assert!(msg.velocity_ref().x < 1.0 && msg.velocity_ref().z < 0.0);
+        // WHEN the supervisor holds THEN the automaton is held, and released afterwards
+        let hold = command(SupervisorState::Offboard, true, false);
+        s.step(Some(&hold), Some(&f), Some(&e));
+        assert!(s.guidance().is_held());
+        s.step(Some(&c), Some(&f), Some(&e));
+        assert!(!s.guidance().is_held());
+        // WHEN it aborts without an estimate THEN climb from the last known deck (z = 1 m)
+        let low = follower(200 * MS, Vec3::new(1.0, 0.0, 1.3));
+        let abort = command(SupervisorState::Abort, false, true);
+        let (d, msg) = s.step(Some(&abort), Some(&low), None);
+        assert_eq!(d, Decision::Abort);
+        let msg = msg.unwrap();
+        assert_eq!(msg.velocity_ref(), Vec3::new(0.0, 0.0, 0.5));
+        assert_eq!(msg.header.origin_ns, e.header.origin_ns);
+        assert!(s.is_aborting());
+        // WHEN the command goes stale THEN silence
+        let (d, msg) = s.step(None, Some(&low), None);
+        assert_eq!(d, Decision::Silent(Silence::NoCommand));
+        assert!(msg.is_none());
+    }
+}

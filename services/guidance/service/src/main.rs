@@ -1,0 +1,144 @@
+//! remora-guidance: the outer loop (position layer and landing automaton, DESIGN.md §4) as a
+//! process of the graph.
+//!
+//! | dir | topic | type | rate | buffer / gate |
+//! |---|---|---|---|---|
+//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | latest (1); `inputs.carrier_estimate_max_age_s` |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | latest (1); `inputs.follower_state_max_age_s` |
+//! | in | `supervisor_command` | SupervisorCommand | 20 Hz | latest (1); `inputs.supervisor_command_max_age_s` |
+//! | out | `velocity_reference` | VelocityReference | `guidance.rate_hz` ticks (50 Hz) | stamp = Follower state's, origin = estimate's |
+//!
+//! Publishes only while the supervisor command is fresh and says Standby/Offboard/Hold/Abort and
+//! the Follower state is fresh; outside an abort also only on a fresh tracking or coasting
+//! estimate (`remora_guidance_service::decide`). Hold (state Hold or `hold_descent`) →
+//! `Guidance::hold()`, else `release()`; abort → a climb to `safe_height_m` above the last known
+//! deck, then u_v = 0.
+//!
+//! stderr: one `ready` line once the ports are open, then decision changes, mode changes and a
+//! rejection summary at most every 5 s. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus
+//! error, 2 on bad arguments or configuration.
+
+use anyhow::{Context, Result};
+use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_config::{Config, InputLimits, service};
+use remora_guidance_service::{Decision, GuidanceService, Latest};
+use remora_msgs::{CarrierEstimate, FollowerState, SupervisorCommand, VelocityReference};
+use std::process::ExitCode;
+use std::time::Duration;
+
+const NAME: &str = "remora-guidance";
+const REPORT_EVERY_NS: u64 = 5_000_000_000;
+
+fn main() -> ExitCode {
+    let Some((_args, setup)) = service::start(NAME, &[]) else {
+        return ExitCode::SUCCESS;
+    };
+    match run(&setup.config) {
+        Ok(()) => {
+            eprintln!("{NAME}: stopped");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{NAME}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(config: &Config) -> Result<()> {
+    let ns = &config.vehicle.namespace;
+    let limits = &config.inputs;
+    let bus = Bus::open(ns, "guidance").context("opening the bus")?;
+    let estimates = bus.subscriber::<CarrierEstimate>(SubscriberOptions::latest())?;
+    let states = bus.subscriber::<FollowerState>(SubscriberOptions::latest())?;
+    let commands = bus.subscriber::<SupervisorCommand>(SubscriberOptions::latest())?;
+    let mut references = bus.publisher::<VelocityReference>()?;
+
+    let est_age = InputLimits::ns(limits.carrier_estimate_max_age_s);
+    let state_age = InputLimits::ns(limits.follower_state_max_age_s);
+    let cmd_age = InputLimits::ns(limits.supervisor_command_max_age_s);
+    let mut gates = [
+        InputGate::new("carrier_estimate", est_age),
+        InputGate::new("follower_state", state_age),
+        InputGate::new("supervisor_command", cmd_age),
+    ];
+    let mut estimate = Latest::new(est_age);
+    let mut state = Latest::new(state_age);
+    let mut command = Latest::new(cmd_age);
+    let mut law = GuidanceService::new(config.guidance.clone());
+
+    let waitset = WaitSet::new()?;
+    let mut waiter = waitset.waiter();
+    waiter.attach(&estimates)?;
+    waiter.attach(&states)?;
+    waiter.attach(&commands)?;
+    let tick = waiter.every(Duration::from_secs_f64(1.0 / config.guidance.rate_hz))?;
+    eprintln!(
+        "{NAME}: ready (namespace {ns}, {} Hz, publishing {})",
+        config.guidance.rate_hz,
+        references.service_name()
+    );
+
+    let mut last_decision: Option<Decision> = None;
+    let mut last_mode = law.guidance().mode();
+    let mut last_report_ns = now_ns();
+    let mut reported_rejections = 0;
+    loop {
+        let wake = waiter.wait()?;
+        if wake.shutdown_requested() {
+            break;
+        }
+        let now = now_ns();
+        if let Some(rx) = estimates.latest()?
+            && gates[0].admit(&rx, now).is_ok()
+        {
+            estimate.set(rx.sample, rx.sample.header.stamp_ns);
+        }
+        if let Some(rx) = states.latest()?
+            && gates[1].admit(&rx, now).is_ok()
+        {
+            state.set(rx.sample, rx.sample.header.stamp_ns);
+        }
+        if let Some(rx) = commands.latest()?
+            && gates[2].admit(&rx, now).is_ok()
+        {
+            command.set(rx.sample, rx.sample.header.stamp_ns);
+        }
+        if !wake.fired(tick) {
+            continue;
+        }
+        let now = now_ns();
+        let (decision, reference) =
+            law.step(command.fresh(now), state.fresh(now), estimate.fresh(now));
+        if let Some(reference) = reference {
+            let seq = references.publish(reference)?;
+            if seq == 1 {
+                eprintln!("{NAME}: first velocity reference published");
+            }
+        }
+        if last_decision != Some(decision) {
+            eprintln!("{NAME}: {decision:?}");
+            last_decision = Some(decision);
+        }
+        let mode = law.guidance().mode();
+        if mode != last_mode {
+            eprintln!(
+                "{NAME}: mode {last_mode:?} -> {mode:?} (switches {}, h_s {:.3} m)",
+                law.guidance().mode_switches(),
+                law.guidance().sync_height_m()
+            );
+            last_mode = mode;
+        }
+        let rejections: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
+        if rejections != reported_rejections && now - last_report_ns >= REPORT_EVERY_NS {
+            let summary: Vec<String> = gates
+                .iter()
+                .map(|g| format!("{} {:?}", g.topic(), g.counters()))
+                .collect();
+            eprintln!("{NAME}: inputs rejected: {}", summary.join("; "));
+            reported_rejections = rejections;
+            last_report_ns = now;
+        }
+    }
+    Ok(())
+}
