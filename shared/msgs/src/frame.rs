@@ -42,7 +42,9 @@ impl TryFrom<u32> for PixelFormat {
 /// User header of a camera frame on [`crate::TOPIC_CAMERA_FRAME`]; the pixels are the sample's
 /// `[u8]` payload, row after row, `stride_bytes` apart, top row first.
 /// `Default` (all zero, invalid) exists because iceoryx2 initialises user headers on loan.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("remora.FrameHeader.v1")]
 #[repr(C)]
 pub struct FrameHeader {

@@ -14,6 +14,9 @@
 //! "NaN means unset" anywhere; where a value can be absent, the field's doc says which
 //! finite value or flag says so. [`Message::validate`] enforces that, the ranges and the enums.
 //!
+//! Every sample type and [`Header`] also derive `serde::Serialize`/`Deserialize` with the field
+//! names as they are (the recorder writes them as JSON; `remora report` reads them back).
+//!
 //! Accessors (`position()`, `attitude()`, …) return remora-core [`Vec3`]/[`Quat`]/[`Mat3`]; call
 //! them on validated samples (a zero quaternion normalises to NaN).
 
@@ -66,7 +69,9 @@ pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 ///
 /// All times are CLOCK_MONOTONIC nanoseconds of this host (`remora_bus::now_ns()`), so the
 /// chain capture → detection → estimate → reference → command can be read off the samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("remora.Header.v1")]
 #[repr(C)]
 pub struct Header {

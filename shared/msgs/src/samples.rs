@@ -39,7 +39,7 @@ macro_rules! impl_message {
 
 /// The Follower's own state as estimated by its autopilot (paper Assumption 1.3).
 /// Published by the MAVLink bridge on [`crate::TOPIC_FOLLOWER_STATE`] as received (≈200 Hz).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.FollowerState.v1")]
 #[repr(C)]
 pub struct FollowerState {
@@ -118,7 +118,7 @@ pub const MARKER_FLAGS_KNOWN: u32 =
 /// One processed camera frame: where the deck marker is, in the camera frame.
 /// Published by vision on [`crate::TOPIC_MARKER`] once per processed frame, detected or not,
 /// so that a missing marker and a dead vision process can be told apart.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.MarkerMeasurement.v1")]
 #[repr(C)]
 pub struct MarkerMeasurement {
@@ -232,7 +232,7 @@ u8_enum!(
 /// The estimator's reconstruction of the Carrier deck centre (paper section IV).
 /// Published by the estimator on [`crate::TOPIC_CARRIER_ESTIMATE`] at 100 Hz and on every
 /// correction.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.CarrierEstimate.v1")]
 #[repr(C)]
 pub struct CarrierEstimate {
@@ -340,7 +340,7 @@ u8_enum!(
 
 /// Output of the outer loop: the velocity reference u_v and the terms the inner loop needs.
 /// Published by guidance on [`crate::TOPIC_VELOCITY_REFERENCE`] at 50 Hz.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.VelocityReference.v1")]
 #[repr(C)]
 pub struct VelocityReference {
@@ -435,7 +435,7 @@ impl VelocityReference {
 
 /// Output of the inner loop, sent by the bridge as SET_ATTITUDE_TARGET (body rates + thrust).
 /// Published by control on [`crate::TOPIC_RATE_THRUST`] on every FollowerState (≈200 Hz).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.RateThrustCommand.v1")]
 #[repr(C)]
 pub struct RateThrustCommand {
@@ -512,7 +512,7 @@ u8_enum!(
 
 /// The supervisor's decisions, read by guidance and the bridge.
 /// Published by the supervisor on [`crate::TOPIC_SUPERVISOR_COMMAND`] at 20 Hz.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.SupervisorCommand.v1")]
 #[repr(C)]
 pub struct SupervisorCommand {
@@ -611,7 +611,7 @@ u8_enum!(
 /// The autopilot's state as seen by the MAVLink bridge.
 /// Published by the bridge on [`crate::TOPIC_AUTOPILOT_STATUS`] on every HEARTBEAT and state
 /// change (≥ 1 Hz).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.AutopilotStatus.v1")]
 #[repr(C)]
 pub struct AutopilotStatus {
@@ -684,7 +684,7 @@ u8_enum!(
 
 /// The simulator's true state of both vehicles; for the sim camera, tests and logs only —
 /// no flight service may read it. Published by sim on [`crate::TOPIC_GROUND_TRUTH`].
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("remora.GroundTruth.v1")]
 #[repr(C)]
 pub struct GroundTruth {

@@ -596,3 +596,33 @@ fn header_accessor_reaches_the_common_header() {
     assert_eq!(s.header().stamp_ns, 1_000);
     assert_eq!(s.header().origin_ns, 500);
 }
+
+fn json_round_trip<T>(sample: T)
+where
+    T: PartialEq + core::fmt::Debug + serde::Serialize + serde::de::DeserializeOwned,
+{
+    let text = serde_json::to_string(&sample).unwrap();
+    let back: T = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, sample, "{text}");
+}
+
+#[test]
+fn every_sample_round_trips_through_json_with_its_field_names() {
+    json_round_trip(hdr());
+    json_round_trip(follower());
+    json_round_trip(marker());
+    json_round_trip(estimate());
+    json_round_trip(reference());
+    json_round_trip(command());
+    json_round_trip(supervisor());
+    json_round_trip(autopilot());
+    json_round_trip(truth());
+    json_round_trip(FrameHeader::packed(7, 320, 240, PixelFormat::Gray8));
+    let v = serde_json::to_value(follower()).unwrap();
+    assert_eq!(
+        v["header"]["stamp_ns"],
+        serde_json::json!(follower().header.stamp_ns)
+    );
+    assert!(v["position_enu_m"].is_array());
+    assert!(v["attitude_enu_flu"][0].is_f64());
+}

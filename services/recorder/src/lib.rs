@@ -1,0 +1,105 @@
+//! remora-recorder: every topic of the graph into one flight log per run, and the reader of
+//! those logs (`remora report LOG`, the latency profiler).
+//!
+//! | reads (iceoryx2, `remora/<namespace>/…`)   | buffer              | writes |
+//! |---|---|---|
+//! | every topic of [`RECORDED_TOPICS`] (all of `ALL_TOPICS`) | `lossless(64)` | one MCAP file |
+//! | `camera_frame`: the [`remora_msgs::FrameHeader`] only, no pixels | 4 (the frame maximum) | |
+//!
+//! ## The log
+//! An [MCAP](https://mcap.dev) file, uncompressed chunks, one channel per topic (named by its
+//! bare topic, `follower_state`, …), message encoding `json` (serde's rendering of the sample,
+//! field names as in remora-msgs), schema encoding `jsonschema` with a JSON Schema per type named
+//! by its iceoryx2 type name (`remora.FollowerState.v1`), so Foxglove and the `mcap` CLI open it.
+//! Per message: `log_time` = receive time at the recorder, `publish_time` = `header.publish_ns`
+//! (both CLOCK_MONOTONIC ns of this host), `sequence` = low 32 bits of `header.seq`.
+//! Metadata: `remora.recording` at the start (namespace, recorder version, start time in unix
+//! seconds and monotonic ns), `remora.stats` at the end ([`RecorderStats`] as JSON under the key
+//! `json`, plus one readable line per topic and publisher).
+//!
+//! ## Loss accounting
+//! Per topic and publisher ([`PublisherStats`]): samples received, recorded, lost (sum of
+//! sequence gaps; a first sequence number above 1 means the publisher started before the
+//! recorder and is not a loss), out of order, and rejected by `validate()` (counted, not
+//! recorded: NaN has no JSON form). Printed on stderr at exit and stored as `remora.stats`.
+//!
+//! ## Durability
+//! The current chunk is closed and written every 0.5 s ([`FLUSH_INTERVAL`]), so a SIGKILL
+//! loses at most that much; [`FlightLog::open`] reads such a file up to its last complete chunk
+//! and reports [`FlightLog::truncated`]. SIGINT/SIGTERM: the recorder drains its buffers, writes
+//! the stats and the summary, and exits 0.
+
+mod reader;
+mod schema;
+mod stats;
+mod writer;
+
+pub use reader::{ChannelInfo, FlightLog, LogRecord, Logged};
+pub use schema::{Recordable, json_schema};
+pub use stats::{LossTracker, PublisherStats, RecorderStats, Verdict};
+pub use writer::FlightLogWriter;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Name of the metadata record holding [`RecorderStats`].
+pub const STATS_METADATA: &str = "remora.stats";
+/// Name of the metadata record describing the recording (namespace, start time, recorder).
+pub const RECORDING_METADATA: &str = "remora.recording";
+/// Longest time recorded samples stay in memory before they are written to the file.
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// Subscriber buffer of every fixed-size sample topic: the service maximum
+/// (`SAMPLE_QOS.subscriber_max_buffer_size`), 320 ms of a 200 Hz topic, so a recorder that
+/// wakes on every notification loses nothing at nominal rates even across a stall of a
+/// few hundred milliseconds (a slow disk write).
+pub const SAMPLE_BUFFER: usize = 64;
+/// Subscriber buffer of camera frames: the service maximum (`FRAME_QOS`), 130 ms at 30 Hz.
+pub const FRAME_BUFFER: usize = 4;
+
+/// The topics the recorder subscribes to: every topic of the graph
+/// (`remora_msgs::ALL_TOPICS`); camera frames by their header only.
+pub const RECORDED_TOPICS: [&str; 9] = remora_msgs::ALL_TOPICS;
+
+/// The default log file: `<directory>/<namespace>-<unix seconds>.mcap`.
+pub fn default_log_path(directory: &Path, namespace: &str, unix_s: u64) -> PathBuf {
+    directory.join(format!("{namespace}-{unix_s}.mcap"))
+}
+
+/// Everything that can fail writing or reading a flight log.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The file could not be created, written or read.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The MCAP library refused a record (writing) or the structure of the file (reading).
+    #[error("MCAP: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// The file does not start with the MCAP magic.
+    #[error("not an MCAP file")]
+    NotMcap,
+    /// A sample could not be serialised (writing).
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A sample of a topic without a channel was to be recorded.
+    #[error("topic {0:?} has no channel in this log")]
+    UnknownTopic(String),
+    /// A message refers to a channel not defined before it.
+    #[error("message on undefined channel {0}")]
+    UnknownChannel(u16),
+    /// A message is not valid UTF-8 JSON.
+    #[error("{topic} at {log_time_ns} ns: message is not JSON")]
+    NotJson { topic: String, log_time_ns: u64 },
+    /// A message does not parse as the type asked for.
+    #[error("{topic} at {log_time_ns} ns: {source}")]
+    Sample {
+        topic: String,
+        log_time_ns: u64,
+        source: serde_json::Error,
+    },
+    /// The `remora.stats` metadata does not parse.
+    #[error("remora.stats metadata: {0}")]
+    Stats(serde_json::Error),
+}

@@ -1,0 +1,217 @@
+//! `remora-recorder`: records every topic of one namespace into one MCAP flight log.
+//!
+//! ```text
+//! remora-recorder [--config FILE] [--scenario FILE] [--namespace NS] [--output FILE]
+//! ```
+//!
+//! | reads | writes |
+//! |---|---|
+//! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header only) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap` |
+//!
+//! Creates the file at once (an existing `--output` file is refused; a default name already
+//! taken gets `-1`, `-2`, … appended), opens every subscriber, then prints one line on stderr:
+//! `remora-recorder: ready: namespace NS, 9 topics, recording to PATH`. It publishes nothing:
+//! readiness is that line, or the file's existence. It wakes on the topics' events (and every
+//! 0.5 s to write the current chunk), stops on SIGINT/SIGTERM by draining its buffers, writing
+//! the loss accounting and the summary, printing the accounting on stderr, and exiting 0.
+//! Exit 1: the bus or the file failed (the message says which); 2: bad arguments or config.
+
+use remora_bus::iceoryx2::port::listener::Listener;
+use remora_bus::{Bus, FrameSubscriber, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns};
+use remora_msgs::{
+    AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
+    Message, RateThrustCommand, SupervisorCommand, VelocityReference,
+};
+use remora_recorder::{
+    FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER, default_log_path,
+};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+const NAME: &str = "remora-recorder";
+
+fn main() -> ExitCode {
+    let Some((args, setup)) = remora_config::service::start(NAME, &["output"]) else {
+        return ExitCode::SUCCESS;
+    };
+    let output = args.extra("output").map(PathBuf::from);
+    match run(&setup.config, output) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{NAME}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// One recorded input: a subscriber and how to move its samples into the log.
+trait Input {
+    fn listener(&self) -> &Listener<Ipc>;
+    /// Records every buffered sample; returns how many.
+    fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String>;
+}
+
+struct SampleInput<T: Message + Recordable> {
+    subscriber: Subscriber<T>,
+}
+
+impl<T: Message + Recordable> Input for SampleInput<T> {
+    fn listener(&self) -> &Listener<Ipc> {
+        self.subscriber.listener()
+    }
+    fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
+        let mut n = 0;
+        while let Some(rx) = self.subscriber.receive().map_err(|e| e.to_string())? {
+            log.record(
+                <T as Message>::TOPIC,
+                rx.publisher.0,
+                rx.received_ns,
+                &rx.sample,
+            )
+            .map_err(|e| e.to_string())?;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+struct FrameInput {
+    subscriber: FrameSubscriber,
+}
+
+impl Input for FrameInput {
+    fn listener(&self) -> &Listener<Ipc> {
+        self.subscriber.listener()
+    }
+    fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
+        let mut n = 0;
+        while let Some(frame) = self.subscriber.receive().map_err(|e| e.to_string())? {
+            // copy the header and release the shared-memory slot before writing
+            let (header, publisher, received_ns) =
+                (*frame.header(), frame.publisher().0, frame.received_ns());
+            drop(frame);
+            log.record(
+                <FrameHeader as Recordable>::TOPIC,
+                publisher,
+                received_ns,
+                &header,
+            )
+            .map_err(|e| e.to_string())?;
+            n += 1;
+        }
+        Ok(n)
+    }
+}
+
+fn sample_input<T: Message + Recordable>(
+    bus: &Bus,
+    log: &mut FlightLogWriter,
+) -> Result<Box<dyn Input>, String> {
+    let topic = <T as Message>::TOPIC;
+    let subscriber = bus
+        .subscriber::<T>(SubscriberOptions::lossless(SAMPLE_BUFFER))
+        .map_err(|e| e.to_string())?;
+    log.add_topic::<T>(topic, subscriber.service_name())
+        .map_err(|e| e.to_string())?;
+    Ok(Box::new(SampleInput { subscriber }))
+}
+
+fn frame_input(bus: &Bus, log: &mut FlightLogWriter) -> Result<Box<dyn Input>, String> {
+    let subscriber = bus
+        .frame_subscriber(SubscriberOptions::lossless(FRAME_BUFFER))
+        .map_err(|e| e.to_string())?;
+    log.add_topic::<FrameHeader>(
+        <FrameHeader as Recordable>::TOPIC,
+        subscriber.service_name(),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(Box::new(FrameInput { subscriber }))
+}
+
+/// `--output` as given (must not exist), else the default name, made unique with a suffix.
+fn log_path(directory: &Path, namespace: &str, unix_s: u64, output: Option<PathBuf>) -> PathBuf {
+    if let Some(path) = output {
+        return path;
+    }
+    let base = default_log_path(directory, namespace, unix_s);
+    let mut path = base.clone();
+    let mut k = 1;
+    while path.exists() {
+        path = directory.join(format!("{namespace}-{unix_s}-{k}.mcap"));
+        k += 1;
+    }
+    path
+}
+
+fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), String> {
+    let namespace = config.vehicle.namespace.as_str();
+    let unix_s = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let path = log_path(&config.recorder.directory, namespace, unix_s, output);
+    let mut log = FlightLogWriter::create(&path, namespace, unix_s, now_ns())
+        .map_err(|e| format!("cannot create the flight log: {e}"))?;
+    let bus = Bus::open(namespace, "recorder").map_err(|e| e.to_string())?;
+
+    let inputs: Vec<Box<dyn Input>> = vec![
+        sample_input::<FollowerState>(&bus, &mut log)?,
+        sample_input::<MarkerMeasurement>(&bus, &mut log)?,
+        sample_input::<CarrierEstimate>(&bus, &mut log)?,
+        sample_input::<VelocityReference>(&bus, &mut log)?,
+        sample_input::<RateThrustCommand>(&bus, &mut log)?,
+        sample_input::<SupervisorCommand>(&bus, &mut log)?,
+        sample_input::<AutopilotStatus>(&bus, &mut log)?,
+        sample_input::<GroundTruth>(&bus, &mut log)?,
+        frame_input(&bus, &mut log)?,
+    ];
+    log.flush().map_err(|e| e.to_string())?;
+
+    let waitset = WaitSet::new().map_err(|e| e.to_string())?;
+    let mut waiter = waitset.waiter();
+    let mut sources = Vec::with_capacity(inputs.len());
+    for input in &inputs {
+        sources.push(waiter.attach(input.listener()).map_err(|e| e.to_string())?);
+    }
+    let tick = waiter.every(FLUSH_INTERVAL).map_err(|e| e.to_string())?;
+
+    // Install iceoryx2's SIGINT/SIGTERM handler before announcing readiness (it is installed
+    // lazily by the first wait): from here on a signal finishes the file instead of killing.
+    let stopped_early = bus.node().wait(Duration::ZERO).is_err();
+    eprintln!(
+        "{NAME}: ready: namespace {namespace}, {} topics, recording to {}",
+        inputs.len(),
+        path.display()
+    );
+
+    while !stopped_early {
+        let wake = waiter.wait().map_err(|e| e.to_string())?;
+        for (input, source) in inputs.iter().zip(&sources) {
+            if wake.fired(*source) || wake.fired(tick) {
+                input.drain(&mut log)?;
+            }
+        }
+        if wake.fired(tick) {
+            log.flush()
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        if wake.shutdown_requested() {
+            break;
+        }
+    }
+
+    // what arrived before the signal is in the buffers: record it too
+    for input in &inputs {
+        input.drain(&mut log)?;
+    }
+    let written = log.written();
+    let stats = log
+        .finish()
+        .map_err(|e| format!("cannot finish {}: {e}", path.display()))?;
+    drop(waiter);
+    drop(inputs);
+    eprint!("{}", stats.report());
+    eprintln!("{NAME}: wrote {} samples to {}", written, path.display());
+    Ok(())
+}
