@@ -9,6 +9,9 @@
 //! | [`carrier`] | Carrier trajectories (hover, line, circle, lemniscate, waypoints), deck attitude wobble, deck disk |
 //! | [`world`] | the bundle: fixed-step integration, touchdown / ground contact, [`GroundTruth`] |
 //! | [`camera`] | the measurement model of the marker seen by the down-looking camera (rate, latency, dropouts, Table I bias and noise, field of view) |
+//! | [`autopilot`] | the SITL autopilot: a PX4-like state machine (offboard rules, setpoint-loss failsafe, disarm, landed detection), time passed in |
+//! | [`position_hold`] | the SITL autopilot's own position hold (cascaded PD → attitude P → body rates) |
+//! | [`autopilot_wire`] | the SITL autopilot's MAVLink messages (NED/FRD at the wire), pure |
 //!
 //! Frames (DESIGN §3): inertial ENU, body FLU, camera OpenCV (x right, y down, z optical axis).
 //! SI units, angles in rad.
@@ -17,12 +20,16 @@
 //! the run's seed and the source's fixed stream id ([`stream`]), so adding a source, or drawing
 //! more numbers from one, never changes the sequence of another.
 
+pub mod autopilot;
+pub mod autopilot_wire;
 pub mod camera;
 pub mod carrier;
 pub mod follower;
+pub mod position_hold;
 pub mod wind;
 pub mod world;
 
+pub use autopilot::{Autopilot, AutopilotParams};
 pub use camera::{CameraMeasurement, CameraModel, CameraModelParams, CameraMount};
 pub use carrier::{Carrier, CarrierParams, CarrierState, CarrierTrajectory, DeckWobble};
 pub use follower::{Follower, FollowerParams, FollowerState, RateThrustCommand};
