@@ -5,5 +5,6 @@
 //! - [`report`]: the landing metrics of DESIGN.md §7, per run and over a campaign.
 
 pub mod estimator_metrics;
+pub mod landing;
 pub mod lockstep;
 pub mod report;

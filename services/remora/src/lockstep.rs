@@ -5,14 +5,15 @@
 //! and control 250 Hz, estimator `estimator.rate_hz`, guidance `guidance.rate_hz`. The Follower
 //! state given to the laws is the true one (the autopilot's estimate, paper Assumption 1.3).
 
-use crate::estimator_metrics::EstimatorMetrics;
-use crate::report::{Outcome, RunMetrics, Running};
-use remora_config::{Config, Scenario, StateSource};
+use crate::landing::{Contact, LandingObserver};
+use crate::report::RunMetrics;
+use remora_config::{Config, FaultKind, Scenario, StateSource};
 use remora_control::{Controller, ControllerInputs, VelocityReference};
 use remora_core::{Quat, Vec3};
-use remora_estimator::{CarrierFilter, FollowerSample, MarkerObservation};
+use remora_estimator::{CarrierFilter, EstimatorStatus, FollowerSample, MarkerObservation};
 use remora_guidance::{Guidance, Mode};
 use remora_sim::{CameraModel, ContactEvent, FollowerState, RateThrustCommand, World};
+use remora_supervisor::policy::{AutopilotView, EstimateView, Observations, Policy, Track};
 
 /// Rate of the Follower state stream and of the control law, Hz.
 pub const CONTROL_RATE_HZ: f64 = 250.0;
@@ -54,6 +55,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let estimator_div = divider(physics_hz, config.estimator.rate_hz);
     let guidance_div = divider(physics_hz, config.guidance.rate_hz);
     let control_dt = control_div as f64 * dt;
+    let supervisor_div = divider(physics_hz, config.supervisor.rate_hz);
 
     let mut start = FollowerState::hovering(
         Vec3::from(scenario.follower.position),
@@ -73,19 +75,11 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let mut command =
         RateThrustCommand::from_specific_thrust(Vec3::zeros(), remora_core::GRAVITY_M_S2, mass);
     let mut carrier_estimate: Option<(Vec3, Vec3)> = None;
+    let mut estimate_view: Option<EstimateView> = None;
     let mut armed = true;
-    let mut land_time: Option<f64> = None;
-    let mut final_inplane = None;
-    let mut inplane = Running::default();
-    let mut est_metrics = EstimatorMetrics::new(estimator_div as f64 * dt, scenario.duration_s);
-    let mut max_rate = 0.0_f64;
-    let mut max_descent = 0.0_f64;
-    let mut switches = 0;
-
+    let mut observer = LandingObserver::new(scenario.duration_s, estimator_div as f64 * dt);
+    let mut policy = Policy::new(config.supervisor.clone());
     let steps = (scenario.duration_s * physics_hz).ceil() as u64;
-    let mut outcome = Outcome::Timeout;
-    let mut touchdown_offset = None;
-    let mut end_time = scenario.duration_s;
     for step in 0..steps {
         let t = step as f64 * dt;
         let truth = world.truth();
@@ -100,7 +94,8 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
             // A rejected sample (never expected here) only costs the estimator a pose.
             let _ = estimator.push_follower(sample);
         }
-        if let Some(m) = camera.sample(&truth) {
+        let measurement = camera.sample(&truth);
+        if let Some(m) = measurement.filter(|m| !marker_lost(scenario, m.capture_t_s)) {
             let _ = estimator.fuse(&MarkerObservation {
                 capture_s: m.capture_t_s,
                 position_camera_m: m.marker_camera_m,
@@ -111,43 +106,70 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 StateSource::Mocap => Some((truth.carrier_position_m, truth.carrier_velocity_m_s)),
                 StateSource::Vision => {
                     let e = estimator.estimate_at(t);
-                    if e.position_enu_m.iter().all(|x| x.is_finite()) {
-                        if e.status == remora_estimator::EstimatorStatus::Tracking {
-                            est_metrics.push(
-                                e.position_enu_m,
-                                e.velocity_enu_m_s,
-                                truth.carrier_position_m,
-                                truth.carrier_velocity_m_s,
-                            );
-                        } else {
-                            est_metrics.gap();
-                        }
-                        Some((e.position_enu_m, e.velocity_enu_m_s))
-                    } else {
-                        est_metrics.gap();
-                        None
-                    }
+                    let usable = e.position_enu_m.iter().all(|x| x.is_finite());
+                    let tracking = usable && e.status == EstimatorStatus::Tracking;
+                    observer.estimate(
+                        tracking.then_some((e.position_enu_m, e.velocity_enu_m_s)),
+                        truth.carrier_position_m,
+                        truth.carrier_velocity_m_s,
+                    );
+                    estimate_view = usable.then(|| EstimateView {
+                        status: track_of(e.status),
+                        measurement_age_s: e.age_s,
+                        deck_height_m: e.position_enu_m.z,
+                    });
+                    usable.then_some((e.position_enu_m, e.velocity_enu_m_s))
                 }
             };
+        }
+        if step % supervisor_div == 0 && armed {
+            // The supervisor's marker-loss policy, as in the graph; the lockstep has no autopilot
+            // to hand back to, so an abort ends the run.
+            let decision = policy.step(&Observations {
+                now_s: t,
+                graph_ready: true,
+                estimate: match scenario.state_source {
+                    StateSource::Mocap => Some(EstimateView {
+                        status: Track::Tracking,
+                        measurement_age_s: 0.0,
+                        deck_height_m: truth.carrier_position_m.z,
+                    }),
+                    StateSource::Vision => estimate_view,
+                },
+                follower_height_m: Some(truth.follower_position_m.z),
+                autopilot: Some(AutopilotView {
+                    offboard_active: true,
+                    armed,
+                    landed: false,
+                }),
+                landing: observer.land_time_s().is_some(),
+                process_lost: false,
+            });
+            if decision.abort {
+                observer.aborted(t);
+                break;
+            }
+            if decision.hold_descent {
+                guidance.hold();
+            } else {
+                guidance.release();
+            }
         }
         if step % guidance_div == 0 && armed {
             if let Some((x_t, v_t)) = carrier_estimate {
                 let out = guidance.update(truth.follower_position_m, x_t, v_t);
                 reference = VelocityReference::from(&out);
-                switches = out.mode_switches;
-                let e_true = truth.relative_position_m();
-                let r_true = e_true.x.hypot(e_true.y);
-                inplane.push(r_true);
+                observer.guidance(t, out.mode, truth.relative_position_m());
                 if out.mode == Mode::Land {
-                    land_time = Some(t);
-                    final_inplane = Some(r_true);
                     armed = false;
                 }
             }
         }
         if armed {
-            let rel_vz = truth.follower_velocity_m_s.z - truth.carrier_velocity_m_s.z;
-            max_descent = max_descent.max(-rel_vz);
+            observer.relative_vertical_velocity(
+                t,
+                truth.follower_velocity_m_s.z - truth.carrier_velocity_m_s.z,
+            );
         }
         if step % control_div == 0 && armed {
             let rt = controller.step(
@@ -159,45 +181,44 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 },
                 control_dt,
             );
-            max_rate = max_rate.max(rt.body_rate_flu_rad_s.norm());
+            observer.body_rate_command(rt.body_rate_flu_rad_s.norm());
             command = RateThrustCommand::from_specific_thrust(
                 rt.body_rate_flu_rad_s,
                 rt.thrust_specific_m_s2,
                 mass,
             );
         }
+        observer.time(t);
         if let Some(event) = world.step(dt, &command, armed) {
-            end_time = t + dt;
-            match event {
-                ContactEvent::Touchdown(td) => {
-                    touchdown_offset = Some(td.offset_m);
-                    outcome = if td.armed || land_time.is_none() {
-                        Outcome::Crashed
-                    } else {
-                        Outcome::Landed
-                    };
-                }
-                ContactEvent::GroundContact(_) => outcome = Outcome::Crashed,
-            }
+            let contact = match event {
+                ContactEvent::Touchdown(td) => Contact::Deck {
+                    offset_m: td.offset_m,
+                    armed: td.armed,
+                },
+                ContactEvent::GroundContact(_) => Contact::Ground,
+            };
+            observer.contact(t + dt, contact);
             break;
         }
     }
+    Ok(observer.finish(seed))
+}
 
-    Ok(RunMetrics {
-        seed,
-        outcome,
-        success: outcome == Outcome::Landed,
-        ttl_s: land_time,
-        final_inplane_error_m: final_inplane,
-        inplane_error_mean_m: inplane.mean(),
-        inplane_error_std_m: inplane.std(),
-        mode_switches: switches,
-        touchdown_offset_m: touchdown_offset,
-        estimator: est_metrics.finish(),
-        max_body_rate_cmd_rad_s: max_rate,
-        max_descent_speed_m_s: max_descent,
-        end_time_s: end_time,
-    })
+/// True while a `marker_loss` fault of the scenario hides the marker at capture time `t_s`.
+fn marker_lost(scenario: &Scenario, t_s: f64) -> bool {
+    scenario
+        .faults
+        .iter()
+        .any(|f| f.kind == FaultKind::MarkerLoss && f.active_at(t_s))
+}
+
+fn track_of(status: EstimatorStatus) -> Track {
+    match status {
+        EstimatorStatus::Initializing => Track::Initializing,
+        EstimatorStatus::Tracking => Track::Tracking,
+        EstimatorStatus::Coasting => Track::Coasting,
+        EstimatorStatus::Lost => Track::Lost,
+    }
 }
 
 /// `runs` runs with seeds `seed`, `seed + 1`, ... on `threads` threads; results in seed order,

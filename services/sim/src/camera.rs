@@ -100,6 +100,10 @@ pub struct CameraModelParams {
     pub noise_std_enu_m: [f64; 3],
     /// Side of the square marker, m, > 0. Default 0.15.
     pub marker_size_m: f64,
+    /// Side of a second, smaller marker nested at the centre of the first (the close-range
+    /// layout of Remark 9), m, in [0, marker_size_m); 0 = none. The measurement exists while
+    /// either marker fits in the image. Default 0.
+    pub inner_marker_size_m: f64,
     /// Camera mounting on the Follower.
     pub mount: CameraMount,
 }
@@ -115,6 +119,7 @@ impl Default for CameraModelParams {
             bias_enu_m: [0.042, 0.014, 0.045],
             noise_std_enu_m: [0.042, 0.035, 0.077],
             marker_size_m: 0.15,
+            inner_marker_size_m: 0.0,
             mount: CameraMount::default(),
         }
     }
@@ -156,6 +161,15 @@ impl CameraModelParams {
             );
         }
         c.positive("marker_size_m", self.marker_size_m);
+        if !(self.inner_marker_size_m >= 0.0 && self.inner_marker_size_m < self.marker_size_m) {
+            c.fail(
+                "inner_marker_size_m",
+                format!(
+                    "must be in [0, marker_size_m = {}) (got {})",
+                    self.marker_size_m, self.inner_marker_size_m
+                ),
+            );
+        }
         c.section("mount", |c| {
             let r = self.mount.rotation();
             let flat: Vec<f64> = r.iter().copied().collect();
@@ -247,7 +261,13 @@ impl CameraModel {
     pub fn min_visible_height_m(&self) -> f64 {
         let half_w = 0.5 * f64::from(self.params.resolution_px[0]);
         let half_h = 0.5 * f64::from(self.params.resolution_px[1]);
-        0.5 * self.params.marker_size_m * self.focal_px / half_w.min(half_h)
+        let inner = self.params.inner_marker_size_m;
+        let size = if inner > 0.0 {
+            inner
+        } else {
+            self.params.marker_size_m
+        };
+        0.5 * size * self.focal_px / half_w.min(half_h)
     }
 
     /// Camera centre, m, ENU, and the rotation ENU → camera, at `truth`.
@@ -264,12 +284,17 @@ impl CameraModel {
     /// above the deck plane or a corner is not in front of the camera. The corners may lie
     /// outside the image.
     pub fn marker_corners_px(&self, truth: &GroundTruth) -> Option<[[f64; 2]; 4]> {
+        self.square_corners_px(truth, self.params.marker_size_m)
+    }
+
+    /// The image corners of a square of side `size_m` centred on the deck.
+    fn square_corners_px(&self, truth: &GroundTruth, size_m: f64) -> Option<[[f64; 2]; 4]> {
         let (cam, enu_to_cam) = self.pose(truth);
         let normal = truth.deck_attitude * Vec3::z();
         if normal.dot(&(cam - truth.carrier_position_m)) <= 0.0 {
             return None;
         }
-        let a = 0.5 * self.params.marker_size_m;
+        let a = 0.5 * size_m;
         let cx = 0.5 * f64::from(self.params.resolution_px[0]);
         let cy = 0.5 * f64::from(self.params.resolution_px[1]);
         let mut out = [[0.0; 2]; 4];
@@ -289,9 +314,15 @@ impl CameraModel {
 
     /// Whether the whole marker is in the image at `truth` (true geometry, no noise).
     pub fn marker_in_fov(&self, truth: &GroundTruth) -> bool {
+        let inner = self.params.inner_marker_size_m;
+        self.square_in_image(truth, self.params.marker_size_m)
+            || (inner > 0.0 && self.square_in_image(truth, inner))
+    }
+
+    fn square_in_image(&self, truth: &GroundTruth, size_m: f64) -> bool {
         let w = f64::from(self.params.resolution_px[0]);
         let h = f64::from(self.params.resolution_px[1]);
-        self.marker_corners_px(truth).is_some_and(|c| {
+        self.square_corners_px(truth, size_m).is_some_and(|c| {
             c.iter()
                 .all(|[u, v]| (0.0..=w).contains(u) && (0.0..=h).contains(v))
         })
@@ -686,5 +717,31 @@ mod tests {
             CameraMount::default().rotation_body_to_camera
         );
         assert!(toml::from_str::<CameraModelParams>("fov_deg = 60.0\n").is_err());
+    }
+}
+
+#[cfg(test)]
+mod nested_marker_tests {
+    use super::*;
+    use crate::{FollowerState, World, WorldParams};
+
+    #[test]
+    fn a_nested_marker_is_seen_below_the_large_one() {
+        // GIVEN the default camera with a 4 cm marker nested in the 15 cm one
+        let params = CameraModelParams {
+            inner_marker_size_m: 0.04,
+            ..CameraModelParams::default()
+        };
+        let nested = CameraModel::new(&params, 1);
+        let single = CameraModel::new(&CameraModelParams::default(), 1);
+        // THEN it stays visible well below where the large marker leaves the image
+        assert!(nested.min_visible_height_m() < 0.05);
+        assert!(single.min_visible_height_m() > 0.17);
+        // (the default Carrier hovers at [0, 0, 1] m)
+        let params = WorldParams::default();
+        let start = FollowerState::hovering(Vec3::new(0.03, 0.0, 1.12), &params.follower);
+        let truth = World::new(&params, start, 1).unwrap().truth();
+        assert!(nested.marker_in_fov(&truth));
+        assert!(!single.marker_in_fov(&truth));
     }
 }

@@ -125,6 +125,8 @@ pub struct CameraSpec {
     pub bias: Option<[f64; 3]>,
     /// m: side of the ArUco marker.
     pub marker_size_m: Option<f64>,
+    /// m: side of a smaller marker nested at the centre (close range, Remark 9); 0 = none.
+    pub inner_marker_size_m: Option<f64>,
 }
 
 /// What a fault does.
@@ -413,6 +415,17 @@ impl CameraSpec {
         if let Some(v) = self.marker_size_m {
             c.positive("marker_size_m", v);
         }
+        if let Some(v) = self.inner_marker_size_m {
+            let outer = self
+                .marker_size_m
+                .unwrap_or(remora_sim::CameraModelParams::default().marker_size_m);
+            if !(v >= 0.0 && v < outer) {
+                c.fail(
+                    "inner_marker_size_m",
+                    format!("must be in [0, marker_size_m = {outer}) (got {v})"),
+                );
+            }
+        }
     }
 }
 
@@ -591,6 +604,7 @@ impl Scenario {
             bias_enu_m: s.bias.unwrap_or(d.bias_enu_m),
             noise_std_enu_m: s.noise_std.unwrap_or(d.noise_std_enu_m),
             marker_size_m: s.marker_size_m.unwrap_or(d.marker_size_m),
+            inner_marker_size_m: s.inner_marker_size_m.unwrap_or(d.inner_marker_size_m),
             mount: remora_sim::CameraMount {
                 rotation_body_to_camera: estimator.camera_rotation_body,
                 offset_body_m: estimator.camera_offset_body_m,

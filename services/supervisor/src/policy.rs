@@ -1,0 +1,455 @@
+//! The flight policy: what remora asks of the autopilot and of guidance, from what it sees.
+//! Pure: time and observations in, a decision out.
+
+use remora_config::SupervisorParams;
+use remora_msgs::SupervisorState;
+
+/// The Carrier estimator's status as the policy needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Track {
+    Initializing,
+    Tracking,
+    Coasting,
+    Lost,
+}
+
+/// A fresh Carrier estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimateView {
+    pub status: Track,
+    /// s since the capture of the last accepted marker measurement.
+    pub measurement_age_s: f64,
+    /// m, ENU: the estimated deck height.
+    pub deck_height_m: f64,
+}
+
+/// A fresh autopilot status.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutopilotView {
+    pub offboard_active: bool,
+    pub armed: bool,
+    pub landed: bool,
+}
+
+/// What the policy sees at one tick. `None` = that stream is not fresh.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observations {
+    /// s, monotonic.
+    pub now_s: f64,
+    /// Every process of the graph is ready (first sample out).
+    pub graph_ready: bool,
+    pub estimate: Option<EstimateView>,
+    /// m, ENU: the Follower's height.
+    pub follower_height_m: Option<f64>,
+    pub autopilot: Option<AutopilotView>,
+    /// Guidance reports land mode.
+    pub landing: bool,
+    /// A flight-critical process is down for good (restart limit reached).
+    pub process_lost: bool,
+}
+
+/// Where the flight is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// Waiting for the graph.
+    Idle,
+    /// Setpoints streaming, offboard requested, not yet engaged.
+    Engaging,
+    /// remora in control, landing.
+    InControl,
+    /// remora in control, no descent (marker lost for a while, or low and blind).
+    Holding,
+    /// Climbing to the safe height before handing back.
+    Aborting,
+    /// Land mode reached; waiting for the disarm.
+    Landing,
+    /// Touched down and disarmed. Terminal.
+    Landed,
+    /// Control handed back to the autopilot (position hold). Terminal.
+    HandedBack,
+}
+
+/// Why the flight left the nominal path (for the log and the report).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    MarkerLost,
+    OffboardRefused,
+    AutopilotLeftOffboard,
+    ProcessLost,
+    AbortClimbDone,
+    AbortClimbTimeout,
+}
+
+/// The decision of one tick: what SupervisorCommand carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    pub state: SupervisorState,
+    pub request_offboard: bool,
+    pub hold_descent: bool,
+    pub abort: bool,
+    /// m above the deck.
+    pub safe_height_m: f64,
+}
+
+/// How long offboard may take to engage once requested, s.
+pub const ENGAGE_TIMEOUT_S: f64 = 10.0;
+/// Longest abort climb before handing back anyway, s.
+pub const ABORT_CLIMB_TIMEOUT_S: f64 = 10.0;
+/// The abort climb is done this close below the safe height, m.
+pub const ABORT_HEIGHT_TOLERANCE_M: f64 = 0.1;
+
+/// The policy's state.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    params: SupervisorParams,
+    phase: Phase,
+    since_s: f64,
+    reason: Option<Reason>,
+    /// Monotonic time (s) of the last marker capture seen through the estimate.
+    last_capture_s: Option<f64>,
+    last_deck_height_m: Option<f64>,
+    holds: u32,
+}
+
+impl Policy {
+    pub fn new(params: SupervisorParams) -> Self {
+        Self {
+            params,
+            phase: Phase::Idle,
+            since_s: 0.0,
+            reason: None,
+            last_capture_s: None,
+            last_deck_height_m: None,
+            holds: 0,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn reason(&self) -> Option<Reason> {
+        self.reason
+    }
+
+    /// Number of times a hold was entered.
+    pub fn holds(&self) -> u32 {
+        self.holds
+    }
+
+    /// The last deck height seen, m ENU.
+    pub fn last_deck_height_m(&self) -> Option<f64> {
+        self.last_deck_height_m
+    }
+
+    /// True once the flight has ended (landed or handed back).
+    pub fn finished(&self) -> bool {
+        matches!(self.phase, Phase::Landed | Phase::HandedBack)
+    }
+
+    fn enter(&mut self, phase: Phase, now_s: f64) {
+        if phase == Phase::Holding && self.phase != Phase::Holding {
+            self.holds += 1;
+        }
+        self.phase = phase;
+        self.since_s = now_s;
+    }
+
+    fn hand_back(&mut self, reason: Reason, now_s: f64) {
+        self.reason.get_or_insert(reason);
+        self.enter(Phase::HandedBack, now_s);
+    }
+
+    fn abort(&mut self, reason: Reason, now_s: f64) {
+        self.reason.get_or_insert(reason);
+        self.enter(Phase::Aborting, now_s);
+    }
+
+    /// Seconds since the last marker capture (∞ if none yet).
+    fn marker_age_s(&self, now_s: f64) -> f64 {
+        self.last_capture_s
+            .map_or(f64::INFINITY, |t| (now_s - t).max(0.0))
+    }
+
+    /// One tick.
+    pub fn step(&mut self, o: &Observations) -> Decision {
+        let now = o.now_s;
+        if let Some(e) = o.estimate {
+            if e.measurement_age_s.is_finite() && e.status != Track::Initializing
+                || e.status == Track::Tracking
+            {
+                let capture = now - e.measurement_age_s.max(0.0);
+                self.last_capture_s = Some(self.last_capture_s.map_or(capture, |t| t.max(capture)));
+            }
+            if e.deck_height_m.is_finite() {
+                self.last_deck_height_m = Some(e.deck_height_m);
+            }
+        }
+        let marker_age = self.marker_age_s(now);
+        let height_above_deck = match (o.follower_height_m, self.last_deck_height_m) {
+            (Some(f), Some(d)) => Some(f - d),
+            _ => None,
+        };
+        let in_offboard = o.autopilot.map(|a| a.offboard_active);
+        let p = &self.params;
+
+        match self.phase {
+            Phase::Idle => {
+                if o.graph_ready {
+                    self.enter(Phase::Engaging, now);
+                }
+            }
+            Phase::Engaging => {
+                if in_offboard == Some(true) {
+                    self.enter(Phase::InControl, now);
+                } else if now - self.since_s > ENGAGE_TIMEOUT_S {
+                    self.hand_back(Reason::OffboardRefused, now);
+                }
+            }
+            Phase::InControl | Phase::Holding => {
+                if o.landing {
+                    self.enter(Phase::Landing, now);
+                } else if o.process_lost {
+                    self.abort(Reason::ProcessLost, now);
+                } else if in_offboard == Some(false) {
+                    self.hand_back(Reason::AutopilotLeftOffboard, now);
+                } else if marker_age > p.marker_abort_s {
+                    self.abort(Reason::MarkerLost, now);
+                } else {
+                    let coasting = !matches!(o.estimate.map(|e| e.status), Some(Track::Tracking));
+                    let low = height_above_deck.is_some_and(|h| h < p.blind_descent_floor_m);
+                    let hold = marker_age > p.marker_hold_s || (coasting && low);
+                    let next = if hold {
+                        Phase::Holding
+                    } else {
+                        Phase::InControl
+                    };
+                    if next != self.phase {
+                        self.enter(next, now);
+                    }
+                }
+            }
+            Phase::Aborting => {
+                let climbed = height_above_deck
+                    .is_some_and(|h| h >= p.safe_height_m - ABORT_HEIGHT_TOLERANCE_M);
+                if in_offboard == Some(false) {
+                    self.enter(Phase::HandedBack, now);
+                } else if climbed {
+                    self.reason = self.reason.or(Some(Reason::AbortClimbDone));
+                    self.enter(Phase::HandedBack, now);
+                } else if now - self.since_s > ABORT_CLIMB_TIMEOUT_S {
+                    self.reason = self.reason.or(Some(Reason::AbortClimbTimeout));
+                    self.enter(Phase::HandedBack, now);
+                }
+            }
+            Phase::Landing => {
+                if let Some(a) = o.autopilot {
+                    if !a.armed || a.landed {
+                        self.enter(Phase::Landed, now);
+                    }
+                }
+            }
+            Phase::Landed | Phase::HandedBack => {}
+        }
+        self.decision()
+    }
+
+    /// The command for the current phase.
+    pub fn decision(&self) -> Decision {
+        let safe = self.params.safe_height_m;
+        let d = |state, request_offboard, hold_descent, abort| Decision {
+            state,
+            request_offboard,
+            hold_descent,
+            abort,
+            safe_height_m: safe,
+        };
+        match self.phase {
+            Phase::Idle => d(SupervisorState::Idle, false, true, false),
+            Phase::Engaging => d(SupervisorState::Standby, true, true, false),
+            Phase::InControl | Phase::Landing => d(SupervisorState::Offboard, true, false, false),
+            Phase::Holding => d(SupervisorState::Hold, true, true, false),
+            Phase::Aborting => d(SupervisorState::Abort, true, true, true),
+            Phase::Landed => d(SupervisorState::Idle, false, true, false),
+            Phase::HandedBack => d(SupervisorState::HandBack, false, true, false),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params() -> SupervisorParams {
+        SupervisorParams::default()
+    }
+
+    fn obs(now_s: f64) -> Observations {
+        Observations {
+            now_s,
+            graph_ready: true,
+            estimate: Some(EstimateView {
+                status: Track::Tracking,
+                measurement_age_s: 0.03,
+                deck_height_m: 1.0,
+            }),
+            follower_height_m: Some(2.5),
+            autopilot: Some(AutopilotView {
+                offboard_active: true,
+                armed: true,
+                landed: false,
+            }),
+            landing: false,
+            process_lost: false,
+        }
+    }
+
+    /// A policy engaged and in control at t = 1 s.
+    fn in_control() -> Policy {
+        let mut p = Policy::new(params());
+        let mut o = obs(0.0);
+        o.autopilot = Some(AutopilotView {
+            offboard_active: false,
+            armed: true,
+            landed: false,
+        });
+        assert_eq!(p.step(&o).state, SupervisorState::Standby);
+        assert!(p.decision().request_offboard && p.decision().hold_descent);
+        p.step(&obs(1.0));
+        assert_eq!(p.phase(), Phase::InControl);
+        p
+    }
+
+    fn lose_marker(o: &mut Observations, since_s: f64) {
+        let e = o.estimate.as_mut().unwrap();
+        e.status = Track::Coasting;
+        e.measurement_age_s = o.now_s - since_s;
+    }
+
+    #[test]
+    fn waits_for_the_graph_then_engages_then_lands() {
+        let mut p = Policy::new(params());
+        let mut o = obs(0.0);
+        o.graph_ready = false;
+        assert_eq!(p.step(&o).state, SupervisorState::Idle);
+        let mut p = in_control();
+        assert!(!p.decision().hold_descent);
+        let mut o = obs(5.0);
+        o.landing = true;
+        p.step(&o);
+        assert_eq!(p.phase(), Phase::Landing);
+        o.autopilot = Some(AutopilotView {
+            offboard_active: true,
+            armed: false,
+            landed: true,
+        });
+        p.step(&o);
+        assert!(p.finished() && p.phase() == Phase::Landed);
+    }
+
+    #[test]
+    fn offboard_refused_hands_back() {
+        let mut p = Policy::new(params());
+        let mut o = obs(0.0);
+        o.autopilot = Some(AutopilotView {
+            offboard_active: false,
+            armed: true,
+            landed: false,
+        });
+        p.step(&o);
+        o.now_s = ENGAGE_TIMEOUT_S + 0.1;
+        assert_eq!(p.step(&o).state, SupervisorState::HandBack);
+        assert_eq!(p.reason(), Some(Reason::OffboardRefused));
+    }
+
+    #[test]
+    fn short_loss_holds_then_resumes() {
+        let mut p = in_control();
+        // GIVEN the marker unseen since t = 2 s
+        let mut o = obs(2.3);
+        lose_marker(&mut o, 2.0);
+        // WHEN 0.3 s < hold time THEN descent continues (high above the deck)
+        assert!(!p.step(&o).hold_descent);
+        // WHEN 0.6 s > hold time THEN hold
+        o.now_s = 2.6;
+        lose_marker(&mut o, 2.0);
+        let d = p.step(&o);
+        assert!(d.hold_descent && d.state == SupervisorState::Hold && !d.abort);
+        // WHEN reacquired THEN resume
+        let d = p.step(&obs(2.9));
+        assert!(!d.hold_descent && d.state == SupervisorState::Offboard);
+        assert_eq!(p.holds(), 1);
+    }
+
+    #[test]
+    fn long_loss_aborts_climbs_and_hands_back() {
+        let mut p = in_control();
+        let mut o = obs(5.0);
+        lose_marker(&mut o, 1.5);
+        let d = p.step(&o);
+        assert!(d.abort && d.hold_descent && d.state == SupervisorState::Abort);
+        assert_eq!(p.reason(), Some(Reason::MarkerLost));
+        // Still climbing: 2.0 m with the deck at 1.0 is 1.0 m above it, below the 1.5 m.
+        o.now_s = 6.0;
+        o.follower_height_m = Some(2.0);
+        assert!(p.step(&o).abort);
+        // Climbed.
+        o.follower_height_m = Some(2.45);
+        let d = p.step(&o);
+        assert_eq!(d.state, SupervisorState::HandBack);
+        assert!(!d.request_offboard && p.finished());
+    }
+
+    #[test]
+    fn a_dead_estimator_counts_as_a_lost_marker() {
+        let mut p = in_control();
+        let mut o = obs(1.0);
+        p.step(&o);
+        o.estimate = None;
+        o.now_s = 1.0 + params().marker_hold_s + 0.1;
+        assert!(p.step(&o).hold_descent);
+        o.now_s = 1.0 + params().marker_abort_s + 0.1;
+        assert!(p.step(&o).abort);
+    }
+
+    #[test]
+    fn never_descends_blind_low_over_the_deck() {
+        let mut p = in_control();
+        // GIVEN 0.3 m above the deck, below the blind floor, estimator coasting for 0.1 s only
+        let mut o = obs(3.0);
+        o.follower_height_m = Some(1.3);
+        lose_marker(&mut o, 2.9);
+        // THEN hold at once, long before the hold time
+        assert!(p.step(&o).hold_descent);
+        // and high above the deck the same short loss does not hold
+        let mut p = in_control();
+        o.follower_height_m = Some(2.5);
+        assert!(!p.step(&o).hold_descent);
+    }
+
+    #[test]
+    fn autopilot_failsafe_or_pilot_takeover_is_respected() {
+        let mut p = in_control();
+        let mut o = obs(3.0);
+        o.autopilot = Some(AutopilotView {
+            offboard_active: false,
+            armed: true,
+            landed: false,
+        });
+        assert_eq!(p.step(&o).state, SupervisorState::HandBack);
+        assert_eq!(p.reason(), Some(Reason::AutopilotLeftOffboard));
+        // A stale status (link down) is not a hand back by itself.
+        let mut p = in_control();
+        o.autopilot = None;
+        assert_eq!(p.step(&o).state, SupervisorState::Offboard);
+    }
+
+    #[test]
+    fn a_lost_process_aborts() {
+        let mut p = in_control();
+        let mut o = obs(3.0);
+        o.process_lost = true;
+        assert!(p.step(&o).abort);
+        assert_eq!(p.reason(), Some(Reason::ProcessLost));
+    }
+}
