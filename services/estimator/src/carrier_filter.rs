@@ -19,6 +19,9 @@ pub type ImmEstimator = Estimator<Imm<StraightWithTurnRate, CoordinatedTurn, 7>>
 
 /// The Carrier estimator with the model of `params.model`. Every variant has the same
 /// latency-exact fusion, gate, re-initialisation and status; only the prediction differs.
+// The variants differ in size by their state (the IMM's is the largest); a filter is built once
+// and stays in place, so boxing would only add an indirection.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum CarrierFilter {
     /// The paper's constant velocity.

@@ -330,6 +330,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn transition_over_dt_is_the_matrix_power() {
         // GIVEN Π over 1 s
         let f = imm();

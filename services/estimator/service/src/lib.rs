@@ -1,0 +1,234 @@
+//! The estimator process's decisions, kept out of `main.rs` so they can be tested without a
+//! bus: how FollowerState and MarkerMeasurement samples feed [`remora_estimator::CarrierFilter`],
+//! and when and what CarrierEstimate is published.
+//!
+//! Times: the filter runs on CLOCK_MONOTONIC seconds (ns · 1e-9); a marker is fused at its
+//! capture time (`stamp_ns`), the published estimate is predicted to `now`. Nothing here reads a
+//! clock or a port.
+
+use remora_core::check::InvalidValues;
+use remora_estimator::{
+    CarrierFilter, EstimatorParams, EstimatorStatus, Fused, FollowerSample, MarkerObservation,
+    Rejection,
+};
+use remora_msgs::{CarrierEstimate, CarrierStatus, FollowerState, Header, MarkerMeasurement};
+
+/// CLOCK_MONOTONIC ns → the filter's seconds.
+pub fn seconds(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+/// The Follower sample of a FollowerState (time = its stamp).
+pub fn follower_sample(s: &FollowerState) -> FollowerSample {
+    FollowerSample {
+        t_s: seconds(s.header.stamp_ns),
+        position_enu_m: s.position(),
+        velocity_enu_m_s: s.velocity(),
+        attitude: s.attitude(),
+    }
+}
+
+/// What one marker sample did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MarkerOutcome {
+    /// A processed frame without a marker (`detected == 0`): counted, not fused.
+    NoMarker,
+    /// Fused (or used to initialise the filter).
+    Accepted(Fused),
+    /// Refused by the filter (gate, order, no Follower pose, non-finite).
+    Rejected(Rejection),
+}
+
+/// The status byte of the published sample.
+pub fn status_of(s: EstimatorStatus) -> CarrierStatus {
+    match s {
+        EstimatorStatus::Initializing => CarrierStatus::Initializing,
+        EstimatorStatus::Tracking => CarrierStatus::Tracking,
+        EstimatorStatus::Coasting => CarrierStatus::Coasting,
+        EstimatorStatus::Lost => CarrierStatus::Lost,
+    }
+}
+
+/// The filter, the origin of its newest accepted measurement, and the frame counts.
+#[derive(Debug, Clone)]
+pub struct EstimatorService {
+    filter: CarrierFilter,
+    /// `origin_ns` of the last accepted measurement (its capture time), 0 before any.
+    origin_ns: u64,
+    frames_without_marker: u64,
+    follower_states: u64,
+}
+
+impl EstimatorService {
+    /// The model `params.model` names; refuses invalid parameters.
+    pub fn new(params: EstimatorParams) -> Result<Self, InvalidValues> {
+        Ok(Self {
+            filter: CarrierFilter::new(params)?,
+            origin_ns: 0,
+            frames_without_marker: 0,
+            follower_states: 0,
+        })
+    }
+
+    pub fn filter(&self) -> &CarrierFilter {
+        &self.filter
+    }
+
+    /// Frames received with `detected == 0`.
+    pub fn frames_without_marker(&self) -> u64 {
+        self.frames_without_marker
+    }
+
+    /// Records an admitted Follower state; false if the history refused it (not newer than the
+    /// previous one; counted by the filter).
+    pub fn on_follower_state(&mut self, s: &FollowerState) -> bool {
+        self.follower_states += 1;
+        self.filter.push_follower(follower_sample(s)).is_ok()
+    }
+
+    /// Uses an admitted marker sample: counts a frame without a marker, fuses a detection at
+    /// its capture time (`header.stamp_ns`).
+    pub fn on_marker(&mut self, m: &MarkerMeasurement) -> MarkerOutcome {
+        let Some(position_camera_m) = m.position_camera() else {
+            self.frames_without_marker += 1;
+            return MarkerOutcome::NoMarker;
+        };
+        let capture_ns = m.header.stamp_ns;
+        match self.filter.fuse(&MarkerObservation {
+            capture_s: seconds(capture_ns),
+            position_camera_m,
+        }) {
+            Ok(f) => {
+                self.origin_ns = if m.header.origin_ns != 0 {
+                    m.header.origin_ns
+                } else {
+                    capture_ns
+                };
+                MarkerOutcome::Accepted(f)
+            }
+            Err(r) => MarkerOutcome::Rejected(r),
+        }
+    }
+
+    /// The estimate predicted to `now_ns`, as the sample to publish; `None` before the filter is
+    /// initialised or if the sample would not validate (never NaN on the bus).
+    /// `input_rejections`: markers refused before the filter (invalid, stale, out of order),
+    /// added to the filter's rejections.
+    pub fn estimate(&self, now_ns: u64, input_rejections: u64) -> Option<CarrierEstimate> {
+        let e = self.filter.estimate_at(seconds(now_ns));
+        let finite = e
+            .position_enu_m
+            .iter()
+            .chain(e.velocity_enu_m_s.iter())
+            .chain(e.position_std_m.iter())
+            .chain(e.velocity_std_m_s.iter())
+            .all(|v| v.is_finite())
+            && e.age_s.is_finite();
+        if !finite {
+            return None;
+        }
+        let msg = CarrierEstimate::new(
+            Header::stamped(now_ns, self.origin_ns),
+            status_of(e.status),
+            &e.position_enu_m,
+            &e.velocity_enu_m_s,
+            &e.position_std_m,
+            &e.velocity_std_m_s,
+            e.age_s.max(0.0),
+            e.accepted,
+            e.rejected + input_rejections,
+        );
+        msg.validate().ok().map(|()| msg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use remora_core::{Quat, Vec3};
+    use remora_estimator::CameraMount;
+
+    const MS: u64 = 1_000_000;
+    /// A plausible CLOCK_MONOTONIC: a host up for 3 days.
+    const T0: u64 = 3 * 86_400 * 1_000_000_000;
+
+    fn state(stamp_ns: u64, position: Vec3) -> FollowerState {
+        FollowerState::new(
+            Header::stamped(stamp_ns, 0),
+            &position,
+            &Vec3::zeros(),
+            &Quat::identity(),
+            &Vec3::zeros(),
+        )
+    }
+
+    #[test]
+    fn nothing_before_initialisation_then_an_estimate_near_the_truth() {
+        let params = EstimatorParams::default();
+        let camera = CameraMount::from_params(&params);
+        let mut s = EstimatorService::new(params).unwrap();
+        let carrier = Vec3::new(0.3, -0.2, 1.0);
+        let follower = Vec3::new(0.0, 0.0, 2.5);
+        // GIVEN no measurement THEN nothing to publish
+        assert!(s.estimate(T0, 0).is_none());
+        // AND a frame without a marker is only counted
+        assert_eq!(
+            s.on_marker(&MarkerMeasurement::no_detection(Header::stamped(T0, T0))),
+            MarkerOutcome::NoMarker
+        );
+        assert_eq!(s.frames_without_marker(), 1);
+        assert!(s.estimate(T0, 0).is_none());
+        // WHEN 200 Hz states and 30 Hz exact markers arrive for 1 s
+        let mut last_capture = 0;
+        for k in 0..200u64 {
+            let t = T0 + k * 5 * MS;
+            assert!(s.on_follower_state(&state(t, follower)));
+            if k % 7 == 6 {
+                let capture = t - 10 * MS;
+                let sample = follower_sample(&state(capture, follower));
+                let y = camera.measure(&sample, &carrier);
+                let m = MarkerMeasurement::detection(
+                    Header::stamped(capture, capture),
+                    0,
+                    &y,
+                    0.0,
+                    0.0,
+                    0,
+                );
+                assert!(matches!(s.on_marker(&m), MarkerOutcome::Accepted(_)));
+                last_capture = capture;
+            }
+        }
+        // THEN the estimate at now is the Carrier, tracking, with the chain's origin
+        let now = T0 + 1_000 * MS;
+        let e = s.estimate(now, 3).unwrap();
+        assert!(e.validate().is_ok());
+        assert_eq!(e.status(), Some(CarrierStatus::Tracking));
+        assert!((e.position() - carrier).norm() < 1e-3, "{e:?}");
+        assert!(e.velocity().norm() < 1e-2);
+        assert_eq!(e.header.stamp_ns, now);
+        assert_eq!(e.header.origin_ns, last_capture);
+        assert!((e.last_measurement_age_s - seconds(now - last_capture)).abs() < 1e-6);
+        assert_eq!(e.rejected, 3);
+        assert!(e.accepted >= 28);
+        // AND a state not newer than the previous is refused
+        assert!(!s.on_follower_state(&state(T0, follower)));
+        // AND a marker captured when no Follower pose is known is rejected
+        let m = MarkerMeasurement::detection(
+            Header::stamped(now + 10_000 * MS, now + 10_000 * MS),
+            0,
+            &Vec3::new(0.0, 0.0, 1.5),
+            0.0,
+            0.0,
+            0,
+        );
+        assert!(matches!(s.on_marker(&m), MarkerOutcome::Rejected(_)));
+    }
+
+    #[test]
+    fn ns_to_seconds_keeps_sub_microsecond_resolution_after_days() {
+        let a = seconds(T0);
+        let b = seconds(T0 + 1_000);
+        assert!(((b - a) - 1e-6).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,157 @@
+//! remora-estimator: the Carrier estimator (paper §IV, DESIGN.md §5, latency-exact fusion) as a
+//! process of the graph.
+//!
+//! | dir | topic | type | rate | buffer / gate |
+//! |---|---|---|---|---|
+//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16); `inputs.follower_state_max_age_s` |
+//! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | stream (16); `inputs.marker_max_age_s` (capture → arrival) |
+//! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
+//!
+//! Follower states go into the filter's history (drained before the markers of the same
+//! wake-up, so a marker finds the pose at its capture time); a detection is fused at its capture
+//! time (`stamp_ns`); frames without a marker are counted, not fused. Nothing is published
+//! before the filter is initialised; every sample is validated before it is published (never a
+//! NaN). `rejected` = the filter's rejections + markers refused by the input gate.
+//!
+//! stderr: one `ready` line once the ports are open, then status changes and a summary at most
+//! every 5 s when counts changed. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus error or
+//! invalid estimator parameters, 2 on bad arguments or configuration.
+
+use anyhow::{Context, Result, anyhow};
+use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_config::{Config, InputLimits, service};
+use remora_estimator_service::{EstimatorService, MarkerOutcome};
+use remora_msgs::{CarrierEstimate, FollowerState, MarkerMeasurement};
+use std::process::ExitCode;
+use std::time::Duration;
+
+const NAME: &str = "remora-estimator";
+const REPORT_EVERY_NS: u64 = 5_000_000_000;
+
+fn main() -> ExitCode {
+    let Some((_args, setup)) = service::start(NAME, &[]) else {
+        return ExitCode::SUCCESS;
+    };
+    match run(&setup.config) {
+        Ok(()) => {
+            eprintln!("{NAME}: stopped");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{NAME}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(config: &Config) -> Result<()> {
+    let ns = &config.vehicle.namespace;
+    let limits = &config.inputs;
+    let mut law = EstimatorService::new(config.estimator.clone())
+        .map_err(|e| anyhow!("invalid estimator parameters:\n{e}"))?;
+    let bus = Bus::open(ns, "estimator").context("opening the bus")?;
+    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream())?;
+    let markers = bus.subscriber::<MarkerMeasurement>(SubscriberOptions::stream())?;
+    let mut estimates = bus.publisher::<CarrierEstimate>()?;
+
+    let mut state_gate =
+        InputGate::new("follower_state", InputLimits::ns(limits.follower_state_max_age_s));
+    let mut marker_gate = InputGate::new("marker", InputLimits::ns(limits.marker_max_age_s));
+
+    let waitset = WaitSet::new()?;
+    let mut waiter = waitset.waiter();
+    waiter.attach(&states)?;
+    let on_marker = waiter.attach(&markers)?;
+    let tick = waiter.every(Duration::from_secs_f64(1.0 / config.estimator.rate_hz))?;
+    eprintln!(
+        "{NAME}: ready (namespace {ns}, model {}, {} Hz, publishing {})",
+        config.estimator.model.name(),
+        config.estimator.rate_hz,
+        estimates.service_name()
+    );
+
+    let mut last_status = None;
+    let mut last_report_ns = now_ns();
+    let mut reported = (0, 0, 0, 0);
+    loop {
+        let wake = waiter.wait()?;
+        if wake.shutdown_requested() {
+            break;
+        }
+        // states first: a marker of this wake-up needs the pose at its capture time
+        while let Some(rx) = states.receive()? {
+            if state_gate.admit(&rx, now_ns()).is_ok() {
+                law.on_follower_state(&rx.sample);
+            }
+        }
+        let mut published = false;
+        if wake.fired(on_marker) {
+            while let Some(rx) = markers.receive()? {
+                if marker_gate.admit(&rx, now_ns()).is_err() {
+                    continue;
+                }
+                match law.on_marker(&rx.sample) {
+                    MarkerOutcome::Accepted(fused) => {
+                        if let remora_estimator::Fused::Initialised(reason) = fused {
+                            eprintln!("{NAME}: filter initialised ({reason:?})");
+                        }
+                        let now = now_ns();
+                        if let Some(e) = law.estimate(now, marker_gate.counters().rejected()) {
+                            publish(&mut estimates, e)?;
+                            published = true;
+                        }
+                    }
+                    MarkerOutcome::NoMarker | MarkerOutcome::Rejected(_) => {}
+                }
+            }
+        }
+        let now = now_ns();
+        if wake.fired(tick) && !published {
+            if let Some(e) = law.estimate(now, marker_gate.counters().rejected()) {
+                publish(&mut estimates, e)?;
+            }
+        }
+        let estimate = law.filter().estimate_at(remora_estimator_service::seconds(now));
+        if last_status != Some(estimate.status) {
+            eprintln!(
+                "{NAME}: status {:?} (accepted {}, rejected {})",
+                estimate.status, estimate.accepted, estimate.rejected
+            );
+            last_status = Some(estimate.status);
+        }
+        let counts = (
+            estimate.accepted,
+            estimate.rejected,
+            law.frames_without_marker(),
+            state_gate.counters().rejected() + marker_gate.counters().rejected(),
+        );
+        if counts != reported && now - last_report_ns >= REPORT_EVERY_NS {
+            eprintln!(
+                "{NAME}: markers accepted {}, rejected {:?}, frames without marker {}, \
+                 Follower states refused by the history {}; inputs: {} {:?}; {} {:?}",
+                estimate.accepted,
+                estimate.rejected_by,
+                law.frames_without_marker(),
+                estimate.follower_samples_rejected,
+                state_gate.topic(),
+                state_gate.counters(),
+                marker_gate.topic(),
+                marker_gate.counters(),
+            );
+            reported = counts;
+            last_report_ns = now;
+        }
+    }
+    Ok(())
+}
+
+fn publish(
+    estimates: &mut remora_bus::Publisher<CarrierEstimate>,
+    e: CarrierEstimate,
+) -> Result<()> {
+    let seq = estimates.publish(e)?;
+    if seq == 1 {
+        eprintln!("{NAME}: first carrier estimate published");
+    }
+    Ok(())
+}
