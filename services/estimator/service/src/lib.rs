@@ -8,7 +8,7 @@
 
 use remora_core::check::InvalidValues;
 use remora_estimator::{
-    CarrierFilter, EstimatorParams, EstimatorStatus, Fused, FollowerSample, MarkerObservation,
+    CarrierFilter, EstimatorParams, EstimatorStatus, FollowerSample, Fused, MarkerObservation,
     Rejection,
 };
 use remora_msgs::{CarrierEstimate, CarrierStatus, FollowerState, Header, MarkerMeasurement};

@@ -54,8 +54,10 @@ fn run(config: &Config) -> Result<()> {
     let markers = bus.subscriber::<MarkerMeasurement>(SubscriberOptions::stream())?;
     let mut estimates = bus.publisher::<CarrierEstimate>()?;
 
-    let mut state_gate =
-        InputGate::new("follower_state", InputLimits::ns(limits.follower_state_max_age_s));
+    let mut state_gate = InputGate::new(
+        "follower_state",
+        InputLimits::ns(limits.follower_state_max_age_s),
+    );
     let mut marker_gate = InputGate::new("marker", InputLimits::ns(limits.marker_max_age_s));
 
     let waitset = WaitSet::new()?;
@@ -111,7 +113,9 @@ fn run(config: &Config) -> Result<()> {
                 publish(&mut estimates, e)?;
             }
         }
-        let estimate = law.filter().estimate_at(remora_estimator_service::seconds(now));
+        let estimate = law
+            .filter()
+            .estimate_at(remora_estimator_service::seconds(now));
         if last_status != Some(estimate.status) {
             eprintln!(
                 "{NAME}: status {:?} (accepted {}, rejected {})",

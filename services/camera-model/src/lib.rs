@@ -1,0 +1,285 @@
+//! The SITL camera stand-in's logic, kept out of `main.rs` so it can be tested without a bus:
+//! GroundTruth samples drive [`remora_sim::CameraModel`] (the lockstep simulator's camera), and
+//! every frame it captures becomes one MarkerMeasurement — a detection, or `detected = 0` for a
+//! dropout, a marker out of view or an injected `marker_loss` fault — published when the model
+//! delivers it (capture + latency), stamped with the capture's host time.
+//!
+//! Frame times are tracked here with the model's own schedule (t_k = k / rate_hz, captured at
+//! the first truth sample with time ≥ t_k), so a frame without a detection is published at its
+//! delivery time as well: the model delivers in capture order, so a pending frame older than a
+//! delivered one, or due while nothing is delivered, had no detection.
+
+use remora_config::{Fault, FaultKind};
+use remora_msgs::{Contact, GroundTruth, Header, MarkerMeasurement};
+use remora_sim::{CameraMeasurement, CameraModelParams, ContactState};
+use std::collections::VecDeque;
+
+/// Same tolerance as the model's schedule, s.
+const TIME_EPS_S: f64 = 1e-9;
+
+/// The world model's truth from a GroundTruth sample (time = `sim_time_s`). The sample carries
+/// neither thrust nor wind, which the camera does not use: both 0.
+pub fn sim_truth(gt: &GroundTruth) -> remora_sim::GroundTruth {
+    let follower = gt.follower();
+    let carrier = gt.carrier();
+    remora_sim::GroundTruth {
+        time_s: gt.sim_time_s,
+        follower_position_m: follower.position,
+        follower_velocity_m_s: follower.velocity,
+        follower_attitude: follower.attitude,
+        follower_body_rate_flu_rad_s: follower.rate_or_acceleration,
+        follower_thrust_n: 0.0,
+        follower_armed: gt.armed == 1,
+        carrier_position_m: carrier.position,
+        carrier_velocity_m_s: carrier.velocity,
+        carrier_acceleration_m_s2: carrier.rate_or_acceleration,
+        deck_attitude: carrier.attitude,
+        deck_radius_m: gt.deck_radius_m,
+        wind_m_s2: remora_core::Vec3::zeros(),
+        contact: match gt.contact() {
+            Some(Contact::Deck) => ContactState::OnDeck,
+            Some(Contact::Ground) => ContactState::Crashed,
+            _ => ContactState::Airborne,
+        },
+    }
+}
+
+/// Host time (CLOCK_MONOTONIC ns) of simulated time `t_s`, from a GroundTruth sample stamped
+/// `stamp_ns` at simulated time `sim_time_s`.
+pub fn host_time_ns(stamp_ns: u64, sim_time_s: f64, t_s: f64) -> u64 {
+    let offset_ns = ((sim_time_s - t_s) * 1e9).round();
+    if offset_ns >= 0.0 {
+        stamp_ns.saturating_sub(offset_ns as u64)
+    } else {
+        stamp_ns.saturating_add((-offset_ns) as u64)
+    }
+}
+
+/// Whether a `marker_loss` fault hides the marker at simulated time `t_s`.
+pub fn marker_lost(faults: &[Fault], t_s: f64) -> bool {
+    faults
+        .iter()
+        .any(|f| f.kind == FaultKind::MarkerLoss && f.active_at(t_s))
+}
+
+/// One frame to publish.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    /// Capture time, simulated s.
+    pub capture_t_s: f64,
+    /// The model's detection, `None`: no marker in this frame.
+    pub detection: Option<CameraMeasurement>,
+}
+
+impl Frame {
+    /// The sample: stamp = origin = the capture's host time; a detection only if no
+    /// `marker_loss` fault is active at the capture.
+    pub fn message(
+        &self,
+        faults: &[Fault],
+        gt_stamp_ns: u64,
+        gt_sim_time_s: f64,
+    ) -> MarkerMeasurement {
+        let t_ns = host_time_ns(gt_stamp_ns, gt_sim_time_s, self.capture_t_s);
+        let header = Header::stamped(t_ns, t_ns);
+        match self.detection {
+            Some(m) if !marker_lost(faults, self.capture_t_s) && m.marker_camera_m.z > 0.0 => {
+                MarkerMeasurement::detection(header, 0, &m.marker_camera_m, 0.0, 0.0, 0)
+            }
+            _ => MarkerMeasurement::no_detection(header),
+        }
+    }
+}
+
+/// The frames captured and not yet published, on the model's schedule.
+#[derive(Debug, Clone)]
+pub struct FrameTracker {
+    rate_hz: f64,
+    latency_s: f64,
+    next_capture: u64,
+    /// Capture times of the frames in flight, oldest first.
+    pending: VecDeque<f64>,
+}
+
+impl FrameTracker {
+    pub fn new(params: &CameraModelParams) -> Self {
+        Self {
+            rate_hz: params.rate_hz,
+            latency_s: params.latency_s,
+            next_capture: 0,
+            pending: VecDeque::new(),
+        }
+    }
+
+    /// Call with every truth time `t_s` and what `CameraModel::sample` returned for it (after
+    /// the call); `out` receives the frames to publish now, oldest first.
+    pub fn on_sample(
+        &mut self,
+        t_s: f64,
+        delivered: Option<CameraMeasurement>,
+        out: &mut Vec<Frame>,
+    ) {
+        // the model's schedule (CameraModel::sample)
+        if t_s + TIME_EPS_S >= self.next_capture as f64 / self.rate_hz {
+            self.next_capture = ((t_s + TIME_EPS_S) * self.rate_hz).floor() as u64 + 1;
+            self.pending.push_back(t_s);
+        }
+        match delivered {
+            Some(m) => {
+                // frames captured before the delivered one were not detected
+                while let Some(&c) = self.pending.front() {
+                    if c < m.capture_t_s - TIME_EPS_S {
+                        self.pending.pop_front();
+                        out.push(Frame {
+                            capture_t_s: c,
+                            detection: None,
+                        });
+                    } else {
+                        break;
+                    }
+                }
+                if self
+                    .pending
+                    .front()
+                    .is_some_and(|&c| (c - m.capture_t_s).abs() <= TIME_EPS_S)
+                {
+                    self.pending.pop_front();
+                }
+                out.push(Frame {
+                    capture_t_s: m.capture_t_s,
+                    detection: Some(m),
+                });
+            }
+            None => {
+                // nothing due in the model: every frame due by now had no detection
+                while let Some(&c) = self.pending.front() {
+                    if c + self.latency_s <= t_s + TIME_EPS_S {
+                        self.pending.pop_front();
+                        out.push(Frame {
+                            capture_t_s: c,
+                            detection: None,
+                        });
+                    } else {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Frames captured and not yet published.
+    pub fn in_flight(&self) -> usize {
+        self.pending.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use remora_core::{Quat, Vec3};
+    use remora_msgs::BodyTruth;
+    use remora_sim::CameraModel;
+
+    fn gt(sim_time_s: f64, stamp_ns: u64, follower: Vec3) -> GroundTruth {
+        let body = |p: Vec3| BodyTruth {
+            position: p,
+            velocity: Vec3::zeros(),
+            attitude: Quat::identity(),
+            rate_or_acceleration: Vec3::zeros(),
+        };
+        GroundTruth::new(
+            Header::stamped(stamp_ns, 0),
+            sim_time_s,
+            &body(follower),
+            &body(Vec3::new(0.0, 0.0, 1.0)),
+            0.25,
+            true,
+            Contact::None,
+        )
+    }
+
+    /// Runs `seconds` of 200 Hz truth through the model and the tracker.
+    fn run(
+        params: &CameraModelParams,
+        faults: &[Fault],
+        seconds: f64,
+        follower: impl Fn(f64) -> Vec3,
+    ) -> Vec<(u64, MarkerMeasurement)> {
+        let mut camera = CameraModel::new(params, 1);
+        let mut frames = FrameTracker::new(params);
+        let mut out = Vec::new();
+        let mut published = Vec::new();
+        const T0: u64 = 1_000_000_000_000;
+        for k in 0..(seconds * 200.0) as u64 {
+            let t = k as f64 / 200.0;
+            let stamp = T0 + k * 5_000_000;
+            let sample = gt(t, stamp, follower(t));
+            let truth = sim_truth(&sample);
+            let m = camera.sample(&truth);
+            frames.on_sample(t, m, &mut out);
+            for f in out.drain(..) {
+                published.push((stamp, f.message(faults, stamp, t)));
+            }
+        }
+        published
+    }
+
+    #[test]
+    fn host_time_of_a_capture_is_the_stamp_minus_the_elapsed_sim_time() {
+        assert_eq!(host_time_ns(1_000_000_000, 10.0, 9.97), 970_000_000);
+        assert_eq!(host_time_ns(1_000_000_000, 10.0, 10.01), 1_010_000_000);
+        assert_eq!(host_time_ns(10, 10.0, 0.0), 0);
+    }
+
+    #[test]
+    fn every_frame_is_published_once_at_its_delivery_with_its_capture_stamp() {
+        // GIVEN the default 30 Hz camera 1.5 m above the marker, with 30 % dropouts
+        let params = CameraModelParams {
+            dropout_prob: 0.3,
+            ..CameraModelParams::default()
+        };
+        let out = run(&params, &[], 2.0, |_| Vec3::new(0.0, 0.0, 2.5));
+        // THEN one sample per frame (60 frames in 2 s, minus the last in flight)
+        assert!((58..=60).contains(&out.len()), "{}", out.len());
+        let detected = out.iter().filter(|(_, m)| m.is_detected()).count();
+        assert!(detected > 30 && detected < 55, "{detected}");
+        for (published_ns, m) in &out {
+            assert!(m.validate().is_ok());
+            assert_eq!(m.header.stamp_ns, m.header.origin_ns);
+            // published at capture + latency (30 ms), on the 5 ms truth grid
+            let delay = published_ns - m.header.stamp_ns;
+            assert!((30_000_000..35_000_000).contains(&delay), "{delay}");
+        }
+        // in capture order, one frame period apart
+        for w in out.windows(2) {
+            let dt = w[1].1.header.stamp_ns - w[0].1.header.stamp_ns;
+            assert!((30_000_000..=35_000_000).contains(&dt), "{dt}");
+        }
+        // a detection is the marker 1.5 m below (noise and bias aside)
+        let (_, m) = out.iter().find(|(_, m)| m.is_detected()).unwrap();
+        assert!((m.position_camera().unwrap().z - 1.5).abs() < 0.5);
+    }
+
+    #[test]
+    fn out_of_view_and_marker_loss_frames_say_no_marker() {
+        let params = CameraModelParams::default();
+        let loss: Fault = Fault {
+            kind: FaultKind::MarkerLoss,
+            process: None,
+            at_s: 0.5,
+            duration_s: Some(0.5),
+        };
+        // GIVEN the Follower far to the side after 1.5 s (marker out of view)
+        let out = run(&params, &[loss], 2.0, |t| {
+            Vec3::new(if t < 1.5 { 0.0 } else { 5.0 }, 0.0, 2.5)
+        });
+        let t0 = 1_000_000_000_000u64;
+        let at = |m: &MarkerMeasurement| (m.header.stamp_ns - t0) as f64 * 1e-9;
+        for (_, m) in &out {
+            let t = at(m);
+            let expect = !(0.5..1.0).contains(&t) && t < 1.5;
+            assert_eq!(m.is_detected(), expect, "frame at {t} s");
+        }
+        assert!(out.len() >= 58);
+    }
+}
