@@ -11,7 +11,7 @@
 ``stamp_ns`` = ``origin_ns`` = the frame's capture time. A frame without the marker, a corrupt
 frame, and every ``frame_timeout_s`` without any frame (dead camera, dead SITL camera) each give a
 ``detected = 0`` sample, so consumers see that vision is alive; the reason is written to stderr
-once per change of status (``remora_vision: status <status>: <detail>``), with a summary line
+once per change of status or reason (``remora_vision: status <status>: <detail>``), with a summary line
 every 10 s. A missing or inconsistent calibration stops the start with a message (exit 2).
 """
 
@@ -95,14 +95,14 @@ def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames
     """The loop: read, detect, publish, until the source ends, `stop()` or `max_frames`."""
     stats = LoopStats()
     last_summary = time.monotonic()
+    last_detail = None
     while not stop():
         captured = source.read(timeout_s)
         sample, status, detail = process(captured, detector, calib, stats, now_ns)
         del captured  # release the shared-memory sample before waiting for the next
-        if status in ("camera dead", "corrupt") or status != stats.status:
-            if status != stats.status and log is not None and status != "end":
-                log(f"status {status}" + (f": {detail}" if detail else ""))
-        stats.status = status
+        if (status, detail) != (stats.status, last_detail) and log is not None and status != "end":
+            log(f"status {status}" + (f": {detail}" if detail else ""))
+        stats.status, last_detail = status, detail
         if sample is None:
             break
         publish(**sample)

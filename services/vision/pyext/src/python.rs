@@ -11,6 +11,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use remora_bus::iceoryx2::port::listener::ListenerWaitError;
 use remora_bus::{FramePublisherOptions, SubscriberOptions};
 use remora_msgs::{FrameHeader, GroundTruth, Header, MarkerMeasurement, PixelFormat};
 use std::time::{Duration, Instant};
@@ -50,8 +51,15 @@ fn wait_sliced(
     let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
-        if wait(left.min(Duration::from_millis(50))).map_err(bus_err)? {
-            return Ok(true);
+        match wait(left.min(Duration::from_millis(50))) {
+            Ok(true) => return Ok(true),
+            Ok(false) => {}
+            // a signal interrupted the wait: run its Python handler below, then go on waiting
+            Err(remora_bus::BusError::ListenerWait {
+                source: ListenerWaitError::InterruptSignal,
+                ..
+            }) => {}
+            Err(e) => return Err(bus_err(e)),
         }
         py.check_signals()?;
         if left.is_zero() || Instant::now() >= deadline {

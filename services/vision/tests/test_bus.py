@@ -1,0 +1,166 @@
+"""The extension module against Rust: field-for-field delivery, validation, zero copy, clean exit,
+and the two processes (render camera -> vision) end to end over iceoryx2."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, echo_binary
+from remora_vision import _bus
+
+
+def start_echo(namespace, count):
+    p = subprocess.Popen([echo_binary(), "--namespace", namespace, "--count", str(count), "--timeout-s", "20"],
+                         stdout=subprocess.PIPE, text=True)
+    assert json.loads(p.stdout.readline()) == {"ready": True}
+    return p
+
+
+def test_marker_from_python_arrives_in_rust_field_for_field(namespace):
+    echo = start_echo(namespace, 2)
+    with _bus.Bus(namespace, "pytest") as bus:
+        pub = bus.marker_publisher()
+        t = _bus.now_ns()
+        assert abs(t - time.monotonic_ns()) < 50_000_000  # the same clock as time.monotonic_ns
+        pos = (0.1 + 0.2, -1.0 / 3.0, math.sqrt(2.0))
+        sent = [
+            dict(stamp_ns=t - 30_000_000, origin_ns=t - 31_000_000, detected=True, position_camera_m=pos,
+                 reprojection_error_px=0.123456789, quality=0.87654321, marker_id=42, flags=_bus.MARKER_FLAG_SUBPIXEL | _bus.MARKER_FLAG_AT_BORDER),
+            dict(stamp_ns=t, detected=False),
+        ]
+        # a non-finite value raises and sends nothing (the echo must see seq 1 then seq 2)
+        for bad in (float("nan"), float("inf"), -float("inf")):
+            with pytest.raises(ValueError, match="not finite"):
+                pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, bad, 1.0))
+            with pytest.raises(ValueError, match="not finite"):
+                pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, 1.0), quality=0.5, reprojection_error_px=bad)
+        with pytest.raises(ValueError, match="in front of the camera"):
+            pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, -1.0))
+        with pytest.raises(ValueError):
+            pub.publish(stamp_ns=t, detected=False, position_camera_m=(0.0, 0.0, 1.0))
+        with pytest.raises(ValueError, match="flags"):
+            pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, 1.0), flags=1 << 7)
+        assert pub.last_seq == 0
+        before = _bus.now_ns()
+        for s in sent:
+            pub.publish(**s)
+        after = _bus.now_ns()
+        out, _ = echo.communicate(timeout=20)
+        pub.close()
+    assert echo.returncode == 0
+    got = [json.loads(line) for line in out.splitlines()]
+    assert len(got) == 2
+    a, b = got
+    assert a["type"] == "remora.MarkerMeasurement.v1"
+    assert a["header"]["seq"] == 1 and b["header"]["seq"] == 2
+    assert a["header"]["stamp_ns"] == sent[0]["stamp_ns"] and a["header"]["origin_ns"] == sent[0]["origin_ns"]
+    assert before <= a["header"]["publish_ns"] <= b["header"]["publish_ns"] <= after
+    assert a["header"]["publish_ns"] <= a["received_ns"]
+    assert a["position_camera_m"] == list(pos)  # exact f64, not approximately
+    assert a["reprojection_error_px"] == 0.123456789 and a["quality"] == 0.87654321
+    assert (a["marker_id"], a["flags"], a["detected"], a["reserved"]) == (42, 5, 1, [0] * 7)
+    assert b["header"]["stamp_ns"] == b["header"]["origin_ns"] == t
+    assert (b["detected"], b["position_camera_m"], b["marker_id"], b["quality"]) == (0, [0.0, 0.0, 0.0], 0, 0.0)
+
+
+def test_frames_are_numpy_views_on_shared_memory(namespace):
+    with _bus.Bus(namespace, "pytest") as bus:
+        sub = bus.frame_subscriber()
+        pub = bus.frame_publisher(640 * 480 * 3)
+        img = np.random.default_rng(0).integers(0, 256, (240, 320), dtype=np.uint8)
+        pub.publish(img.tobytes(), width=320, height=240, capture_ns=123, exposure_s=0.004)
+        assert sub.wait(2.0)
+        f = sub.receive()
+        a = np.asarray(f)
+        assert a.shape == (240, 320) and a.dtype == np.uint8 and not a.flags.writeable
+        assert a.ctypes.data == f.address  # no copy: the array's memory is the sample's
+        assert np.array_equal(a, img)
+        assert (f.capture_ns, f.origin_ns, f.seq, f.exposure_s) == (123, 123, 1, 0.004)
+        rgb = np.dstack([img, img, img])
+        pub.publish(rgb.tobytes(), width=320, height=240, capture_ns=124, pixel_format=_bus.PIXEL_FORMAT_BGR8)
+        assert sub.wait(2.0)
+        g = sub.receive()
+        assert np.asarray(g).shape == (240, 320, 3)
+        with pytest.raises(ValueError, match="payload length"):
+            pub.publish(b"\0" * 100, width=320, height=240, capture_ns=1)
+        del a, f, g
+        sub.close()
+        pub.close()
+
+
+def test_closed_ports_refuse_and_exit_leaves_no_dead_node(namespace):
+    code = (
+        "from remora_vision import _bus\n"
+        f"b = _bus.Bus('{namespace}', 'short-lived'); p = b.marker_publisher(); s = b.frame_subscriber()\n"
+        "p.close(); s.close(); b.close()\n"
+        "try:\n    p.publish(stamp_ns=1, detected=False)\nexcept _bus.ClosedError as e:\n    print('closed:', e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert "closed: marker publisher is closed" in out.stdout
+    with _bus.Bus(namespace, "pytest") as bus:
+        report = bus.cleanup_dead_nodes()
+    assert report["dead"] == 0, report
+
+
+def ground_truth(t_s, stamp_ns, x=0.05, y=-0.03, height=1.2):
+    return dict(
+        stamp_ns=stamp_ns, sim_time_s=t_s,
+        follower_position_enu_m=[x, y, 1.0 + height], follower_velocity_enu_m_s=[0.0, 0.0, 0.0],
+        follower_attitude_enu_flu=[1.0, 0.0, 0.0, 0.0], follower_body_rate_flu_rad_s=[0.0, 0.0, 0.0],
+        carrier_position_enu_m=[0.0, 0.0, 1.0], carrier_velocity_enu_m_s=[0.0, 0.0, 0.0],
+        carrier_acceleration_enu_m_s2=[0.0, 0.0, 0.0], carrier_attitude_enu_flu=[1.0, 0.0, 0.0, 0.0],
+        deck_radius_m=0.25, armed=1, contact=0,
+    )
+
+
+def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
+    """GroundTruth (this test) -> python -m remora_vision.render -> frames -> python -m
+    remora_vision -> MarkerMeasurement (this test): the SITL chain with real pixels."""
+    scenario = os.path.join(ROOT, "scenarios", "paper-circle-025-vision.toml")
+    env = dict(os.environ)
+    procs = []
+    with _bus.Bus(namespace, "pytest") as bus:
+        gt = bus.ground_truth_publisher()
+        markers = bus.marker_subscriber(64)
+        try:
+            for module in ("remora_vision.render", "remora_vision"):
+                procs.append(subprocess.Popen([sys.executable, "-m", module, "--scenario", scenario, "--namespace", namespace],
+                                              env=env, stderr=subprocess.PIPE, text=True))
+            t0 = time.monotonic()
+            got = []
+            k = 0
+            while time.monotonic() - t0 < 20 and len([m for m in got if m["detected"]]) < 20:
+                now = _bus.now_ns()
+                gt.publish(ground_truth(k * 0.01, now))
+                k += 1
+                if markers.wait(0.01):
+                    while (m := markers.receive()) is not None:
+                        m["truth_ns"] = now
+                        got.append(m)
+        finally:
+            for p in procs:
+                p.terminate()
+            errs = [p.communicate(timeout=10)[1][-3000:] for p in procs]
+        gt.close()
+        markers.close()
+    assert [p.returncode for p in procs] == [0, 0], errs
+    det = [m for m in got if m["detected"]]
+    assert len(det) >= 20, (len(got), errs)
+    # camera (down, default mount) 1.2 m above the deck; deck centre at ENU offset (-0.05, +0.03)
+    # from the camera: camera x = -body y = -ENU y -> -0.03; camera y = -body x -> +0.05
+    pos = np.array([m["position_camera_m"] for m in det])
+    assert np.all(np.abs(pos - [-0.03, 0.05, 1.2]) < [0.02, 0.02, 0.06]), pos.mean(axis=0)
+    for m in det:
+        assert m["stamp_ns"] == m["origin_ns"] and m["stamp_ns"] <= m["publish_ns"]
+        # capture -> published: the render's latency_s (0.03 s) plus detection, well under 0.5 s
+        assert 0.025e9 <= m["publish_ns"] - m["stamp_ns"] < 0.5e9
+    # and the shutdown left no dead node
+    with _bus.Bus(namespace, "pytest-check") as bus:
+        assert bus.cleanup_dead_nodes()["dead"] == 0
