@@ -7,7 +7,9 @@ the bridge on the way out. Timing assertions are conformance properties (a rate 
 seconds, a mode request not before the required stream time), not latency benchmarks.
 
 Run:  .venv/bin/python -m pytest tests/mavlink -q
-(the bridge is built with cargo on first use; REMORA_MAVLINK_BRIDGE=path overrides it).
+(uses target/release/remora-mavlink-bridge-test, built by `cargo build --release --workspace`
+or `scripts/test`; REMORA_MAVLINK_BRIDGE=path overrides it). test_service.py runs the main
+cases against the real `remora-mavlink` process fed over iceoryx2.
 """
 
 import json
@@ -37,24 +39,25 @@ ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE
 DISARMED = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
 
-@pytest.fixture(scope="session")
-def bridge_bin():
-    env = os.environ.get("REMORA_MAVLINK_BRIDGE")
+def release_binary(name, env_var):
+    """A binary from target/release (what `scripts/test` builds with `cargo test --workspace
+    --release` before pytest), or the path in `env_var`. Missing: the test fails and says how
+    to build it (pytest never runs cargo, which would contend for the shared target dir)."""
+    env = os.environ.get(env_var)
     if env:
         return env
-    binary = ROOT / "target" / "debug" / "remora-mavlink-bridge-test"
-    build = subprocess.run(
-        ["cargo", "build", "-q", "-p", "remora-mavlink", "--bin", "remora-mavlink-bridge-test"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    if build.returncode != 0:
-        # The workspace may be mid-edit elsewhere; an existing binary is still a valid subject.
-        if not binary.exists():
-            pytest.fail(f"cannot build the bridge:\n{build.stderr}")
-        print(f"warning: cargo build failed, testing the existing {binary}:\n{build.stderr}")
+    binary = ROOT / "target" / "release" / name
+    if not binary.exists():
+        pytest.fail(
+            f"{binary} is missing: build it with `cargo build --release --workspace` "
+            f"(or set {env_var}=PATH)"
+        )
     return str(binary)
+
+
+@pytest.fixture(scope="session")
+def bridge_bin():
+    return release_binary("remora-mavlink-bridge-test", "REMORA_MAVLINK_BRIDGE")
 
 
 @pytest.fixture(autouse=True)

@@ -9,7 +9,8 @@
 //! - [`params`]: configuration, validated.
 //! - [`encode`] / [`decode`]: ENU/FLU ↔ NED/FRD at the wire and nowhere else; pure.
 //! - [`bridge`]: the state machine ([`Bridge`]): pure, time passed in.
-//! - [`link`]: the thin I/O layer (UDP/serial, MAVLink 2 only, signing).
+//! - [`link`]: the thin I/O layer (UDP/serial, MAVLink 2 only, signing); [`datagram`]: one UDP
+//!   datagram split into frames, garbage counted.
 //!
 //! A service main is: `Link::open`, a receive thread feeding `Decoder::decode` (publish
 //! FollowerState / AutopilotStatus, pass status and acks to the bridge), and a loop that
@@ -18,6 +19,7 @@
 //! `src/bin/remora-mavlink-bridge-test.rs`.
 
 pub mod bridge;
+pub mod datagram;
 pub mod decode;
 pub mod encode;
 pub mod link;

@@ -1,5 +1,11 @@
-//! The thin I/O layer: one MAVLink 2 connection to the autopilot (the `mavlink` crate's
-//! transports), optional message signing, counters. No protocol decisions are made here.
+//! The thin I/O layer: one MAVLink 2 connection to the autopilot, optional message signing,
+//! counters. No protocol decisions are made here.
+//!
+//! UDP is remora's own datagram transport ([`crate::datagram`]): each datagram is split into
+//! frames on its own, so garbage cannot swallow the real frames after it, and a datagram with
+//! no valid frame is counted ([`LinkCounters::garbage_datagrams`]). `udpin` answers the last
+//! peer that sent a valid frame (correctly signed when signing is required), never merely the
+//! last sender of anything. Serial goes through the `mavlink` crate's transport.
 //!
 //! Signing is done here rather than by the connection so that rejected frames can be
 //! counted (the crate drops them silently): frames are read raw, verified with
@@ -8,16 +14,18 @@
 //!
 //! `Link` is `Sync`: one thread may block in [`Link::recv`] while another calls [`Link::send`].
 
+use crate::datagram::FrameScanner;
 use crate::params::{Endpoint, MavlinkParams};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{
-    Connectable, Connection, ConnectionAddress, MAVLinkMessageRaw, MAVLinkV2MessageRaw,
-    MavConnection, MavHeader, MavlinkVersion, Message, SigningConfig, SigningData, UdpConfig,
-    UdpMode,
+    Connection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavConnection, MavHeader, MavlinkVersion,
+    Message, SigningConfig, SigningData,
 };
 use std::io;
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
 use std::time::Duration;
 
@@ -68,6 +76,11 @@ pub struct LinkCounters {
     pub unsent_no_peer: u64,
     /// Frames that failed to be written.
     pub send_errors: u64,
+    /// UDP datagrams that held no valid MAVLink 2 frame (garbage, MAVLink 1, bad CRC,
+    /// unknown message id or incompatibility flag, truncated), dropped.
+    pub garbage_datagrams: u64,
+    /// Bytes of UDP datagrams outside any valid frame.
+    pub garbage_bytes: u64,
 }
 
 #[derive(Debug, Default)]
@@ -79,6 +92,8 @@ struct AtomicCounters {
     sent: AtomicU64,
     unsent_no_peer: AtomicU64,
     send_errors: AtomicU64,
+    garbage_datagrams: AtomicU64,
+    garbage_bytes: AtomicU64,
 }
 
 fn bump(c: &AtomicU64) {
@@ -109,9 +124,38 @@ pub fn load_key(path: &Path) -> Result<[u8; 32], LinkError> {
     })
 }
 
+/// Largest UDP datagram read; longer ones are truncated (and their tail is garbage).
+const DATAGRAM_CAPACITY: usize = 65_536;
+
+/// The datagram being split into frames by [`Link::recv`].
+struct Inbox {
+    buf: Vec<u8>,
+    len: usize,
+    from: Option<SocketAddr>,
+    scanner: FrameScanner,
+}
+
+struct Udp {
+    socket: UdpSocket,
+    /// Where frames go: the configured address (`udpout`), or the last peer that sent a valid
+    /// frame (`udpin`; `None` before).
+    peer: Mutex<Option<SocketAddr>>,
+    listen: bool,
+    inbox: Mutex<Inbox>,
+}
+
+enum Transport {
+    Udp(Udp),
+    Serial(Box<Connection<MavMessage>>),
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// One MAVLink 2 connection to the autopilot.
 pub struct Link {
-    conn: Connection<MavMessage>,
+    transport: Transport,
     signing: Option<SigningData>,
     system_id: u8,
     component_id: u8,
@@ -141,33 +185,67 @@ impl Link {
             endpoint: endpoint.to_string(),
             source,
         };
-        let mut conn = match &endpoint {
+        let transport = match &endpoint {
             Endpoint::UdpIn { host, port } | Endpoint::UdpOut { host, port } => {
-                let mode = if matches!(endpoint, Endpoint::UdpIn { .. }) {
-                    UdpMode::Udpin
-                } else {
-                    UdpMode::Udpout
+                let listen = matches!(endpoint, Endpoint::UdpIn { .. });
+                let resolve = || -> io::Result<SocketAddr> {
+                    (host.as_str(), *port)
+                        .to_socket_addrs()?
+                        .next()
+                        .ok_or_else(|| {
+                            io::Error::new(io::ErrorKind::NotFound, "host has no address")
+                        })
                 };
-                ConnectionAddress::Udp(
-                    UdpConfig::new(format!("{host}:{port}"), mode).read_timeout(RECV_TIMEOUT),
-                )
-                .connect::<MavMessage>()
-                .map_err(open_err)?
+                let address = resolve().map_err(open_err)?;
+                let (socket, peer) = if listen {
+                    (UdpSocket::bind(address).map_err(open_err)?, None)
+                } else {
+                    let any: SocketAddr = if address.is_ipv4() {
+                        "0.0.0.0:0".parse().expect("valid address")
+                    } else {
+                        "[::]:0".parse().expect("valid address")
+                    };
+                    (UdpSocket::bind(any).map_err(open_err)?, Some(address))
+                };
+                socket
+                    .set_read_timeout(Some(RECV_TIMEOUT))
+                    .map_err(open_err)?;
+                Transport::Udp(Udp {
+                    socket,
+                    peer: Mutex::new(peer),
+                    listen,
+                    inbox: Mutex::new(Inbox {
+                        buf: vec![0; DATAGRAM_CAPACITY],
+                        len: 0,
+                        from: None,
+                        scanner: FrameScanner::new(),
+                    }),
+                })
             }
             Endpoint::Serial { .. } => {
-                mavlink::connect::<MavMessage>(&endpoint.to_string()).map_err(open_err)?
+                let mut conn =
+                    mavlink::connect::<MavMessage>(&endpoint.to_string()).map_err(open_err)?;
+                conn.set_protocol_version(MavlinkVersion::V2);
+                conn.set_allow_recv_any_version(false);
+                Transport::Serial(Box::new(conn))
             }
         };
-        conn.set_protocol_version(MavlinkVersion::V2);
-        conn.set_allow_recv_any_version(false);
         Ok(Self {
-            conn,
+            transport,
             signing,
             system_id: params.system_id,
             component_id: params.component_id,
             sequence: AtomicU8::new(0),
             counters: AtomicCounters::default(),
         })
+    }
+
+    /// The local address of a UDP link (for tests and logs); `None` on serial.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp(u) => u.socket.local_addr().ok(),
+            Transport::Serial(_) => None,
+        }
     }
 
     /// Whether outgoing frames are signed (a key is configured).
@@ -191,7 +269,19 @@ impl Link {
             }
             None => raw.serialize_message(header, msg),
         }
-        match self.conn.send_raw(&MAVLinkMessageRaw::V2(raw)) {
+        let written = match &self.transport {
+            Transport::Udp(u) => match *lock(&u.peer) {
+                Some(peer) => u
+                    .socket
+                    .send_to(raw.raw_bytes(), peer)
+                    .map_err(|e| e.to_string()),
+                None => Ok(0),
+            },
+            Transport::Serial(c) => c
+                .send_raw(&MAVLinkMessageRaw::V2(raw))
+                .map_err(|e| e.to_string()),
+        };
+        match written {
             Ok(0) => {
                 bump(&self.counters.unsent_no_peer);
                 Ok(())
@@ -204,37 +294,37 @@ impl Link {
                 bump(&self.counters.send_errors);
                 Err(LinkError::Send {
                     message: msg.message_name(),
-                    reason: e.to_string(),
+                    reason: e,
                 })
             }
         }
     }
 
     /// Blocks until one frame arrives (or [`RECV_TIMEOUT`] passes on UDP). `Ok(None)`: timeout,
-    /// or a frame that was rejected (signing) or did not parse — counted.
+    /// a datagram without a valid frame, or a frame that was rejected (signing) or did not
+    /// parse — counted. Call it from one thread at a time (a second caller waits).
     pub fn recv(&self) -> Result<Option<(MavHeader, MavMessage)>, LinkError> {
-        let raw = match self.conn.recv_raw() {
-            Ok(MAVLinkMessageRaw::V2(raw)) => raw,
-            // The connection only accepts MAVLink 2; be explicit anyway.
-            Ok(MAVLinkMessageRaw::V1(_)) => return Ok(None),
-            Err(mavlink::error::MessageReadError::Io(e))
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
-                ) =>
-            {
-                return Ok(None);
-            }
-            Err(mavlink::error::MessageReadError::Io(e))
-                if matches!(
-                    e.kind(),
-                    io::ErrorKind::ConnectionRefused | io::ErrorKind::Interrupted
-                ) =>
-            {
-                // ICMP port unreachable from a peer that is not listening yet, or a signal.
-                return Ok(None);
-            }
-            Err(e) => return Err(LinkError::Recv(e.to_string())),
+        let (raw, from) = match &self.transport {
+            Transport::Udp(u) => match self.recv_udp(u)? {
+                Some(x) => x,
+                None => return Ok(None),
+            },
+            Transport::Serial(c) => match c.recv_raw() {
+                Ok(MAVLinkMessageRaw::V2(raw)) => (raw, None),
+                // The connection only accepts MAVLink 2; be explicit anyway.
+                Ok(MAVLinkMessageRaw::V1(_)) => return Ok(None),
+                Err(mavlink::error::MessageReadError::Io(e))
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock
+                            | io::ErrorKind::TimedOut
+                            | io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    return Ok(None);
+                }
+                Err(e) => return Err(LinkError::Recv(e.to_string())),
+            },
         };
         if let Some(s) = &self.signing
             && !s.verify_signature(&raw)
@@ -249,6 +339,12 @@ impl Link {
         match MavMessage::parse(MavlinkVersion::V2, raw.message_id(), raw.payload()) {
             Ok(msg) => {
                 bump(&self.counters.received);
+                // udpin: answer whoever sent the last accepted frame.
+                if let (Transport::Udp(u), Some(from)) = (&self.transport, from)
+                    && u.listen
+                {
+                    *lock(&u.peer) = Some(from);
+                }
                 let header = MavHeader {
                     system_id: raw.system_id(),
                     component_id: raw.component_id(),
@@ -259,6 +355,59 @@ impl Link {
             Err(_) => {
                 bump(&self.counters.parse_errors);
                 Ok(None)
+            }
+        }
+    }
+
+    /// The next CRC-valid frame of the current datagram, reading a new datagram when it is
+    /// used up. `None`: timeout, or a datagram that held no frame (counted).
+    fn recv_udp(
+        &self,
+        u: &Udp,
+    ) -> Result<Option<(MAVLinkV2MessageRaw, Option<SocketAddr>)>, LinkError> {
+        let mut inbox = lock(&u.inbox);
+        let inbox = &mut *inbox;
+        let mut raw = MAVLinkV2MessageRaw::new();
+        loop {
+            let before = inbox.scanner.garbage_bytes;
+            let found = inbox.scanner.next_frame(&inbox.buf[..inbox.len], &mut raw);
+            let skipped = inbox.scanner.garbage_bytes - before;
+            if skipped > 0 {
+                self.counters
+                    .garbage_bytes
+                    .fetch_add(skipped as u64, Ordering::Relaxed);
+            }
+            if found {
+                return Ok(Some((raw, inbox.from)));
+            }
+            let garbage = inbox.from.is_some() && inbox.scanner.frames == 0;
+            inbox.len = 0;
+            inbox.from = None;
+            inbox.scanner = FrameScanner::new();
+            if garbage {
+                bump(&self.counters.garbage_datagrams);
+                // Return, so that a flood of garbage cannot keep the caller from looking at
+                // its shutdown flag.
+                return Ok(None);
+            }
+            match u.socket.recv_from(&mut inbox.buf) {
+                Ok((n, from)) => {
+                    inbox.len = n;
+                    inbox.from = Some(from);
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock
+                            | io::ErrorKind::TimedOut
+                            | io::ErrorKind::Interrupted
+                            | io::ErrorKind::ConnectionRefused
+                    ) =>
+                {
+                    // Timeout, a signal, or ICMP port unreachable from a peer not listening yet.
+                    return Ok(None);
+                }
+                Err(e) => return Err(LinkError::Recv(e.to_string())),
             }
         }
     }
@@ -274,6 +423,8 @@ impl Link {
             sent: l(&c.sent),
             unsent_no_peer: l(&c.unsent_no_peer),
             send_errors: l(&c.send_errors),
+            garbage_datagrams: l(&c.garbage_datagrams),
+            garbage_bytes: l(&c.garbage_bytes),
         }
     }
 }

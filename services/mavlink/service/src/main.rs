@@ -1,0 +1,374 @@
+//! remora-mavlink: the MAVLink bridge process between remora's graph (iceoryx2) and the
+//! autopilot (PX4 / ArduPilot over UDP or serial, MAVLink 2, optionally signed).
+//!
+//! | reads | writes |
+//! |---|---|
+//! | `rate_thrust` RateThrustCommand (stream, buffer 16; gate max age = `mavlink.setpoint_timeout_s`) | SET_ATTITUDE_TARGET on the link, sent the moment a fresh valid command arrives (the "bytes on the socket" point of latency profiling) |
+//! | `supervisor_command` SupervisorCommand (latest; gate max age = `inputs.supervisor_command_max_age_s`) | COMMAND_LONG DO_SET_MODE (offboard / hold), COMPONENT_ARM_DISARM (disarm on land) |
+//! | `carrier_estimate` CarrierEstimate (latest; gate max age = `inputs.carrier_estimate_max_age_s`) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
+//! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz); HEARTBEAT (1 Hz) on the link |
+//!
+//! ```text
+//! remora-mavlink [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]
+//! ```
+//!
+//! Threads: the main thread waits on a WaitSet (the three subscribers + a 100 Hz tick for
+//! [`Bridge::tick`], status publishing and the hand-over of decoded status); the receive thread
+//! blocks in [`Link::recv`] (UDP: returns every 200 ms to check shutdown), decodes, publishes
+//! FollowerState from its own iceoryx2 node at once, and passes status and acks to the main
+//! thread over a channel (picked up within one tick). Nothing sleeps in a loop (the receive
+//! thread backs off 10 ms after a transport error only, so a dead serial port cannot spin).
+//!
+//! Safety rules (the pure parts are in [`remora_mavlink::Bridge`] and
+//! [`remora_mavlink_service::SupervisorTracker`]): a rejected or stale command is never sent and
+//! no setpoint is ever invented; a stale supervisor hands back to the autopilot's hold mode
+//! while it shows OFFBOARD and asks nothing otherwise; garbage and unsigned/wrongly signed
+//! frames on the link are dropped and counted.
+//!
+//! Stderr: one line `remora-mavlink: ready ...` once the link is open and every port is up;
+//! a `remora-mavlink: counters {json}` line at most every 5 s (only when something changed) and
+//! at exit. SIGINT/SIGTERM: leave the loop, stop the receive thread, drop every port, exit 0.
+//! Nothing is sent to the autopilot on the way out: handing control back is the supervisor's
+//! job (it commands HandBack before it stops the graph); if the bridge dies while in control,
+//! the setpoint stream stops and the autopilot's own failsafe (PX4 COM_OF_LOSS_T) takes over.
+
+use anyhow::{Context, Result, anyhow};
+use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_config::Config;
+use remora_config::service;
+use remora_core::Vec3;
+use remora_mavlink::{
+    AutopilotStatusIn, Bridge, DecodeCounters, Decoded, Decoder, Link, MavMessage,
+};
+use remora_mavlink_service::{
+    StatusSchedule, SupervisorTracker, autopilot_status, carrier_in, follower_state, rate_thrust_in,
+};
+use remora_msgs::{CarrierEstimate, FollowerState, RateThrustCommand, SupervisorCommand};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::Duration;
+
+const NAME: &str = "remora-mavlink";
+/// Period of the main loop's tick: Bridge::tick (≥ 50 Hz required), status hand-over.
+const TICK: Duration = Duration::from_millis(10);
+/// AutopilotStatus is published at least this often, ns (10 Hz).
+const STATUS_PERIOD_NS: u64 = 100_000_000;
+/// Counters are logged at most this often, ns.
+const LOG_PERIOD_NS: u64 = 5_000_000_000;
+
+fn secs_to_ns(s: f64) -> u64 {
+    (s * 1e9).round() as u64
+}
+
+fn main() -> ExitCode {
+    let Some((_args, setup)) = service::start(NAME, &[]) else {
+        return ExitCode::SUCCESS;
+    };
+    match run(setup.config) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{NAME}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// What the receive thread shares with the main thread.
+struct Shared {
+    stop: AtomicBool,
+    decode: Mutex<DecodeCounters>,
+    published_states: AtomicU64,
+    publish_errors: AtomicU64,
+    recv_errors: AtomicU64,
+}
+
+/// The receive thread: its own iceoryx2 node (ports are not Send), FollowerState published the
+/// moment a state is decoded; everything else goes to the main thread.
+fn spawn_receiver(
+    config: &Config,
+    link: Arc<Link>,
+    shared: Arc<Shared>,
+    to_main: mpsc::Sender<Decoded>,
+) -> Result<std::thread::JoinHandle<()>> {
+    let namespace = config.vehicle.namespace.clone();
+    let mut decoder = Decoder::new(&config.mavlink);
+    let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
+    let handle = std::thread::Builder::new()
+        .name("mavlink-rx".into())
+        .spawn(move || {
+            let ports = Bus::open(&namespace, "mavlink-rx").and_then(|bus| {
+                let p = bus.publisher::<FollowerState>()?;
+                Ok((bus, p))
+            });
+            let (_bus, mut states) = match ports {
+                Ok(p) => {
+                    let _ = ready_tx.send(Ok(()));
+                    p
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(e.to_string()));
+                    return;
+                }
+            };
+            let mut last_error_log = 0u64;
+            while !shared.stop.load(Ordering::Relaxed) {
+                match link.recv() {
+                    Ok(Some((header, msg))) => {
+                        let now = now_ns();
+                        let d = decoder.decode(&header, &msg, now);
+                        *shared.decode.lock().unwrap_or_else(|p| p.into_inner()) =
+                            decoder.counters();
+                        if let Some(d) = d {
+                            if let Decoded::FollowerState(s) = &d {
+                                match states.publish(follower_state(s)) {
+                                    Ok(_) => {
+                                        shared.published_states.fetch_add(1, Ordering::Relaxed)
+                                    }
+                                    Err(_) => shared.publish_errors.fetch_add(1, Ordering::Relaxed),
+                                };
+                            }
+                            if to_main.send(d).is_err() {
+                                break; // the main thread is gone
+                            }
+                        }
+                    }
+                    Ok(None) => {}
+                    Err(e) => {
+                        shared.recv_errors.fetch_add(1, Ordering::Relaxed);
+                        let now = now_ns();
+                        if now.saturating_sub(last_error_log) >= LOG_PERIOD_NS {
+                            eprintln!("{NAME}: receive error (counted, retrying): {e}");
+                            last_error_log = now;
+                        }
+                        std::thread::sleep(Duration::from_millis(10));
+                    }
+                }
+            }
+        })
+        .context("cannot start the receive thread")?;
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(handle),
+        Ok(Err(e)) => Err(anyhow!("receive thread: {e}")),
+        Err(_) => Err(anyhow!("receive thread ended during start")),
+    }
+}
+
+fn run(config: Config) -> Result<()> {
+    let params = config.mavlink.clone();
+    let namespace = config.vehicle.namespace.clone();
+    let link = Arc::new(Link::open(&params).context("opening the autopilot link")?);
+
+    let bus = Bus::open(&namespace, "mavlink").context("opening the iceoryx2 bus")?;
+    let commands = bus
+        .subscriber::<RateThrustCommand>(SubscriberOptions::stream())
+        .context("rate_thrust subscriber")?;
+    let supervisor = bus
+        .subscriber::<SupervisorCommand>(SubscriberOptions::latest())
+        .context("supervisor_command subscriber")?;
+    let carrier = bus
+        .subscriber::<CarrierEstimate>(SubscriberOptions::latest())
+        .context("carrier_estimate subscriber")?;
+    let mut status_pub = bus
+        .publisher::<remora_msgs::AutopilotStatus>()
+        .context("autopilot_status publisher")?;
+
+    let shared = Arc::new(Shared {
+        stop: AtomicBool::new(false),
+        decode: Mutex::new(DecodeCounters::default()),
+        published_states: AtomicU64::new(0),
+        publish_errors: AtomicU64::new(0),
+        recv_errors: AtomicU64::new(0),
+    });
+    let (to_main, from_rx) = mpsc::channel::<Decoded>();
+    let receiver = spawn_receiver(&config, Arc::clone(&link), Arc::clone(&shared), to_main)?;
+
+    let start = now_ns();
+    let heartbeat_timeout_ns = secs_to_ns(params.heartbeat_timeout_s);
+    let mut bridge = Bridge::new(params.clone(), start);
+    let mut command_gate = InputGate::new("rate_thrust", secs_to_ns(params.setpoint_timeout_s));
+    let mut supervisor_gate = InputGate::new(
+        "supervisor_command",
+        secs_to_ns(config.inputs.supervisor_command_max_age_s),
+    );
+    let mut carrier_gate = InputGate::new(
+        "carrier_estimate",
+        secs_to_ns(config.inputs.carrier_estimate_max_age_s),
+    );
+    let mut tracker = SupervisorTracker::new(
+        secs_to_ns(config.inputs.supervisor_command_max_age_s),
+        start,
+    );
+    bridge.on_supervisor(tracker.current(start, false));
+    let mut status = AutopilotStatusIn::default();
+    let mut schedule = StatusSchedule::new(STATUS_PERIOD_NS);
+    let mut follower_position: Option<Vec3> = None;
+    let mut send_errors_logged = 0u64;
+    let mut status_publish_errors = 0u64;
+
+    let waitset = WaitSet::new().context("creating the WaitSet")?;
+    let mut waiter = waitset.waiter();
+    let on_command = waiter.attach(&commands)?;
+    let on_supervisor = waiter.attach(&supervisor)?;
+    let on_carrier = waiter.attach(&carrier)?;
+    let on_tick = waiter.every(TICK)?;
+
+    let send = |m: &MavMessage, errors_logged: &mut u64| {
+        if let Err(e) = link.send(m) {
+            // Counted by the link; logged once, then in the counters line.
+            if *errors_logged == 0 {
+                eprintln!("{NAME}: {e} (further send errors only counted)");
+            }
+            *errors_logged += 1;
+        }
+    };
+
+    eprintln!(
+        "{NAME}: ready: namespace {namespace:?}, endpoint {}, signing {}, autopilot {:?} {}/{}",
+        params.endpoint,
+        match (link.signs(), params.signing.require) {
+            (false, _) => "off",
+            (true, false) => "on (unsigned accepted)",
+            (true, true) => "required",
+        },
+        params.autopilot,
+        params.target_system,
+        params.target_component,
+    );
+
+    let mut last_log = (start, String::new());
+    let counters_line = |bridge: &Bridge,
+                         command_gate: &InputGate,
+                         supervisor_gate: &InputGate,
+                         carrier_gate: &InputGate,
+                         status_publish_errors: u64| {
+        let g = |gate: &InputGate| {
+            let c = gate.counters();
+            serde_json::json!({
+                "accepted": c.accepted, "nonfinite": c.nonfinite, "out_of_range": c.out_of_range,
+                "out_of_order": c.out_of_order, "stale": c.stale, "future": c.future,
+            })
+        };
+        serde_json::json!({
+            "bridge": bridge.counters(),
+            "link": link.counters(),
+            "decode": *shared.decode.lock().unwrap_or_else(|p| p.into_inner()),
+            "gates": {
+                "rate_thrust": g(command_gate),
+                "supervisor_command": g(supervisor_gate),
+                "carrier_estimate": g(carrier_gate),
+            },
+            "follower_states_published": shared.published_states.load(Ordering::Relaxed),
+            "publish_errors": shared.publish_errors.load(Ordering::Relaxed) + status_publish_errors,
+            "recv_errors": shared.recv_errors.load(Ordering::Relaxed),
+        })
+        .to_string()
+    };
+
+    let result: Result<()> = loop {
+        let wake = match waiter.wait() {
+            Ok(w) => w,
+            Err(e) => break Err(anyhow!(e).context("waiting on the WaitSet")),
+        };
+        if wake.shutdown_requested() {
+            break Ok(());
+        }
+
+        // Decoded status and acks from the receive thread.
+        while let Ok(d) = from_rx.try_recv() {
+            match d {
+                Decoded::Status(s) => {
+                    status = s;
+                    bridge.on_status(&s);
+                }
+                Decoded::CommandAck(a) => bridge.on_ack(&a),
+                Decoded::FollowerState(s) => follower_position = Some(s.position_enu),
+            }
+        }
+
+        if wake.fired(on_supervisor)
+            && let Some(rx) = supervisor.latest()?
+            && supervisor_gate.admit(&rx, now_ns()).is_ok()
+        {
+            tracker.on_command(rx.sample);
+        }
+        let now = now_ns();
+        bridge.on_supervisor(tracker.current(now, status.offboard_active));
+
+        if wake.fired(on_command) {
+            while let Some(rx) = commands.receive()? {
+                let now = now_ns();
+                if command_gate.admit(&rx, now).is_ok()
+                    && let Some(m) = bridge.on_command(rate_thrust_in(&rx.sample), now)
+                {
+                    send(&m, &mut send_errors_logged);
+                }
+            }
+        }
+
+        if wake.fired(on_carrier)
+            && let Some(rx) = carrier.latest()?
+            && carrier_gate.admit(&rx, now_ns()).is_ok()
+            && let Some(p) = follower_position
+            && let Some(c) = carrier_in(&rx.sample, &p)
+        {
+            bridge.on_carrier(c);
+        }
+
+        let now = now_ns();
+        for m in bridge.tick(now) {
+            send(&m, &mut send_errors_logged);
+        }
+
+        if wake.fired(on_tick) {
+            let sample = autopilot_status(&status, now, heartbeat_timeout_ns);
+            if schedule.due(&sample, now) && status_pub.publish(sample).is_err() {
+                status_publish_errors += 1;
+            }
+            if receiver.is_finished() {
+                break Err(anyhow!("the receive thread stopped"));
+            }
+            if now.saturating_sub(last_log.0) >= LOG_PERIOD_NS {
+                let line = counters_line(
+                    &bridge,
+                    &command_gate,
+                    &supervisor_gate,
+                    &carrier_gate,
+                    status_publish_errors,
+                );
+                if line != last_log.1 {
+                    eprintln!("{NAME}: counters {line}");
+                }
+                last_log = (now, line);
+            }
+        }
+    };
+
+    // Shutdown: stop the receive thread (UDP: within 200 ms; a serial read may block longer,
+    // then the process exits without waiting for it), drop every port, report.
+    shared.stop.store(true, Ordering::Relaxed);
+    let deadline = now_ns() + 1_000_000_000;
+    while !receiver.is_finished() && now_ns() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if receiver.is_finished() {
+        let _ = receiver.join();
+    }
+    eprintln!(
+        "{NAME}: counters {}",
+        counters_line(
+            &bridge,
+            &command_gate,
+            &supervisor_gate,
+            &carrier_gate,
+            status_publish_errors
+        )
+    );
+    drop(waiter);
+    drop((commands, supervisor, carrier, status_pub));
+    drop(bus);
+    if result.is_ok() {
+        eprintln!("{NAME}: stopped");
+    }
+    result
+}

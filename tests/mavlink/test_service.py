@@ -1,0 +1,522 @@
+"""MAVLink conformance of the real `remora-mavlink` process, fed over iceoryx2.
+
+Each test starts `remora-mavlink --config FILE` (a unique namespace and a unique UDP port;
+`mavlink.endpoint = udpout:127.0.0.1:PORT`), waits for its ready line, and starts
+`remora-mavlink-feed` on the same namespace: it publishes RateThrustCommand (scripted, 200 Hz
+by default) and SupervisorCommand (20 Hz), and with `--watch` prints the FollowerState and
+AutopilotStatus samples the bridge publishes as JSON lines. pymavlink (not our crate) plays
+the autopilot on the UDP port. The bridge is stopped with SIGINT and must exit 0; its last
+`counters` line on stderr is parsed. Watchdog per test (from test_conformance), no asserted
+wall-clock bound.
+
+Binaries: target/release/remora-mavlink and remora-mavlink-feed (REMORA_MAVLINK_SERVICE /
+REMORA_MAVLINK_FEED override them).
+"""
+
+import json
+import math
+import os
+import random
+import signal
+import socket
+import subprocess
+import threading
+import time
+import uuid
+
+import pytest
+
+from test_conformance import (  # noqa: F401  (watchdog is an autouse fixture)
+    ARMED,
+    DISARMED,
+    G,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    PX4_OFFBOARD,
+    autopilot,
+    collect,
+    commands,
+    free_udp_port,
+    mavlink2,
+    of_type,
+    release_binary,
+    watchdog,
+)
+
+READY_TIMEOUT_S = 15
+
+
+@pytest.fixture(scope="session")
+def service_bin():
+    return release_binary("remora-mavlink", "REMORA_MAVLINK_SERVICE")
+
+
+@pytest.fixture(scope="session")
+def feed_bin():
+    return release_binary("remora-mavlink-feed", "REMORA_MAVLINK_FEED")
+
+
+@pytest.fixture
+def port():
+    return free_udp_port()
+
+
+@pytest.fixture
+def namespace():
+    return "t-" + uuid.uuid4().hex[:16]
+
+
+class Service:
+    """The bridge process; stderr is collected by a thread."""
+
+    def __init__(self, binary, config_path):
+        self.proc = subprocess.Popen(
+            [binary, "--config", str(config_path)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.lines = []
+        self.ready = threading.Event()
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self):
+        for line in self.proc.stderr:
+            self.lines.append(line.rstrip("\n"))
+            if "ready" in line:
+                self.ready.set()
+        self.ready.set()  # exited: wake the waiter
+
+    def wait_ready(self):
+        self.ready.wait(READY_TIMEOUT_S)
+        assert self.proc.poll() is None and any("ready" in l for l in self.lines), (
+            "bridge not ready:\n" + "\n".join(self.lines)
+        )
+
+    def stop(self, timeout=10):
+        """SIGINT; asserts exit 0; returns the last counters line as a dict."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        self.proc.wait(timeout=timeout)
+        self.thread.join(timeout=5)
+        text = "\n".join(self.lines)
+        assert self.proc.returncode == 0, f"bridge exited {self.proc.returncode}:\n{text}"
+        counters = [l for l in self.lines if l.startswith("remora-mavlink: counters ")]
+        assert counters, text
+        return json.loads(counters[-1].split("counters ", 1)[1])
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+class Feed:
+    def __init__(self, binary, namespace, *args):
+        self.proc = subprocess.Popen(
+            [binary, "--namespace", namespace, *map(str, args)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    def finish(self, timeout=20):
+        out, err = self.proc.communicate(timeout=timeout)
+        assert self.proc.returncode == 0, f"feed failed ({self.proc.returncode}): {err}"
+        lines = [json.loads(l) for l in out.splitlines() if l.strip()]
+        assert lines and lines[-1].get("done"), out
+        return lines
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+@pytest.fixture
+def graph(service_bin, feed_bin, tmp_path, namespace, port):
+    """start(mavlink_toml="", *feed_args) -> (service, feed); both are killed on the way out."""
+    started = []
+
+    def start_service(mavlink_toml=""):
+        cfg = tmp_path / f"remora-{len(started)}.toml"
+        cfg.write_text(
+            f'[vehicle]\nnamespace = "{namespace}"\n'
+            f'[mavlink]\nendpoint = "udpout:127.0.0.1:{port}"\n{mavlink_toml}\n'
+        )
+        s = Service(service_bin, cfg)
+        started.append(s)
+        s.wait_ready()
+        return s
+
+    def start_feed(*args):
+        f = Feed(feed_bin, namespace, *args)
+        started.append(f)
+        return f
+
+    yield start_service, start_feed
+    for p in started:
+        p.kill()
+
+
+def setpoints(got):
+    return of_type(got, "SET_ATTITUDE_TARGET")
+
+
+# --------------------------------------------------------------------------------------------
+# Framing
+
+
+def test_every_datagram_is_mavlink2_with_valid_crc_and_our_ids(graph, port):
+    start_service, start_feed = graph
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(0.1)
+    svc = start_service()
+    feed = start_feed("--duration-s", 2, "--supervisor", "standby")
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = False  # a bad CRC or frame raises
+    datagrams, msgs = [], []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 2.3:
+        try:
+            data, _ = sock.recvfrom(4096)
+        except socket.timeout:
+            continue
+        datagrams.append(data)
+        msgs.extend(parser.parse_buffer(data) or [])
+    sock.close()
+    feed.finish()
+    stats = svc.stop()
+    assert len(datagrams) > 100
+    assert all(d[0] == 0xFD for d in datagrams), "MAVLink 2 magic byte"
+    assert all(d[2] == 0 for d in datagrams), "unsigned link: no incompatibility flags"
+    assert len(msgs) == len(datagrams), "one whole frame per datagram, all CRCs valid"
+    assert all((m.get_srcSystem(), m.get_srcComponent()) == (1, 191) for m in msgs)
+    assert {m.get_type() for m in msgs} <= {"HEARTBEAT", "SET_ATTITUDE_TARGET"}
+    assert stats["link"]["send_errors"] == 0
+
+
+def test_heartbeat_is_an_onboard_controller(graph, port):
+    start_service, _ = graph
+    m = autopilot(port)
+    svc = start_service()
+    got = collect(m, 2.5)
+    svc.stop()
+    hbs = of_type(got, "HEARTBEAT")
+    assert 2 <= len(hbs) <= 4, "about 1 Hz"
+    for _, hb in hbs:
+        assert hb.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
+        assert hb.autopilot == mavlink2.MAV_AUTOPILOT_INVALID
+        assert hb.get_msgbuf()[0] == 0xFD
+    assert not setpoints(got), "nothing commanded, nothing sent"
+
+
+# --------------------------------------------------------------------------------------------
+# Setpoints
+
+
+def test_set_attitude_target_is_sustained_above_50_hz_when_fed_at_200_hz(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 4, "--rate-hz", 200, "--rate-flu", "0.2,-0.1,0.3",
+                      "--supervisor", "standby")
+    got = collect(m, 4.3)
+    published = feed.finish()[-1]["commands_published"]
+    stats = svc.stop()
+    sp = setpoints(got)
+    assert len(sp) > 200
+    span = sp[-1][0] - sp[0][0]
+    assert span > 3.0
+    rate = (len(sp) - 1) / span
+    assert rate >= 50.0, f"{rate:.1f} Hz"
+    for _, s in sp:
+        assert s.type_mask == mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE == 128
+        fields = [s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate, s.thrust, *s.q]
+        assert all(math.isfinite(f) for f in fields)
+        assert max(abs(s.body_roll_rate), abs(s.body_pitch_rate), abs(s.body_yaw_rate)) <= 10.0
+        assert 0.0 <= s.thrust <= 1.0
+        assert (s.target_system, s.target_component) == (1, 1)
+        # FLU (0.2, -0.1, 0.3) is FRD (0.2, 0.1, -0.3)
+        assert (s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate) == pytest.approx(
+            (0.2, 0.1, -0.3), abs=1e-6)
+    # Every admitted command went out once, nothing more (loss between processes is
+    # counted by the gate, never replaced by an invented setpoint).
+    gate = stats["gates"]["rate_thrust"]
+    assert stats["bridge"]["setpoints_sent"] == gate["accepted"] <= published
+    assert gate["accepted"] >= 0.9 * published
+
+
+def test_counter_clockwise_yaw_is_negative_frd_z_at_hover_thrust(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 1, "--rate-flu", "0,0,0.5")
+    got = collect(m, 1.2)
+    feed.finish()
+    svc.stop()
+    sp = setpoints(got)
+    assert sp
+    for _, s in sp:
+        assert (s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate) == (0.0, 0.0, -0.5)
+        assert abs(s.thrust - 0.5) < 1e-6, "g of specific thrust is hover thrust"
+
+
+def test_west_and_down_command_signs(graph, port):
+    """A Follower east of and above the Carrier, facing east, is commanded west and down:
+    nose up (FLU pitch rate < 0, FRD > 0) and less than hover thrust (0.5 · 0.8 g / g)."""
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service("hover_thrust = 0.5")
+    feed = start_feed("--duration-s", 1, "--rate-flu", "0,-0.3,0", "--thrust-specific", 0.8 * G)
+    got = collect(m, 1.2)
+    feed.finish()
+    svc.stop()
+    sp = setpoints(got)
+    assert sp
+    for _, s in sp:
+        assert s.body_pitch_rate == pytest.approx(0.3, abs=1e-7)
+        assert s.body_roll_rate == 0.0 and s.body_yaw_rate == 0.0
+        assert s.thrust == pytest.approx(0.4, abs=1e-6)
+
+
+def test_no_setpoint_without_a_fresh_command(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 3, "--command-stop-s", 1.0)
+    got = collect(m, 3.3)
+    feed.finish()
+    stats = svc.stop()
+    sp = setpoints(got)
+    assert sp
+    last_sp = sp[-1][0]
+    assert any(t > last_sp + 1.0 for t, _ in of_type(got, "HEARTBEAT")), "bridge kept running"
+    assert stats["bridge"]["setpoints_sent"] == stats["gates"]["rate_thrust"]["accepted"]
+
+
+def test_stale_and_non_finite_commands_are_never_sent(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 1.5, "--stale-by-s", 0.2)
+    got = collect(m, 1.7)
+    feed.finish()
+    stats = svc.stop()
+    assert not setpoints(got)
+    assert stats["gates"]["rate_thrust"]["stale"] > 100
+    assert stats["bridge"]["setpoints_sent"] == 0
+
+    # NaN every 4th command: refused by the gate, the others go out.
+    svc = start_service()
+    feed = start_feed("--duration-s", 1.5, "--nan-every", 4)
+    got = collect(m, 1.7)
+    feed.finish()
+    stats = svc.stop()
+    sp = setpoints(got)
+    assert sp and all(math.isfinite(s.body_roll_rate) for _, s in sp)
+    gate = stats["gates"]["rate_thrust"]
+    assert gate["nonfinite"] > 0
+    assert gate["accepted"] == pytest.approx(3 * gate["nonfinite"], abs=3)
+    assert stats["bridge"]["setpoints_sent"] == gate["accepted"]
+
+
+# --------------------------------------------------------------------------------------------
+# Modes and disarm
+
+
+def test_offboard_is_requested_after_more_than_one_second_of_stream(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 3, "--supervisor", "offboard")
+    got = collect(m, 3.2, heartbeat=lambda t: (ARMED, 0))
+    feed.finish()
+    svc.stop()
+    sp = setpoints(got)
+    req = commands(got, MAV_CMD_DO_SET_MODE)
+    assert req, "OFFBOARD requested"
+    t_req, c = req[0]
+    assert (c.param1, c.param2, c.param3) == (1.0, 6.0, 0.0)
+    assert t_req - sp[0][0] > 1.0, "setpoints streamed > 1 s before the request"
+
+
+def test_a_stale_supervisor_hands_back_to_hold_while_offboard(graph, port):
+    """The supervisor stops at 1 s while the autopilot is in OFFBOARD: the bridge requests the
+    hold mode (PX4 AUTO.LOITER: main 4, sub 3) and keeps the setpoints flowing meanwhile."""
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 2.5, "--supervisor", "offboard", "--supervisor-stop-s", 1.0)
+    got = collect(m, 2.7, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
+    feed.finish()
+    svc.stop()
+    req = commands(got, MAV_CMD_DO_SET_MODE)
+    assert req, "hold requested"
+    assert all((c.param2, c.param3) == (4.0, 3.0) for _, c in req), "only hold, never offboard"
+    t_req = req[0][0]
+    assert any(t > t_req for t, _ in setpoints(got)), "setpoints not stopped by the hand back"
+
+
+def test_disarm_is_sent_on_land_until_the_autopilot_reports_disarmed(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    state = {"disarms": 0, "disarmed_at": None}
+
+    def on_msg(t, msg):
+        if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
+            state["disarms"] += 1
+            if state["disarms"] == 2:
+                state["disarmed_at"] = t
+
+    def hb(t):
+        disarmed = state["disarmed_at"] is not None and t > state["disarmed_at"]
+        return (DISARMED if disarmed else ARMED, PX4_OFFBOARD)
+
+    svc = start_service()
+    feed = start_feed("--duration-s", 3, "--supervisor", "offboard", "--land-at-s", 1.0)
+    got = collect(m, 3.2, heartbeat=hb, on_msg=on_msg)
+    feed.finish()
+    stats = svc.stop()
+    dis = commands(got, MAV_CMD_COMPONENT_ARM_DISARM)
+    assert len(dis) >= 2
+    for _, c in dis:
+        assert (c.param1, c.param2) == (0.0, 21196.0)
+        assert (c.target_system, c.target_component) == (1, 1)
+    assert [c.confirmation for _, c in dis] == list(range(len(dis)))
+    assert state["disarmed_at"] is not None
+    assert sum(1 for t, _ in dis if t > state["disarmed_at"] + 0.2) == 0
+    assert stats["bridge"]["disarms_sent"] == len(dis)
+
+
+@pytest.mark.parametrize("supervisor", ["standby", "hold", "none"])
+def test_no_disarm_on_land_unless_the_supervisor_is_flying_the_landing(graph, port, supervisor):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 2, "--supervisor", supervisor, "--land-at-s", 0.3)
+    got = collect(m, 2.2, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
+    feed.finish()
+    svc.stop()
+    assert setpoints(got), "land commands are still forwarded"
+    assert not commands(got, MAV_CMD_COMPONENT_ARM_DISARM)
+
+
+# --------------------------------------------------------------------------------------------
+# Decoding: FollowerState and AutopilotStatus over iceoryx2
+
+
+def test_follower_state_and_status_are_published_in_enu_flu(graph, port):
+    """pymavlink: 2 m north, 1 m east, 3 m up, nose north, moving north at 1 m/s, yawing
+    clockwise (FRD +z) at 0.5 rad/s, armed in OFFBOARD. The bridge publishes ENU/FLU."""
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service()
+    feed = start_feed("--duration-s", 2.0, "--watch", "--supervisor", "standby")
+    sent = {"n": 0}
+
+    def hb(t):
+        if t > 0.3:
+            sent["n"] += 1
+            m.mav.local_position_ned_send(5000 + sent["n"], 2.0, 1.0, -3.0, 1.0, 0.0, 0.0)
+            m.mav.attitude_quaternion_send(5000 + sent["n"], 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5)
+        return (ARMED, PX4_OFFBOARD)
+
+    collect(m, 1.8, heartbeat=hb)
+    lines = feed.finish()
+    stats = svc.stop()
+    states = [l["sample"] for l in lines if l.get("topic") == "follower_state"]
+    assert states, lines[-5:]
+    c = math.sqrt(0.5)
+    t_sent = []
+    for s in states:
+        assert s["position_enu_m"] == pytest.approx([1.0, 2.0, 3.0], abs=1e-6)
+        assert s["velocity_enu_m_s"] == pytest.approx([0.0, 1.0, 0.0], abs=1e-6)
+        assert s["body_rate_flu_rad_s"] == pytest.approx([0.0, 0.0, -0.5], abs=1e-6)
+        q = s["attitude_enu_flu"]
+        assert q == pytest.approx([c, 0, 0, c], abs=1e-6) or q == pytest.approx(
+            [-c, 0, 0, -c], abs=1e-6)
+        h = s["header"]
+        assert h["origin_ns"] == 0 and h["seq"] > 0
+        assert 0 < h["stamp_ns"] <= h["publish_ns"]
+        t_sent.append(h["seq"])
+    assert t_sent == sorted(t_sent)
+    assert stats["follower_states_published"] >= len(states)
+
+    status = [l["sample"] for l in lines if l.get("topic") == "autopilot_status"]
+    assert status
+    last = status[-1]
+    assert (last["armed"], last["offboard_active"], last["link_alive"]) == (1, 1, 1)
+    assert last["custom_mode"] == PX4_OFFBOARD and last["last_heartbeat_ns"] > 0
+    # At least 10 Hz: over the ~1.9 s watched, well over 10 samples.
+    assert len(status) >= 10
+
+
+def test_status_reports_the_link_lost_when_heartbeats_stop(graph, port):
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service("heartbeat_timeout_s = 1.5")
+    feed = start_feed("--duration-s", 3.5, "--watch")
+    collect(m, 0.8, heartbeat=lambda t: (ARMED, 0))
+    collect(m, 2.8)  # silence
+    lines = feed.finish()
+    svc.stop()
+    alive = [l["sample"]["link_alive"] for l in lines if l.get("topic") == "autopilot_status"]
+    assert 1 in alive and alive[-1] == 0
+
+
+# --------------------------------------------------------------------------------------------
+# Bad input on the link
+
+
+def test_random_garbage_datagrams_do_not_crash_the_bridge_and_are_counted(graph, port):
+    """Random datagrams (some starting with the MAVLink 2 magic byte, some with a plausible
+    header) sent to the bridge's socket, interleaved with real heartbeats: the bridge keeps
+    streaming, keeps decoding the real heartbeats, counts the garbage and exits 0."""
+    start_service, start_feed = graph
+    ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ap.bind(("127.0.0.1", port))
+    ap.settimeout(2.0)
+    svc = start_service()
+    _, bridge_addr = ap.recvfrom(4096)  # its first heartbeat tells where it listens
+    feed = start_feed("--duration-s", 3, "--supervisor", "standby")
+    hb = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rng = random.Random(4)
+    n_garbage = 0
+    t0 = time.monotonic()
+    ap.settimeout(0.0)
+    received_after = 0
+    while time.monotonic() - t0 < 2.5:
+        for _ in range(20):
+            n = rng.randint(1, 300)
+            data = bytearray(rng.getrandbits(8) for _ in range(n))
+            kind = rng.random()
+            if kind < 0.3:
+                data[0] = 0xFD
+            elif kind < 0.5 and n > 10:
+                data[0], data[1], data[2] = 0xFD, rng.randint(0, 255), 0
+            stranger.sendto(bytes(data), bridge_addr)
+            n_garbage += 1
+        msg = mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, ARMED, 0,
+            mavlink2.MAV_STATE_ACTIVE, 3)
+        ap.sendto(msg.pack(hb), bridge_addr)
+        time.sleep(0.05)
+        try:
+            while True:
+                ap.recvfrom(4096)
+                if time.monotonic() - t0 > 1.0:
+                    received_after += 1
+        except BlockingIOError:
+            pass
+    feed.finish()
+    assert svc.proc.poll() is None, "bridge still running"
+    stats = svc.stop()
+    link = stats["link"]
+    assert received_after > 50, "setpoints kept flowing during the garbage"
+    assert link["received"] >= 20, "real heartbeats still decoded"
+    assert link["garbage_datagrams"] > 0.5 * n_garbage, link
+    assert stats["bridge"]["setpoints_sent"] > 0
