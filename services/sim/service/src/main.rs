@@ -527,11 +527,9 @@ fn run(
             )));
             let c = &out.counters;
             let total = c.rx_messages + c.rx_dropped_link_loss;
-            let drop = if total == 0 {
-                0
-            } else {
-                (10_000 * c.rx_dropped_link_loss / total) as u16
-            };
+            let drop = (10_000 * c.rx_dropped_link_loss)
+                .checked_div(total)
+                .unwrap_or(0) as u16;
             out.send(&MavMessage::SYS_STATUS(wire::sys_status(drop)));
         }
         if truth_every.due(now) {

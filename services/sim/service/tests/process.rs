@@ -51,12 +51,18 @@ struct Sim {
 }
 
 fn start_sim(test: &'static str, port: u16) -> Sim {
+    start_sim_with(test, port, "")
+}
+
+fn start_sim_with(test: &'static str, port: u16, extra_config: &str) -> Sim {
     let dir = std::env::temp_dir().join(format!("remora-sim-test-{}-{test}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let config = dir.join("config.toml");
     std::fs::write(
         &config,
-        format!("[sitl]\nendpoint = \"udpout:127.0.0.1:{port}\"\nheartbeat_hz = 5.0\n"),
+        format!(
+            "[sitl]\nendpoint = \"udpout:127.0.0.1:{port}\"\nheartbeat_hz = 5.0\n{extra_config}"
+        ),
     )
     .unwrap();
     let namespace = format!("simtest{}{test}", std::process::id());
@@ -100,8 +106,16 @@ struct Peer {
 
 impl Peer {
     fn listen(port: u16) -> Self {
+        Self::listen_signed(port, None)
+    }
+
+    /// With a key: signs what it sends, accepts only frames signed with the key.
+    fn listen_signed(port: u16, key: Option<[u8; 32]>) -> Self {
         let mut conn = mavlink::connect::<MavMessage>(&format!("udpin:127.0.0.1:{port}")).unwrap();
         conn.set_protocol_version(mavlink::MavlinkVersion::V2);
+        if let Some(key) = key {
+            conn.setup_signing(Some(mavlink::SigningConfig::new(key, 0, true, false)));
+        }
         let conn = std::sync::Arc::new(conn);
         let (tx, rx) = mpsc::channel();
         let c = std::sync::Arc::clone(&conn);
@@ -344,4 +358,34 @@ fn version_and_check_config_exit_zero_and_a_missing_scenario_is_refused() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn a_required_signing_key_signs_what_goes_out_and_accepts_signed_commands() {
+    use std::os::unix::fs::PermissionsExt;
+    let key = [42u8; 32];
+    let dir = std::env::temp_dir().join(format!("remora-sim-test-{}-signed", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key_file = dir.join("link.key");
+    std::fs::write(&key_file, key).unwrap();
+    std::fs::set_permissions(&key_file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let port = free_port();
+    // GIVEN a peer that accepts only frames signed with the key
+    let peer = Peer::listen_signed(port, Some(key));
+    let sim = start_sim_with(
+        "signed",
+        port,
+        &format!(
+            "[mavlink.signing]\nkey_file = {:?}\nrequire = true\n",
+            key_file.display().to_string()
+        ),
+    );
+    // THEN it hears the sim's (signed) heartbeats
+    let (mode, armed) = peer.wait_for(heartbeat);
+    assert_eq!((mode, armed), (HOLD, true));
+    // AND a signed command is answered
+    peer.send(&set_mode(6, 0));
+    let result = peer.wait_for(ack_of(MavCmd::MAV_CMD_DO_SET_MODE));
+    assert_eq!(result, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
+    sim.stop();
 }
