@@ -185,7 +185,8 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         path.display()
     );
 
-    while !stopped_early {
+    let mut stop = stopped_early;
+    while !stop {
         let wake = waiter.wait().map_err(|e| e.to_string())?;
         for (input, source) in inputs.iter().zip(&sources) {
             if wake.fired(*source) || wake.fired(tick) {
@@ -196,9 +197,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
             log.flush()
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
-        if wake.shutdown_requested() {
-            break;
-        }
+        stop = wake.shutdown_requested();
     }
 
     // what arrived before the signal is in the buffers: record it too

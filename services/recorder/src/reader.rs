@@ -338,3 +338,88 @@ impl ParseState {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::FlightLogWriter;
+    use remora_msgs::{FollowerState, Header, TOPIC_FOLLOWER_STATE};
+
+    fn state(seq: u64) -> FollowerState {
+        FollowerState {
+            header: Header {
+                seq,
+                stamp_ns: 10 * seq,
+                origin_ns: 0,
+                publish_ns: 10 * seq + 1,
+            },
+            position_enu_m: [seq as f64, 0.5, -1.0],
+            velocity_enu_m_s: [0.0; 3],
+            attitude_enu_flu: [1.0, 0.0, 0.0, 0.0],
+            body_rate_flu_rad_s: [0.0; 3],
+        }
+    }
+
+    /// Writes `flushes` chunks of 3 samples each and returns the bytes (finished or not).
+    fn log_bytes(name: &str, flushes: u64, finish: bool) -> Vec<u8> {
+        let path = std::env::temp_dir().join(format!(
+            "remora-recorder-unit-{name}-{}.mcap",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_file(&path);
+        let mut w = FlightLogWriter::create(&path, "unit", 1, 2).unwrap();
+        w.add_topic::<FollowerState>(TOPIC_FOLLOWER_STATE, "remora/unit/follower_state")
+            .unwrap();
+        w.flush().unwrap();
+        for seq in 1..=3 * flushes {
+            w.record(TOPIC_FOLLOWER_STATE, 7, 10 * seq + 5, &state(seq))
+                .unwrap();
+            if seq % 3 == 0 {
+                w.flush().unwrap();
+            }
+        }
+        if finish {
+            w.finish().unwrap();
+        } else {
+            std::mem::forget(w); // as if killed: no summary written by Drop
+        }
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        bytes
+    }
+
+    #[test]
+    fn a_finished_log_reads_back_typed_and_with_stats() {
+        let log = FlightLog::from_bytes(&log_bytes("finished", 2, true)).unwrap();
+        assert!(!log.truncated());
+        let got: Vec<FollowerState> = log.samples(TOPIC_FOLLOWER_STATE).unwrap();
+        assert_eq!(got, (1..=6).map(state).collect::<Vec<_>>());
+        let first = log.records().next().unwrap();
+        assert_eq!((first.log_time_ns, first.publish_time_ns), (15, 11));
+        assert_eq!(log.stats().unwrap().recorded(TOPIC_FOLLOWER_STATE), 6);
+        assert_eq!(log.namespace(), Some("unit"));
+        assert_eq!(log.time_range_ns(), Some((15, 65)));
+    }
+
+    #[test]
+    fn every_prefix_of_a_log_reads_as_truncated_with_complete_chunks_only() {
+        let bytes = log_bytes("prefix", 3, false);
+        let full = FlightLog::from_bytes(&bytes).unwrap();
+        assert!(full.truncated());
+        assert_eq!(full.len(), 9);
+        let mut last = 0;
+        for cut in mcap::MAGIC.len()..=bytes.len() {
+            let log = FlightLog::from_bytes(&bytes[..cut]).unwrap();
+            assert!(log.truncated());
+            assert!(
+                log.len() >= last && log.len().is_multiple_of(3),
+                "cut {cut}: {}",
+                log.len()
+            );
+            last = log.len();
+            let got: Vec<FollowerState> = log.samples(TOPIC_FOLLOWER_STATE).unwrap();
+            assert_eq!(got, (1..=log.len() as u64).map(state).collect::<Vec<_>>());
+        }
+        assert!(FlightLog::from_bytes(b"not an mcap file").is_err());
+    }
+}
