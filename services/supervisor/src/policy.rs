@@ -109,6 +109,8 @@ pub struct Policy {
     last_capture_s: Option<f64>,
     last_deck_height_m: Option<f64>,
     holds: u32,
+    /// When offboard was first requested, s.
+    engaged_s: Option<f64>,
 }
 
 impl Policy {
@@ -121,6 +123,7 @@ impl Policy {
             last_capture_s: None,
             last_deck_height_m: None,
             holds: 0,
+            engaged_s: None,
         }
     }
 
@@ -165,10 +168,16 @@ impl Policy {
         self.enter(Phase::Aborting, now_s);
     }
 
-    /// Seconds since the last marker capture (∞ if none yet).
+    /// Seconds since the last marker capture, or since offboard was requested if none was seen
+    /// since (the marker is expected from the start of the landing).
     fn marker_age_s(&self, now_s: f64) -> f64 {
-        self.last_capture_s
-            .map_or(f64::INFINITY, |t| (now_s - t).max(0.0))
+        let since = match (self.last_capture_s, self.engaged_s) {
+            (Some(c), Some(e)) => c.max(e),
+            (Some(c), None) => c,
+            (None, Some(e)) => e,
+            (None, None) => return f64::INFINITY,
+        };
+        (now_s - since).max(0.0)
     }
 
     /// One tick.
@@ -196,6 +205,7 @@ impl Policy {
         match self.phase {
             Phase::Idle => {
                 if o.graph_ready {
+                    self.engaged_s = Some(now);
                     self.enter(Phase::Engaging, now);
                 }
             }
@@ -401,6 +411,23 @@ mod tests {
     }
 
     #[test]
+    fn the_marker_is_expected_from_the_landing_start_not_before() {
+        // GIVEN a slow camera: no estimate yet when control begins
+        let mut p = Policy::new(params());
+        let mut o = obs(10.0);
+        o.estimate = None;
+        p.step(&o);
+        o.now_s = 10.3;
+        // THEN no abort for a marker never seen before the start
+        assert_eq!(p.step(&o).state, SupervisorState::Offboard);
+        // but holding and aborting when it stays unseen
+        o.now_s = 10.0 + params().marker_hold_s + 0.1;
+        assert!(p.step(&o).hold_descent);
+        o.now_s = 10.0 + params().marker_abort_s + 0.1;
+        assert!(p.step(&o).abort);
+    }
+
+    #[test]
     fn a_dead_estimator_counts_as_a_lost_marker() {
         let mut p = in_control();
         let mut o = obs(1.0);
@@ -451,5 +478,40 @@ mod tests {
         o.process_lost = true;
         assert!(p.step(&o).abort);
         assert_eq!(p.reason(), Some(Reason::ProcessLost));
+    }
+}
+
+#[cfg(test)]
+mod slow_camera_tests {
+    use super::*;
+
+    #[test]
+    fn an_initializing_estimate_at_the_start_is_not_a_lost_marker() {
+        let mut p = Policy::new(SupervisorParams::default());
+        let ap = Some(AutopilotView {
+            offboard_active: true,
+            armed: true,
+            landed: false,
+        });
+        let mut o = Observations {
+            now_s: 0.0,
+            graph_ready: true,
+            estimate: None,
+            follower_height_m: Some(2.5),
+            autopilot: ap,
+            landing: false,
+            process_lost: false,
+        };
+        p.step(&o);
+        for (t, age) in [(0.05, 0.05), (0.10, 0.1)] {
+            o.now_s = t;
+            o.estimate = Some(EstimateView {
+                status: Track::Initializing,
+                measurement_age_s: age,
+                deck_height_m: 1.0,
+            });
+            let d = p.step(&o);
+            assert!(!d.abort, "t {t}: {:?} {:?}", p.phase(), p.reason());
+        }
     }
 }
