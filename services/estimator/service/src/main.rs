@@ -108,10 +108,11 @@ fn run(config: &Config) -> Result<()> {
             }
         }
         let now = now_ns();
-        if wake.fired(tick) && !published {
-            if let Some(e) = law.estimate(now, marker_gate.counters().rejected()) {
-                publish(&mut estimates, e)?;
-            }
+        if wake.fired(tick)
+            && !published
+            && let Some(e) = law.estimate(now, marker_gate.counters().rejected())
+        {
+            publish(&mut estimates, e)?;
         }
         let estimate = law
             .filter()
