@@ -23,6 +23,11 @@
 //! recorder and is not a loss), out of order, and rejected by `validate()` (counted, not
 //! recorded: NaN has no JSON form). Printed on stderr at exit and stored as `remora.stats`.
 //!
+//! What it cannot count: samples still in the recorder's buffer when their publisher port is
+//! dropped are gone with it (iceoryx2 0.10, measured: a publisher created, used once and dropped
+//! at once lost about half of its samples), and no later sequence number reveals the loss. A
+//! process whose last samples matter keeps its publishers alive until it exits normally.
+//!
 //! ## Durability
 //! The current chunk is closed and written every 0.5 s ([`FLUSH_INTERVAL`]), so a SIGKILL
 //! loses at most that much; [`FlightLog::open`] reads such a file up to its last complete chunk

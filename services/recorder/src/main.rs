@@ -8,8 +8,9 @@
 //! |---|---|
 //! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header only) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap` |
 //!
-//! Creates the file at once (an existing `--output` file is refused; a default name already
-//! taken gets `-1`, `-2`, … appended), opens every subscriber, then prints one line on stderr:
+//! Opens every subscriber, then creates the file with its channels (an existing `--output` file
+//! is refused; a default name already taken gets `-1`, `-2`, … appended), then prints one line
+//! on stderr:
 //! `remora-recorder: ready: namespace NS, 9 topics, recording to PATH`. It publishes nothing:
 //! readiness is that line, or the file's existence. It wakes on the topics' events (and every
 //! 0.5 s to write the current chunk), stops on SIGINT/SIGTERM by draining its buffers, writing
@@ -48,6 +49,8 @@ fn main() -> ExitCode {
 /// One recorded input: a subscriber and how to move its samples into the log.
 trait Input {
     fn listener(&self) -> &Listener<Ipc>;
+    /// Adds this input's channel to the log.
+    fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String>;
     /// Records every buffered sample; returns how many.
     fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String>;
 }
@@ -59,6 +62,10 @@ struct SampleInput<T: Message + Recordable> {
 impl<T: Message + Recordable> Input for SampleInput<T> {
     fn listener(&self) -> &Listener<Ipc> {
         self.subscriber.listener()
+    }
+    fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
+        log.add_topic::<T>(<T as Message>::TOPIC, self.subscriber.service_name())
+            .map_err(|e| e.to_string())
     }
     fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
         let mut n = 0;
@@ -84,6 +91,13 @@ impl Input for FrameInput {
     fn listener(&self) -> &Listener<Ipc> {
         self.subscriber.listener()
     }
+    fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
+        log.add_topic::<FrameHeader>(
+            <FrameHeader as Recordable>::TOPIC,
+            self.subscriber.service_name(),
+        )
+        .map_err(|e| e.to_string())
+    }
     fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
         let mut n = 0;
         while let Some(frame) = self.subscriber.receive().map_err(|e| e.to_string())? {
@@ -104,28 +118,17 @@ impl Input for FrameInput {
     }
 }
 
-fn sample_input<T: Message + Recordable>(
-    bus: &Bus,
-    log: &mut FlightLogWriter,
-) -> Result<Box<dyn Input>, String> {
-    let topic = <T as Message>::TOPIC;
+fn sample_input<T: Message + Recordable>(bus: &Bus) -> Result<Box<dyn Input>, String> {
     let subscriber = bus
         .subscriber::<T>(SubscriberOptions::lossless(SAMPLE_BUFFER))
-        .map_err(|e| e.to_string())?;
-    log.add_topic::<T>(topic, subscriber.service_name())
         .map_err(|e| e.to_string())?;
     Ok(Box::new(SampleInput { subscriber }))
 }
 
-fn frame_input(bus: &Bus, log: &mut FlightLogWriter) -> Result<Box<dyn Input>, String> {
+fn frame_input(bus: &Bus) -> Result<Box<dyn Input>, String> {
     let subscriber = bus
         .frame_subscriber(SubscriberOptions::lossless(FRAME_BUFFER))
         .map_err(|e| e.to_string())?;
-    log.add_topic::<FrameHeader>(
-        <FrameHeader as Recordable>::TOPIC,
-        subscriber.service_name(),
-    )
-    .map_err(|e| e.to_string())?;
     Ok(Box::new(FrameInput { subscriber }))
 }
 
@@ -151,21 +154,24 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         .map(|d| d.as_secs())
         .unwrap_or(0);
     let path = log_path(&config.recorder.directory, namespace, unix_s, output);
+    let bus = Bus::open(namespace, "recorder").map_err(|e| e.to_string())?;
+    let inputs: Vec<Box<dyn Input>> = vec![
+        sample_input::<FollowerState>(&bus)?,
+        sample_input::<MarkerMeasurement>(&bus)?,
+        sample_input::<CarrierEstimate>(&bus)?,
+        sample_input::<VelocityReference>(&bus)?,
+        sample_input::<RateThrustCommand>(&bus)?,
+        sample_input::<SupervisorCommand>(&bus)?,
+        sample_input::<AutopilotStatus>(&bus)?,
+        sample_input::<GroundTruth>(&bus)?,
+        frame_input(&bus)?,
+    ];
+    // the file is created once every subscriber is open: its existence means "recording"
     let mut log = FlightLogWriter::create(&path, namespace, unix_s, now_ns())
         .map_err(|e| format!("cannot create the flight log: {e}"))?;
-    let bus = Bus::open(namespace, "recorder").map_err(|e| e.to_string())?;
-
-    let inputs: Vec<Box<dyn Input>> = vec![
-        sample_input::<FollowerState>(&bus, &mut log)?,
-        sample_input::<MarkerMeasurement>(&bus, &mut log)?,
-        sample_input::<CarrierEstimate>(&bus, &mut log)?,
-        sample_input::<VelocityReference>(&bus, &mut log)?,
-        sample_input::<RateThrustCommand>(&bus, &mut log)?,
-        sample_input::<SupervisorCommand>(&bus, &mut log)?,
-        sample_input::<AutopilotStatus>(&bus, &mut log)?,
-        sample_input::<GroundTruth>(&bus, &mut log)?,
-        frame_input(&bus, &mut log)?,
-    ];
+    for input in &inputs {
+        input.add_channel(&mut log)?;
+    }
     log.flush().map_err(|e| e.to_string())?;
 
     let waitset = WaitSet::new().map_err(|e| e.to_string())?;

@@ -62,15 +62,22 @@ struct Recorder {
 }
 
 impl Recorder {
-    /// Starts the recorder on `namespace` and waits for its ready line.
+    /// Starts the recorder on `namespace` with `--output` and waits for its ready line.
     fn start(test: &'static str, namespace: &str) -> Self {
         let dir = std::env::temp_dir().join("remora-recorder-tests");
         std::fs::create_dir_all(&dir).unwrap();
         let output = dir.join(format!("{namespace}.mcap"));
         let _ = std::fs::remove_file(&output);
-        let mut child = Command::new(env!("CARGO_BIN_EXE_remora-recorder"))
+        let mut command = Command::new(env!("CARGO_BIN_EXE_remora-recorder"));
+        command
             .args(["--namespace", namespace, "--output"])
-            .arg(&output)
+            .arg(&output);
+        Self::spawn(test, namespace, command)
+    }
+
+    /// Starts `command` and waits for the ready line; the output is the path it names.
+    fn spawn(test: &'static str, namespace: &str, mut command: Command) -> Self {
+        let mut child = command
             .stdin(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -86,24 +93,23 @@ impl Recorder {
                 }
             }
         });
-        let recorder = Self {
-            child,
-            lines,
-            output,
-            _watchdog: watchdog,
-        };
-        loop {
-            let line = recorder
-                .lines
+        let output = loop {
+            let line = lines
                 .recv()
                 .expect("the recorder exited before it was ready");
             if line.contains("ready") {
                 assert!(line.contains(namespace), "{line}");
-                break;
+                let (_, path) = line.split_once("recording to ").expect("the path");
+                break PathBuf::from(path);
             }
+        };
+        assert!(output.exists(), "the log exists once ready");
+        Self {
+            child,
+            lines,
+            output,
+            _watchdog: watchdog,
         }
-        assert!(recorder.output.exists(), "the log exists once ready");
-        recorder
     }
 
     fn signal(&self, name: &str) {
@@ -519,5 +525,50 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
             channel.metadata.get("service").map(String::as_str),
             Some(format!("remora/{ns}/{topic}").as_str())
         );
+    }
+}
+
+#[test]
+fn without_output_the_log_is_named_after_namespace_and_start_time() {
+    let ns = unique("name");
+    let dir = std::env::temp_dir().join("remora-recorder-tests").join(&ns);
+    let config = std::env::temp_dir()
+        .join("remora-recorder-tests")
+        .join(format!("{ns}.toml"));
+    std::fs::create_dir_all(config.parent().unwrap()).unwrap();
+    std::fs::write(
+        &config,
+        format!(
+            "[vehicle]\nnamespace = \"{ns}\"\n[recorder]\ndirectory = {:?}\n",
+            dir
+        ),
+    )
+    .unwrap();
+    let before = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    let mut command = Command::new(env!("CARGO_BIN_EXE_remora-recorder"));
+    command.arg("--config").arg(&config);
+    let first = Recorder::spawn("name", &ns, command);
+    let mut command = Command::new(env!("CARGO_BIN_EXE_remora-recorder"));
+    command.arg("--config").arg(&config);
+    let second = Recorder::spawn("name", &ns, command);
+    let (s1, _, p1) = first.stop("TERM");
+    let (s2, _, p2) = second.stop("TERM");
+    assert!(s1.success() && s2.success());
+    assert_ne!(p1, p2, "two recorders never share a file");
+    for path in [&p1, &p2] {
+        assert_eq!(path.parent(), Some(dir.as_path()));
+        let name = path.file_name().unwrap().to_str().unwrap();
+        let rest = name
+            .strip_prefix(&format!("{ns}-"))
+            .and_then(|r| r.strip_suffix(".mcap"))
+            .unwrap_or_else(|| panic!("{name}"));
+        let secs: u64 = rest.split('-').next().unwrap().parse().unwrap();
+        assert!(secs >= before, "{name}");
+        let log = FlightLog::open(path).unwrap();
+        assert!(!log.truncated());
+        assert_eq!(log.namespace(), Some(ns.as_str()));
     }
 }
