@@ -50,8 +50,8 @@ def render_params(width: int, height: int, seed: int = 1, **over) -> RenderParam
     return p
 
 
-def random_pose(renderer: Renderer, rng, height_m: float, tilt_deg: float, centre_fraction: float = 0.5, tries: int = 30):
-    """A pose with the whole layout in view, or None."""
+def random_pose(renderer: Renderer, rng, height_m: float, tilt_deg: float, centre_fraction: float = 0.5, tries: int = 30, require_ids=None):
+    """A pose with the markers `require_ids` (default: the whole layout) in view, or None."""
     k = renderer.k
     w, h = renderer.p.width_px, renderer.p.height_px
     mount = geometry.Mount()
@@ -70,7 +70,8 @@ def random_pose(renderer: Renderer, rng, height_m: float, tilt_deg: float, centr
         deck = cam + (-height_m / d[2]) * d
         deck_yaw = rng.uniform(-math.pi, math.pi)
         pose = geometry.relative_pose(cam, geometry.matrix_to_quat(r_f), deck, geometry.matrix_to_quat(geometry.axis_angle([0, 0, 1], deck_yaw)), mount)
-        if len(renderer.visible_markers(pose, margin_px=1.0)) == len(renderer.layout.markers):
+        need = set(require_ids) if require_ids is not None else {m.marker_id for m in renderer.layout.markers}
+        if need <= set(renderer.visible_markers(pose, margin_px=1.0)):
             return pose
     return None
 

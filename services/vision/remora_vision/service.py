@@ -178,8 +178,12 @@ def main(argv=None) -> int:
         print(f"{NAME}: configuration valid (namespace {s.namespace!r}, source {source_kind})")
         return 0
 
+    import cv2
+
     from . import _bus
     from . import sources
+
+    cv2.setNumThreads(1)  # small frames: a thread pool costs more than it saves (bench)
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)

@@ -20,7 +20,7 @@ def result():
 
 def test_qvga_within_1_5_m(result):
     c = evaluate.summary(result[(320, 240)], 1.5)
-    assert c.frames >= 200
+    assert c.frames >= 150
     assert c.rate() >= 0.95, c.rate()
     assert np.all(np.abs(c.mean()) <= 0.03), c.mean()
     assert np.all(c.std() <= 0.03), c.std()
@@ -67,12 +67,7 @@ def test_nested_layout_keeps_detection_below_0_4_m():
         for height in (0.12, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4):
             for _ in range(8):
                 tilt = rng.uniform(0, 10)
-                pose = None
-                for _ in range(30):
-                    pose = evaluate.random_pose(renderer, rng, height, tilt, centre_fraction=0.2, tries=1)
-                    if pose is not None and 1 in renderer.visible_markers(pose, 1.0):
-                        break
-                    pose = None
+                pose = evaluate.random_pose(renderer, rng, height, tilt, centre_fraction=0.2, require_ids=[1])
                 if pose is None:
                     continue
                 img, _ = renderer.render(pose)

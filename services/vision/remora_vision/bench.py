@@ -1,0 +1,81 @@
+"""Detection cost per frame and CPU share at 30 Hz, three resolutions, with and without the ROI.
+
+    .venv/bin/python -m remora_vision.bench [--frames N]
+
+Frames: rendered beforehand (not timed) along a slow descent from 2 m to 0.5 m with the deck
+drifting across the image, as in a landing; the marker is in view in every frame. Timed: the
+vision loop's per-frame work, ``service.process`` (detector + sample building), wall time per
+frame (p50/p99/max) and process CPU time over the run; CPU share at 30 Hz = CPU s per frame x 30.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+
+import numpy as np
+
+from . import evaluate, geometry, service
+from .detector import Detector
+from .layout import Layout
+from .sources import Captured, Status
+
+
+def frames_for(w, h, n, seed=1):
+    layout = Layout.single(0.15)
+    r = evaluate.Renderer(evaluate.render_params(w, h, seed), layout)
+    out = []
+    for i in range(n):
+        s = i / max(1, n - 1)
+        height = 2.0 - 1.5 * s
+        x = 0.15 * math.sin(2 * math.pi * s * 2) * height
+        y = 0.1 * math.cos(2 * math.pi * s * 3) * height
+        tilt = math.radians(8 * math.sin(2 * math.pi * s * 5))
+        r_f = geometry.axis_angle([1, 0, 0], tilt)
+        pose = geometry.relative_pose([x, y, height], geometry.matrix_to_quat(r_f), [0, 0, 0], [1, 0, 0, 0])
+        img, _ = r.render(pose, t_s=i / 30)
+        out.append(img)
+    return r.calibration(), layout, out
+
+
+def measure(calib, layout, frames, use_roi):
+    det = Detector(calib, layout, use_roi=use_roi)
+    stats = service.LoopStats()
+    wall = []
+    cpu0 = time.process_time()
+    for i, img in enumerate(frames):
+        t0 = time.perf_counter()
+        service.process(Captured(Status.OK, img, i + 1), det, calib, stats, lambda: 0)
+        wall.append(time.perf_counter() - t0)
+    cpu = time.process_time() - cpu0
+    wall = np.sort(np.asarray(wall)) * 1e3
+    return dict(
+        p50=float(np.percentile(wall, 50)), p99=float(np.percentile(wall, 99)), max=float(wall[-1]),
+        cpu_pct_30hz=100.0 * cpu / len(frames) * 30.0, rate=stats.detections / len(frames),
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m remora_vision.bench")
+    ap.add_argument("--frames", type=int, default=600)
+    args = ap.parse_args(argv)
+    import cv2
+    import os
+
+    cv2.setNumThreads(1)  # as the service: one thread, no pool wake-ups per call
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}")
+    print("| resolution | ROI | detection rate | p50 [ms] | p99 [ms] | max [ms] | CPU at 30 Hz [% of one core] |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for w, h in evaluate.RESOLUTIONS:
+        calib, layout, frames = frames_for(w, h, args.frames)
+        for roi in (True, False):
+            measure(calib, layout, frames[:30], roi)  # warm-up
+            m = measure(calib, layout, frames, roi)
+            print(f"| {w}×{h} | {'yes' if roi else 'no'} | {100 * m['rate']:.1f} % | {m['p50']:.3f} | {m['p99']:.3f} | {m['max']:.3f} | {m['cpu_pct_30hz']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
