@@ -80,6 +80,7 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
     );
 
     let mut out = Vec::new();
+    let mut first_stamp_ns: Option<u64> = None;
     let mut last_sim_time = f64::NEG_INFINITY;
     let mut lost = false;
     let (mut detected, mut missing) = (0u64, 0u64);
@@ -102,6 +103,7 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
                 );
                 camera = CameraModel::new(&params, scenario.seed);
                 frames = FrameTracker::new(&params);
+                first_stamp_ns = None;
             }
             last_sim_time = gt.sim_time_s;
             if marker_lost(&scenario.faults, gt.sim_time_s) != lost {
@@ -112,10 +114,19 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
                     gt.sim_time_s
                 );
             }
-            let delivered = camera.sample(&sim_truth(&gt));
-            frames.on_sample(gt.sim_time_s, delivered, &mut out);
-            for frame in out.drain(..) {
-                let m = frame.message(&scenario.faults, gt.header.stamp_ns, gt.sim_time_s);
+            // The camera runs on the host clock (frames are taken while the world is frozen
+            // before offboard, as a real camera would); faults are on the world clock.
+            let camera_t = (gt.header.stamp_ns - *first_stamp_ns.get_or_insert(gt.header.stamp_ns)) as f64 * 1e-9;
+            let mut truth = sim_truth(&gt);
+            truth.time_s = camera_t;
+            let delivered = camera.sample(&truth);
+            frames.on_sample(camera_t, delivered, &mut out);
+            for mut frame in out.drain(..) {
+                let capture_world_s = (gt.sim_time_s - (camera_t - frame.capture_t_s)).max(0.0);
+                if marker_lost(&scenario.faults, capture_world_s) {
+                    frame.detection = None;
+                }
+                let m = frame.message(&[], gt.header.stamp_ns, camera_t);
                 m.validate().context("built an invalid MarkerMeasurement")?;
                 if m.is_detected() {
                     detected += 1;

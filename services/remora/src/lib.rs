@@ -8,3 +8,4 @@ pub mod estimator_metrics;
 pub mod landing;
 pub mod lockstep;
 pub mod report;
+pub mod sitl;

@@ -16,6 +16,9 @@ const USAGE: &str = "usage:
   remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
       scenario's seed). Prints a table, or one JSON object with --json.
+  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR] [--json]
+      Real-time SITL: the whole process graph against the simulated autopilot, supervised by
+      this process; ends with the landing report of one run. Exit 0 if it landed.
   remora check-config FILE
       Validates a configuration file; prints every invalid key and exits non-zero.
   remora --version";
@@ -47,6 +50,7 @@ fn run() -> anyhow::Result<ExitCode> {
     };
     match command.as_str() {
         "sim" => sim(parser),
+        "sitl" => sitl(parser),
         "check-config" => {
             let path: PathBuf = match parser.next()? {
                 Some(Value(v)) => v.into(),
@@ -108,4 +112,32 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         print!("{}", report.to_table());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut opts = remora::sitl::SitlOptions { scenario: PathBuf::new(), config: None, namespace: None, run_dir: None };
+    let mut json = false;
+    let mut scenario = None;
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Long("scenario") => scenario = Some(parser.value()?.into()),
+            Long("config") => opts.config = Some(parser.value()?.into()),
+            Long("namespace") => opts.namespace = Some(parser.value()?.string()?),
+            Long("run-dir") => opts.run_dir = Some(parser.value()?.into()),
+            Long("json") => json = true,
+            other => bail!("{}\n{USAGE}", other.unexpected()),
+        }
+    }
+    let Some(scenario) = scenario else { bail!("sitl needs --scenario FILE\n{USAGE}") };
+    opts.scenario = scenario;
+    let result = remora::sitl::run(&opts)?;
+    if json {
+        println!("{}", serde_json::to_string(&result.to_json())?);
+    } else {
+        print!("{}", result.report.to_table());
+        println!("outcome {}  setpoint gap max {:.3} s", result.extra["outcome"], result.extra["setpoint_gap_max_s"]);
+        println!("flight logs {}", result.extra["sitl"]["flight_logs"]);
+    }
+    Ok(if result.success { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

@@ -78,6 +78,8 @@ pub enum Reason {
     ProcessLost,
     AbortClimbDone,
     AbortClimbTimeout,
+    /// The supervisor was stopped (Ctrl-C, end of a run) while in control.
+    Shutdown,
 }
 
 /// The decision of one tick: what SupervisorCommand carries.
@@ -156,6 +158,13 @@ impl Policy {
         }
         self.phase = phase;
         self.since_s = now_s;
+    }
+
+    /// Hands control back now (shutdown), unless the flight already ended.
+    pub fn shut_down(&mut self, now_s: f64) {
+        if !self.finished() {
+            self.hand_back(Reason::Shutdown, now_s);
+        }
     }
 
     fn hand_back(&mut self, reason: Reason, now_s: f64) {
@@ -275,7 +284,9 @@ impl Policy {
             safe_height_m: safe,
         };
         match self.phase {
-            Phase::Idle => d(SupervisorState::Idle, false, true, false),
+            // Standby without the offboard request: guidance and control run (holding, no
+            // descent) so that setpoints stream before offboard is requested, as PX4 requires.
+            Phase::Idle => d(SupervisorState::Standby, false, true, false),
             Phase::Engaging => d(SupervisorState::Standby, true, true, false),
             Phase::InControl | Phase::Landing => d(SupervisorState::Offboard, true, false, false),
             Phase::Holding => d(SupervisorState::Hold, true, true, false),
@@ -341,7 +352,9 @@ mod tests {
         let mut p = Policy::new(params());
         let mut o = obs(0.0);
         o.graph_ready = false;
-        assert_eq!(p.step(&o).state, SupervisorState::Idle);
+        let d = p.step(&o);
+        assert_eq!(p.phase(), Phase::Idle);
+        assert!(!d.request_offboard && d.hold_descent);
         let mut p = in_control();
         assert!(!p.decision().hold_descent);
         let mut o = obs(5.0);

@@ -1,0 +1,491 @@
+//! `remora sitl`: the whole process graph against the simulated autopilot, in real time, with the
+//! supervisor of this process in charge, ending with the landing report of one run.
+//!
+//! The supervisor (this process) publishes SupervisorCommand and reads every topic it needs for
+//! the policy and the report:
+//!
+//! | topic | type | use |
+//! |---|---|---|
+//! | supervisor_command | SupervisorCommand | out, 20 Hz: the policy's decision |
+//! | ground_truth | GroundTruth | world time, faults' clock, landing metrics, contact |
+//! | velocity_reference | VelocityReference | guidance mode (land), in-plane error sampling |
+//! | carrier_estimate | CarrierEstimate | marker age for the policy; estimator metrics |
+//! | follower_state, autopilot_status | | policy inputs |
+//! | rate_thrust, marker | | readiness, setpoint gaps, counts |
+//!
+//! Start order and readiness follow `remora_config::graph`: a process is ready when its first
+//! output topic carried a sample (the recorder: when its log file exists).
+
+use crate::landing::{Contact, LandingObserver};
+use crate::report::CampaignReport;
+use anyhow::{Context, bail};
+use remora_bus::{Bus, Subscriber, SubscriberOptions, WaitSet, now_ns};
+use remora_config::graph::{self, ProcessSpec, Runtime};
+use remora_config::{CameraKind, Config, FaultKind, Scenario};
+use remora_core::Vec3;
+use remora_msgs::{
+    AutopilotStatus, CarrierEstimate, CarrierStatus, FollowerState, GroundTruth, Header,
+    MarkerMeasurement, RateThrustCommand, SupervisorCommand, VelocityReference,
+};
+use remora_supervisor::policy::{AutopilotView, EstimateView, Observations, Phase, Policy, Track};
+use remora_supervisor::process::{ChildSpec, Event, ProcessSet, RestartPolicy, binary_dir};
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// What `remora sitl` was asked.
+#[derive(Debug, Clone)]
+pub struct SitlOptions {
+    pub scenario: PathBuf,
+    pub config: Option<PathBuf>,
+    /// Default: `sitl-<pid>`.
+    pub namespace: Option<String>,
+    /// Folder of this run's config, logs and flight log. Default: `runs/<namespace>`.
+    pub run_dir: Option<PathBuf>,
+}
+
+/// The result of one SITL flight.
+#[derive(Debug, Clone)]
+pub struct SitlResult {
+    pub report: CampaignReport,
+    /// The single run's outcome and the SITL-only facts, as JSON.
+    pub extra: serde_json::Value,
+    pub success: bool,
+}
+
+impl SitlResult {
+    /// The report as one JSON object: the campaign keys of `remora sim` plus `outcome` and `sitl`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(&self.report).expect("a report serialises");
+        if let (Some(obj), Some(extra)) = (v.as_object_mut(), self.extra.as_object()) {
+            for (k, e) in extra {
+                obj.insert(k.clone(), e.clone());
+            }
+        }
+        v
+    }
+}
+
+fn free_udp_port() -> anyhow::Result<u16> {
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0").context("finding a free UDP port")?;
+    Ok(socket.local_addr()?.port())
+}
+
+/// The repository root of this build (target/<profile>/ is two levels below it).
+fn repo_root(bin: &Path) -> PathBuf {
+    bin.parent().and_then(Path::parent).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// The flight logs in `dir` (the recorder writes `<namespace>-<unix s>[-k].mcap` there, a new
+/// one per start, so a restarted recorder never overwrites).
+fn flight_logs(dir: &Path) -> Vec<PathBuf> {
+    let mut logs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "mcap")).collect())
+        .unwrap_or_default();
+    logs.sort();
+    logs
+}
+
+fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String]) -> ChildSpec {
+    let mut args = common.to_vec();
+    match p.name {
+        "sim" => args.extend(["--state-messages".to_string(), "odometry".to_string()]),
+        _ => {}
+    }
+    let (program, args) = match p.runtime {
+        Runtime::Rust => (bin.join(p.binary), args),
+        Runtime::Python => {
+            let python = std::env::var_os("REMORA_PYTHON")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| repo_root(bin).join(".venv/bin/python"));
+            let mut a = vec!["-m".to_string(), p.binary.to_string()];
+            a.extend(args);
+            (python, a)
+        }
+    };
+    ChildSpec { name: p.name.to_string(), program, args, restart: true }
+}
+
+/// Latest sample of a topic and when it arrived (monotonic ns).
+struct Latest<T> {
+    value: Option<T>,
+    at_ns: u64,
+    count: u64,
+}
+
+impl<T: Copy> Latest<T> {
+    fn new() -> Self {
+        Self { value: None, at_ns: 0, count: 0 }
+    }
+    fn set(&mut self, v: T, now: u64) {
+        self.value = Some(v);
+        self.at_ns = now;
+        self.count += 1;
+    }
+    fn fresh(&self, now: u64, max_age_s: f64) -> Option<T> {
+        self.value.filter(|_| now.saturating_sub(self.at_ns) as f64 * 1e-9 <= max_age_s)
+    }
+}
+
+fn track(status: Option<CarrierStatus>) -> Track {
+    match status {
+        Some(CarrierStatus::Tracking) => Track::Tracking,
+        Some(CarrierStatus::Coasting) => Track::Coasting,
+        Some(CarrierStatus::Lost) => Track::Lost,
+        _ => Track::Initializing,
+    }
+}
+
+/// Runs one SITL flight.
+pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
+    let scenario = Scenario::load(&opts.scenario)?;
+    let base = match &opts.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let mut config = scenario.config_over(&base, &opts.scenario.display().to_string())?;
+    let namespace = opts.namespace.clone().unwrap_or_else(|| format!("sitl-{}", std::process::id()));
+    config.vehicle.namespace = namespace.clone();
+    let port = free_udp_port()?;
+    config.mavlink.endpoint = format!("udpin:127.0.0.1:{port}");
+    config.sitl.endpoint = format!("udpout:127.0.0.1:{port}");
+    let run_dir = opts.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&namespace));
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    let run_dir = run_dir.canonicalize()?;
+    config.recorder.directory = run_dir.clone();
+    config.validate().map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
+    let config_path = run_dir.join("config.toml");
+    std::fs::write(&config_path, config.to_toml_string())?;
+    let scenario_path = opts.scenario.canonicalize()?;
+    let common = vec![
+        "--config".to_string(),
+        config_path.display().to_string(),
+        "--scenario".to_string(),
+        scenario_path.display().to_string(),
+        "--namespace".to_string(),
+        namespace.clone(),
+    ];
+
+    let bus = Bus::open(&namespace, "supervisor")?;
+    let _ = bus.cleanup_dead_nodes();
+    let mut commands = bus.publisher::<SupervisorCommand>()?;
+    let truth_sub: Subscriber<GroundTruth> = bus.subscriber(SubscriberOptions::lossless(64))?;
+    let reference_sub: Subscriber<VelocityReference> = bus.subscriber(SubscriberOptions::lossless(64))?;
+    let estimate_sub: Subscriber<CarrierEstimate> = bus.subscriber(SubscriberOptions::lossless(64))?;
+    let state_sub: Subscriber<FollowerState> = bus.subscriber(SubscriberOptions::latest())?;
+    let status_sub: Subscriber<AutopilotStatus> = bus.subscriber(SubscriberOptions::latest())?;
+    let command_sub: Subscriber<RateThrustCommand> = bus.subscriber(SubscriberOptions::lossless(64))?;
+    let marker_sub: Subscriber<MarkerMeasurement> = bus.subscriber(SubscriberOptions::lossless(16))?;
+
+    let sp = &config.supervisor;
+    let mut procs = ProcessSet::new(
+        &run_dir,
+        RestartPolicy {
+            backoff: Duration::from_secs_f64(sp.restart_backoff_s),
+            backoff_max: Duration::from_secs_f64(sp.restart_backoff_max_s),
+            limit: sp.restart_limit,
+        },
+    )?;
+    let bin = binary_dir()?;
+    let render = scenario.camera.model == CameraKind::Render;
+    let graph = graph::sitl_processes(render);
+
+    let mut truth = Latest::<GroundTruth>::new();
+    let mut reference = Latest::<VelocityReference>::new();
+    let mut estimate = Latest::<CarrierEstimate>::new();
+    let mut state = Latest::<FollowerState>::new();
+    let mut status = Latest::<AutopilotStatus>::new();
+    let mut command = Latest::<RateThrustCommand>::new();
+    let mut marker = Latest::<MarkerMeasurement>::new();
+    let mut policy = Policy::new(config.supervisor.clone());
+    let mut observer = LandingObserver::new(scenario.duration_s, 1.0 / config.estimator.rate_hz);
+    let mut setpoint_gap_max_s: f64 = 0.0;
+    let mut samples_rejected: u64 = 0;
+    let mut events_log: Vec<String> = Vec::new();
+    let decision_header = || Header { seq: 0, stamp_ns: now_ns(), origin_ns: 0, publish_ns: 0 };
+
+    let publish_decision = |commands: &mut remora_bus::Publisher<SupervisorCommand>, policy: &Policy| -> anyhow::Result<()> {
+        let d = policy.decision();
+        commands.publish(SupervisorCommand::new(
+            decision_header(),
+            d.state,
+            d.request_offboard,
+            d.hold_descent,
+            d.abort,
+            d.safe_height_m,
+        ))?;
+        Ok(())
+    };
+
+    // Drains every subscription into the latest values, feeding the observer.
+    macro_rules! drain {
+        () => {{
+            let now = now_ns();
+            truth_sub.drain(|r| {
+                let t = r.sample;
+                if t.validate().is_err() {
+                    samples_rejected += 1;
+                    return;
+                }
+                let ts = t.sim_time_s;
+                if ts > 0.0 {
+                    observer.time(ts);
+                    let v_rel = t.follower_velocity_enu_m_s[2] - t.carrier_velocity_enu_m_s[2];
+                    observer.relative_vertical_velocity(ts, v_rel);
+                    match t.contact() {
+                        Some(remora_msgs::Contact::Deck) => {
+                            let dx = t.follower_position_enu_m[0] - t.carrier_position_enu_m[0];
+                            let dy = t.follower_position_enu_m[1] - t.carrier_position_enu_m[1];
+                            observer.contact(ts, Contact::Deck { offset_m: dx.hypot(dy), armed: t.armed != 0 });
+                        }
+                        Some(remora_msgs::Contact::Ground) => observer.contact(ts, Contact::Ground),
+                        _ => {}
+                    }
+                }
+                truth.set(t, now);
+            })?;
+            reference_sub.drain(|r| {
+                let v = r.sample;
+                if v.validate().is_err() {
+                    samples_rejected += 1;
+                    return;
+                }
+                if let (Some(t), Some(mode)) = (truth.value, v.mode()) {
+                    if t.sim_time_s > 0.0 && policy.phase() != Phase::Engaging {
+                        let rel = Vec3::from(t.follower_position_enu_m) - Vec3::from(t.carrier_position_enu_m);
+                        let mode = remora_guidance::Mode::from_u8(mode as u8).unwrap_or(remora_guidance::Mode::Synchronize);
+                        observer.guidance(t.sim_time_s, mode, rel);
+                    }
+                }
+                reference.set(v, now);
+            })?;
+            estimate_sub.drain(|r| {
+                let e = r.sample;
+                if e.validate().is_err() {
+                    samples_rejected += 1;
+                    return;
+                }
+                if let Some(t) = truth.value.filter(|t| t.sim_time_s > 0.0) {
+                    let tracking = e.status() == Some(CarrierStatus::Tracking);
+                    observer.estimate(
+                        tracking.then(|| (Vec3::from(e.position_enu_m), Vec3::from(e.velocity_enu_m_s))),
+                        Vec3::from(t.carrier_position_enu_m),
+                        Vec3::from(t.carrier_velocity_enu_m_s),
+                    );
+                }
+                estimate.set(e, now);
+            })?;
+            command_sub.drain(|r| {
+                let c = r.sample;
+                let in_control = matches!(policy.phase(), Phase::InControl | Phase::Holding | Phase::Aborting);
+                if in_control && command.count > 0 {
+                    setpoint_gap_max_s = setpoint_gap_max_s.max((now.saturating_sub(command.at_ns)) as f64 * 1e-9);
+                }
+                observer.body_rate_command(Vec3::from(c.body_rate_flu_rad_s).norm());
+                command.set(c, now);
+            })?;
+            marker_sub.drain(|r| marker.set(r.sample, now))?;
+            if let Some(r) = state_sub.latest()? {
+                state.set(r.sample, now);
+            }
+            if let Some(r) = status_sub.latest()? {
+                status.set(r.sample, now);
+            }
+        }};
+    }
+
+    // Start in dependency order, each ready before the next.
+    let started_at = Instant::now();
+    for p in &graph {
+        let pid = procs.start(child_spec(p, &bin, &common))?;
+        eprintln!("remora sitl: starting {:<10} pid {pid}", p.name);
+        let deadline = Instant::now() + Duration::from_secs_f64(sp.ready_timeout_s);
+        loop {
+            publish_decision(&mut commands, &policy)?;
+            drain!();
+            let ready = match p.outputs.first().copied() {
+                None => !flight_logs(&run_dir).is_empty(),
+                Some(remora_msgs::TOPIC_GROUND_TRUTH) => truth.count > 0,
+                Some(remora_msgs::TOPIC_FOLLOWER_STATE) => state.count > 0 && status.count > 0,
+                Some(remora_msgs::TOPIC_MARKER) => marker.count > 0,
+                Some(remora_msgs::TOPIC_CARRIER_ESTIMATE) => estimate.count > 0,
+                Some(remora_msgs::TOPIC_VELOCITY_REFERENCE) => reference.count > 0,
+                Some(remora_msgs::TOPIC_RATE_THRUST) => command.count > 0,
+                // Frames are not subscribed here: alive for a second is ready.
+                Some(_) => Instant::now() > deadline - Duration::from_secs_f64(sp.ready_timeout_s - 1.0),
+            };
+            for e in procs.poll(Instant::now()) {
+                if let Event::Exited { name, status, .. } = e {
+                    procs.stop_all(Duration::from_secs(2));
+                    bail!(
+                        "{name} exited during startup ({status}); see {}",
+                        procs.log_path(&name).display()
+                    );
+                }
+            }
+            if ready {
+                eprintln!("remora sitl: {:<10} ready after {:.2} s", p.name, started_at.elapsed().as_secs_f64());
+                break;
+            }
+            if Instant::now() > deadline {
+                procs.stop_all(Duration::from_secs(2));
+                bail!(
+                    "{} not ready after {} s (no sample on {:?}); see {}",
+                    p.name,
+                    sp.ready_timeout_s,
+                    p.outputs.first(),
+                    procs.log_path(p.name).display()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    eprintln!("remora sitl: graph ready ({} processes), requesting offboard", graph.len());
+
+    let waitset = WaitSet::new()?;
+    let mut waiter = waitset.waiter();
+    let tick = waiter.every(Duration::from_secs_f64(1.0 / sp.rate_hz))?;
+    waiter.attach(&truth_sub)?;
+    let mut fault_done = vec![false; scenario.faults.len()];
+    let mut stalled = vec![false; scenario.faults.len()];
+    let mut end_at: Option<Instant> = None;
+    let watchdog = Instant::now() + Duration::from_secs_f64(scenario.duration_s + 30.0);
+    let mut interrupted = false;
+    let mut last_phase = policy.phase();
+    loop {
+        let wake = waiter.wait()?;
+        if wake.shutdown_requested() {
+            interrupted = true;
+            break;
+        }
+        drain!();
+        if !wake.fired(tick) {
+            continue;
+        }
+        let now = now_ns();
+        let now_s = now as f64 * 1e-9;
+        let world_s = truth.value.map_or(0.0, |t| t.sim_time_s);
+        let limits = &config.inputs;
+        let obs = Observations {
+            now_s,
+            graph_ready: true,
+            estimate: estimate.fresh(now, limits.carrier_estimate_max_age_s).map(|e| EstimateView {
+                status: track(e.status()),
+                measurement_age_s: e.last_measurement_age_s + (now.saturating_sub(e.header.stamp_ns)) as f64 * 1e-9,
+                deck_height_m: e.position_enu_m[2],
+            }),
+            follower_height_m: state.fresh(now, limits.follower_state_max_age_s * 4.0).map(|s| s.position_enu_m[2]),
+            autopilot: status
+                .fresh(now, limits.autopilot_status_max_age_s)
+                .filter(|s| s.link_alive != 0)
+                .map(|s| AutopilotView {
+                    offboard_active: s.offboard_active != 0,
+                    armed: s.armed != 0,
+                    landed: s.landed == remora_msgs::LandedState::OnGround as u8,
+                }),
+            landing: reference.value.and_then(|r| r.mode()) == Some(remora_msgs::GuidanceMode::Land),
+            process_lost: procs.any_given_up(),
+        };
+        policy.step(&obs);
+        publish_decision(&mut commands, &policy)?;
+        if policy.phase() != last_phase {
+            let line = format!("t {world_s:.2} s: {:?} -> {:?} ({:?})", last_phase, policy.phase(), policy.reason());
+            eprintln!("remora sitl: {line}");
+            events_log.push(line);
+            last_phase = policy.phase();
+        }
+        for e in procs.poll(Instant::now()) {
+            let line = format!("t {world_s:.2} s: {e:?}");
+            eprintln!("remora sitl: {line}");
+            events_log.push(line);
+        }
+        // Faults, on the world clock (which starts when offboard engages).
+        if world_s > 0.0 {
+            for (i, f) in scenario.faults.iter().enumerate() {
+                let Some(name) = f.process.as_deref() else { continue };
+                match f.kind {
+                    FaultKind::Kill if !fault_done[i] && world_s >= f.at_s => {
+                        fault_done[i] = true;
+                        let r = procs.signal(name, libc::SIGKILL);
+                        let line = format!("t {world_s:.2} s: fault kill {name}: {r:?}");
+                        eprintln!("remora sitl: {line}");
+                        events_log.push(line);
+                    }
+                    FaultKind::Stall => {
+                        let active = f.active_at(world_s);
+                        if active && !stalled[i] && !fault_done[i] {
+                            stalled[i] = true;
+                            let _ = procs.signal(name, libc::SIGSTOP);
+                            events_log.push(format!("t {world_s:.2} s: fault stall {name}"));
+                        } else if !active && stalled[i] {
+                            stalled[i] = false;
+                            fault_done[i] = true;
+                            let _ = procs.signal(name, libc::SIGCONT);
+                            events_log.push(format!("t {world_s:.2} s: fault stall {name} ends"));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if policy.phase() == Phase::HandedBack && end_at.is_none() {
+            observer.aborted(world_s);
+            end_at = Some(Instant::now() + Duration::from_secs(2));
+        }
+        if observer.has_contact() && end_at.is_none() {
+            end_at = Some(Instant::now() + Duration::from_millis(500));
+        }
+        if world_s > scenario.duration_s && end_at.is_none() {
+            end_at = Some(Instant::now());
+        }
+        if end_at.is_some_and(|t| Instant::now() >= t) || Instant::now() > watchdog {
+            break;
+        }
+    }
+    if interrupted {
+        eprintln!("remora sitl: interrupted: handing back to the autopilot");
+    }
+    // Hand back if still in control, then stop the graph.
+    policy.shut_down(now_ns() as f64 * 1e-9);
+    let until = Instant::now() + Duration::from_millis(500);
+    while Instant::now() < until {
+        publish_decision(&mut commands, &policy)?;
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let processes: Vec<_> = procs
+        .summary()
+        .into_iter()
+        .map(|(name, pid, restarts, given_up)| json!({"name": name, "pid": pid, "restarts": restarts, "given_up": given_up}))
+        .collect();
+    procs.stop_all(Duration::from_secs(3));
+    drop(waiter);
+
+    let metrics = observer.finish(scenario.seed);
+    let success = metrics.success;
+    let outcome = metrics.outcome;
+    let report = CampaignReport::new(&scenario.name, scenario.seed, std::slice::from_ref(&metrics));
+    let mut counts = BTreeMap::new();
+    counts.insert("ground_truth", truth.count);
+    counts.insert("velocity_reference", reference.count);
+    counts.insert("carrier_estimate", estimate.count);
+    counts.insert("rate_thrust", command.count);
+    counts.insert("marker", marker.count);
+    let extra = json!({
+        "outcome": outcome,
+        "setpoint_gap_max_s": setpoint_gap_max_s,
+        "samples_rejected": samples_rejected,
+        "sitl": {
+            "namespace": namespace,
+            "run_dir": run_dir,
+            "flight_logs": flight_logs(&run_dir),
+            "processes": processes,
+            "policy_reason": policy.reason().map(|r| format!("{r:?}")),
+            "holds": policy.holds(),
+            "events": events_log,
+            "samples_seen": counts,
+            "interrupted": interrupted,
+        }
+    });
+    Ok(SitlResult { report, extra, success })
+}
