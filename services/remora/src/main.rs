@@ -116,7 +116,12 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
 
 fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     use lexopt::prelude::*;
-    let mut opts = remora::sitl::SitlOptions { scenario: PathBuf::new(), config: None, namespace: None, run_dir: None };
+    let mut opts = remora::sitl::SitlOptions {
+        scenario: PathBuf::new(),
+        config: None,
+        namespace: None,
+        run_dir: None,
+    };
     let mut json = false;
     let mut scenario = None;
     while let Some(arg) = parser.next()? {
@@ -129,15 +134,24 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             other => bail!("{}\n{USAGE}", other.unexpected()),
         }
     }
-    let Some(scenario) = scenario else { bail!("sitl needs --scenario FILE\n{USAGE}") };
+    let Some(scenario) = scenario else {
+        bail!("sitl needs --scenario FILE\n{USAGE}")
+    };
     opts.scenario = scenario;
     let result = remora::sitl::run(&opts)?;
     if json {
         println!("{}", serde_json::to_string(&result.to_json())?);
     } else {
         print!("{}", result.report.to_table());
-        println!("outcome {}  setpoint gap max {:.3} s", result.extra["outcome"], result.extra["setpoint_gap_max_s"]);
+        println!(
+            "outcome {}  setpoint gap max {:.3} s",
+            result.extra["outcome"], result.extra["setpoint_gap_max_s"]
+        );
         println!("flight logs {}", result.extra["sitl"]["flight_logs"]);
     }
-    Ok(if result.success { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if result.success {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

@@ -74,14 +74,21 @@ fn free_udp_port() -> anyhow::Result<u16> {
 
 /// The repository root of this build (target/<profile>/ is two levels below it).
 fn repo_root(bin: &Path) -> PathBuf {
-    bin.parent().and_then(Path::parent).map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."))
+    bin.parent()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
 }
 
 /// The flight logs in `dir` (the recorder writes `<namespace>-<unix s>[-k].mcap` there, a new
 /// one per start, so a restarted recorder never overwrites).
 fn flight_logs(dir: &Path) -> Vec<PathBuf> {
     let mut logs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "mcap")).collect())
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+                .collect()
+        })
         .unwrap_or_default();
     logs.sort();
     logs
@@ -104,7 +111,12 @@ fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String]) -> ChildSpec {
             (python, a)
         }
     };
-    ChildSpec { name: p.name.to_string(), program, args, restart: true }
+    ChildSpec {
+        name: p.name.to_string(),
+        program,
+        args,
+        restart: true,
+    }
 }
 
 /// Latest sample of a topic and when it arrived (monotonic ns).
@@ -116,7 +128,11 @@ struct Latest<T> {
 
 impl<T: Copy> Latest<T> {
     fn new() -> Self {
-        Self { value: None, at_ns: 0, count: 0 }
+        Self {
+            value: None,
+            at_ns: 0,
+            count: 0,
+        }
     }
     fn set(&mut self, v: T, now: u64) {
         self.value = Some(v);
@@ -124,7 +140,8 @@ impl<T: Copy> Latest<T> {
         self.count += 1;
     }
     fn fresh(&self, now: u64, max_age_s: f64) -> Option<T> {
-        self.value.filter(|_| now.saturating_sub(self.at_ns) as f64 * 1e-9 <= max_age_s)
+        self.value
+            .filter(|_| now.saturating_sub(self.at_ns) as f64 * 1e-9 <= max_age_s)
     }
 }
 
@@ -145,16 +162,24 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         None => Config::default(),
     };
     let mut config = scenario.config_over(&base, &opts.scenario.display().to_string())?;
-    let namespace = opts.namespace.clone().unwrap_or_else(|| format!("sitl-{}", std::process::id()));
+    let namespace = opts
+        .namespace
+        .clone()
+        .unwrap_or_else(|| format!("sitl-{}", std::process::id()));
     config.vehicle.namespace = namespace.clone();
     let port = free_udp_port()?;
     config.mavlink.endpoint = format!("udpin:127.0.0.1:{port}");
     config.sitl.endpoint = format!("udpout:127.0.0.1:{port}");
-    let run_dir = opts.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&namespace));
+    let run_dir = opts
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&namespace));
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize()?;
     config.recorder.directory = run_dir.clone();
-    config.validate().map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
+    config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
     let config_path = run_dir.join("config.toml");
     std::fs::write(&config_path, config.to_toml_string())?;
     let scenario_path = opts.scenario.canonicalize()?;
@@ -171,12 +196,16 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let _ = bus.cleanup_dead_nodes();
     let mut commands = bus.publisher::<SupervisorCommand>()?;
     let truth_sub: Subscriber<GroundTruth> = bus.subscriber(SubscriberOptions::lossless(64))?;
-    let reference_sub: Subscriber<VelocityReference> = bus.subscriber(SubscriberOptions::lossless(64))?;
-    let estimate_sub: Subscriber<CarrierEstimate> = bus.subscriber(SubscriberOptions::lossless(64))?;
+    let reference_sub: Subscriber<VelocityReference> =
+        bus.subscriber(SubscriberOptions::lossless(64))?;
+    let estimate_sub: Subscriber<CarrierEstimate> =
+        bus.subscriber(SubscriberOptions::lossless(64))?;
     let state_sub: Subscriber<FollowerState> = bus.subscriber(SubscriberOptions::latest())?;
     let status_sub: Subscriber<AutopilotStatus> = bus.subscriber(SubscriberOptions::latest())?;
-    let command_sub: Subscriber<RateThrustCommand> = bus.subscriber(SubscriberOptions::lossless(64))?;
-    let marker_sub: Subscriber<MarkerMeasurement> = bus.subscriber(SubscriberOptions::lossless(16))?;
+    let command_sub: Subscriber<RateThrustCommand> =
+        bus.subscriber(SubscriberOptions::lossless(64))?;
+    let marker_sub: Subscriber<MarkerMeasurement> =
+        bus.subscriber(SubscriberOptions::lossless(16))?;
 
     let sp = &config.supervisor;
     let mut procs = ProcessSet::new(
@@ -203,9 +232,16 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let mut setpoint_gap_max_s: f64 = 0.0;
     let mut samples_rejected: u64 = 0;
     let mut events_log: Vec<String> = Vec::new();
-    let decision_header = || Header { seq: 0, stamp_ns: now_ns(), origin_ns: 0, publish_ns: 0 };
+    let decision_header = || Header {
+        seq: 0,
+        stamp_ns: now_ns(),
+        origin_ns: 0,
+        publish_ns: 0,
+    };
 
-    let publish_decision = |commands: &mut remora_bus::Publisher<SupervisorCommand>, policy: &Policy| -> anyhow::Result<()> {
+    let publish_decision = |commands: &mut remora_bus::Publisher<SupervisorCommand>,
+                            policy: &Policy|
+     -> anyhow::Result<()> {
         let d = policy.decision();
         commands.publish(SupervisorCommand::new(
             decision_header(),
@@ -237,7 +273,13 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                         Some(remora_msgs::Contact::Deck) => {
                             let dx = t.follower_position_enu_m[0] - t.carrier_position_enu_m[0];
                             let dy = t.follower_position_enu_m[1] - t.carrier_position_enu_m[1];
-                            observer.contact(ts, Contact::Deck { offset_m: dx.hypot(dy), armed: t.armed != 0 });
+                            observer.contact(
+                                ts,
+                                Contact::Deck {
+                                    offset_m: dx.hypot(dy),
+                                    armed: t.armed != 0,
+                                },
+                            );
                         }
                         Some(remora_msgs::Contact::Ground) => observer.contact(ts, Contact::Ground),
                         _ => {}
@@ -253,8 +295,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                 }
                 if let (Some(t), Some(mode)) = (truth.value, v.mode()) {
                     if t.sim_time_s > 0.0 && policy.phase() != Phase::Engaging {
-                        let rel = Vec3::from(t.follower_position_enu_m) - Vec3::from(t.carrier_position_enu_m);
-                        let mode = remora_guidance::Mode::from_u8(mode as u8).unwrap_or(remora_guidance::Mode::Synchronize);
+                        let rel = Vec3::from(t.follower_position_enu_m)
+                            - Vec3::from(t.carrier_position_enu_m);
+                        let mode = remora_guidance::Mode::from_u8(mode as u8)
+                            .unwrap_or(remora_guidance::Mode::Synchronize);
                         observer.guidance(t.sim_time_s, mode, rel);
                     }
                 }
@@ -269,7 +313,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                 if let Some(t) = truth.value.filter(|t| t.sim_time_s > 0.0) {
                     let tracking = e.status() == Some(CarrierStatus::Tracking);
                     observer.estimate(
-                        tracking.then(|| (Vec3::from(e.position_enu_m), Vec3::from(e.velocity_enu_m_s))),
+                        tracking.then(|| {
+                            (Vec3::from(e.position_enu_m), Vec3::from(e.velocity_enu_m_s))
+                        }),
                         Vec3::from(t.carrier_position_enu_m),
                         Vec3::from(t.carrier_velocity_enu_m_s),
                     );
@@ -278,9 +324,13 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             })?;
             command_sub.drain(|r| {
                 let c = r.sample;
-                let in_control = matches!(policy.phase(), Phase::InControl | Phase::Holding | Phase::Aborting);
+                let in_control = matches!(
+                    policy.phase(),
+                    Phase::InControl | Phase::Holding | Phase::Aborting
+                );
                 if in_control && command.count > 0 {
-                    setpoint_gap_max_s = setpoint_gap_max_s.max((now.saturating_sub(command.at_ns)) as f64 * 1e-9);
+                    setpoint_gap_max_s =
+                        setpoint_gap_max_s.max((now.saturating_sub(command.at_ns)) as f64 * 1e-9);
                 }
                 observer.body_rate_command(Vec3::from(c.body_rate_flu_rad_s).norm());
                 command.set(c, now);
@@ -313,7 +363,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                 Some(remora_msgs::TOPIC_VELOCITY_REFERENCE) => reference.count > 0,
                 Some(remora_msgs::TOPIC_RATE_THRUST) => command.count > 0,
                 // Frames are not subscribed here: alive for a second is ready.
-                Some(_) => Instant::now() > deadline - Duration::from_secs_f64(sp.ready_timeout_s - 1.0),
+                Some(_) => {
+                    Instant::now() > deadline - Duration::from_secs_f64(sp.ready_timeout_s - 1.0)
+                }
             };
             for e in procs.poll(Instant::now()) {
                 if let Event::Exited { name, status, .. } = e {
@@ -325,7 +377,11 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                 }
             }
             if ready {
-                eprintln!("remora sitl: {:<10} ready after {:.2} s", p.name, started_at.elapsed().as_secs_f64());
+                eprintln!(
+                    "remora sitl: {:<10} ready after {:.2} s",
+                    p.name,
+                    started_at.elapsed().as_secs_f64()
+                );
                 break;
             }
             if Instant::now() > deadline {
@@ -341,7 +397,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
-    eprintln!("remora sitl: graph ready ({} processes), requesting offboard", graph.len());
+    eprintln!(
+        "remora sitl: graph ready ({} processes), requesting offboard",
+        graph.len()
+    );
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -370,12 +429,17 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         let obs = Observations {
             now_s,
             graph_ready: true,
-            estimate: estimate.fresh(now, limits.carrier_estimate_max_age_s).map(|e| EstimateView {
-                status: track(e.status()),
-                measurement_age_s: e.last_measurement_age_s + (now.saturating_sub(e.header.stamp_ns)) as f64 * 1e-9,
-                deck_height_m: e.position_enu_m[2],
-            }),
-            follower_height_m: state.fresh(now, limits.follower_state_max_age_s * 4.0).map(|s| s.position_enu_m[2]),
+            estimate: estimate
+                .fresh(now, limits.carrier_estimate_max_age_s)
+                .map(|e| EstimateView {
+                    status: track(e.status()),
+                    measurement_age_s: e.last_measurement_age_s
+                        + (now.saturating_sub(e.header.stamp_ns)) as f64 * 1e-9,
+                    deck_height_m: e.position_enu_m[2],
+                }),
+            follower_height_m: state
+                .fresh(now, limits.follower_state_max_age_s * 4.0)
+                .map(|s| s.position_enu_m[2]),
             autopilot: status
                 .fresh(now, limits.autopilot_status_max_age_s)
                 .filter(|s| s.link_alive != 0)
@@ -384,13 +448,19 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                     armed: s.armed != 0,
                     landed: s.landed == remora_msgs::LandedState::OnGround as u8,
                 }),
-            landing: reference.value.and_then(|r| r.mode()) == Some(remora_msgs::GuidanceMode::Land),
+            landing: reference.value.and_then(|r| r.mode())
+                == Some(remora_msgs::GuidanceMode::Land),
             process_lost: procs.any_given_up(),
         };
         policy.step(&obs);
         publish_decision(&mut commands, &policy)?;
         if policy.phase() != last_phase {
-            let line = format!("t {world_s:.2} s: {:?} -> {:?} ({:?})", last_phase, policy.phase(), policy.reason());
+            let line = format!(
+                "t {world_s:.2} s: {:?} -> {:?} ({:?})",
+                last_phase,
+                policy.phase(),
+                policy.reason()
+            );
             eprintln!("remora sitl: {line}");
             events_log.push(line);
             last_phase = policy.phase();
@@ -403,7 +473,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         // Faults, on the world clock (which starts when offboard engages).
         if world_s > 0.0 {
             for (i, f) in scenario.faults.iter().enumerate() {
-                let Some(name) = f.process.as_deref() else { continue };
+                let Some(name) = f.process.as_deref() else {
+                    continue;
+                };
                 match f.kind {
                     FaultKind::Kill if !fault_done[i] && world_s >= f.at_s => {
                         fault_done[i] = true;
@@ -464,7 +536,11 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let metrics = observer.finish(scenario.seed);
     let success = metrics.success;
     let outcome = metrics.outcome;
-    let report = CampaignReport::new(&scenario.name, scenario.seed, std::slice::from_ref(&metrics));
+    let report = CampaignReport::new(
+        &scenario.name,
+        scenario.seed,
+        std::slice::from_ref(&metrics),
+    );
     let mut counts = BTreeMap::new();
     counts.insert("ground_truth", truth.count);
     counts.insert("velocity_reference", reference.count);
@@ -487,5 +563,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             "interrupted": interrupted,
         }
     });
-    Ok(SitlResult { report, extra, success })
+    Ok(SitlResult {
+        report,
+        extra,
+        success,
+    })
 }

@@ -301,6 +301,8 @@ pub struct Config {
     pub sitl: SitlParams,
     /// The flight recorder.
     pub recorder: RecorderParams,
+    /// The vision process and the SITL render camera.
+    pub vision: crate::vision::VisionConfig,
 }
 
 /// A configuration that cannot be used: where and why.
@@ -389,6 +391,7 @@ impl Config {
         c.section("supervisor", |s| self.supervisor.validate(s));
         c.section("inputs", |s| self.inputs.validate(s));
         c.section("sitl", |s| self.sitl.validate(s));
+        c.section("vision", |s| self.vision.validate(s));
         c.finish()
     }
 

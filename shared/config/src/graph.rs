@@ -158,6 +158,7 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
         SUPERVISOR_COMMAND,
         AUTOPILOT_STATUS,
         GROUND_TRUTH,
+        CAMERA_FRAME,
     ],
     outputs: &[],
     after: &[],
@@ -211,7 +212,8 @@ mod tests {
     fn every_input_is_produced_and_starts_after_a_producer() {
         for render in [false, true] {
             let graph = sitl_processes(render);
-            for p in &graph {
+            // The recorder records whatever is published, camera frames only when rendered.
+            for p in graph.iter().filter(|p| p.name != "recorder") {
                 for input in p.inputs {
                     let producer = graph.iter().any(|q| q.outputs.contains(input))
                         || SUPERVISOR.outputs.contains(input);

@@ -12,6 +12,7 @@ mod config;
 pub mod graph;
 mod scenario;
 pub mod service;
+pub mod vision;
 
 pub use config::{
     Config, ConfigError, InputLimits, RecorderParams, SitlParams, SupervisorParams, VehicleConfig,
