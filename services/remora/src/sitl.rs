@@ -27,7 +27,8 @@ use remora_msgs::{
     AutopilotStatus, CarrierEstimate, CarrierStatus, FollowerState, GroundTruth, Header,
     MarkerMeasurement, RateThrustCommand, SupervisorCommand, VelocityReference,
 };
-use remora_supervisor::policy::{AutopilotView, EstimateView, Observations, Phase, Policy, Track};
+use remora_supervisor::monitor::{Inputs, Latest};
+use remora_supervisor::policy::{Phase, Policy};
 use remora_supervisor::process::{ChildSpec, Event, ProcessSet, RestartPolicy, binary_dir};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -43,6 +44,10 @@ pub struct SitlOptions {
     pub namespace: Option<String>,
     /// Folder of this run's config, logs and flight log. Default: `runs/<namespace>`.
     pub run_dir: Option<PathBuf>,
+    /// `(sim_port, bridge_port)`: the simulated autopilot sends to 127.0.0.1:sim_port and the
+    /// bridge listens on 127.0.0.1:bridge_port, so that a proxy forwarding between the two sees
+    /// every message on the link (the fault suite's pymavlink listener). Default: one port.
+    pub link_proxy: Option<(u16, u16)>,
 }
 
 /// The result of one SITL flight.
@@ -119,41 +124,6 @@ fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String]) -> ChildSpec {
     }
 }
 
-/// Latest sample of a topic and when it arrived (monotonic ns).
-struct Latest<T> {
-    value: Option<T>,
-    at_ns: u64,
-    count: u64,
-}
-
-impl<T: Copy> Latest<T> {
-    fn new() -> Self {
-        Self {
-            value: None,
-            at_ns: 0,
-            count: 0,
-        }
-    }
-    fn set(&mut self, v: T, now: u64) {
-        self.value = Some(v);
-        self.at_ns = now;
-        self.count += 1;
-    }
-    fn fresh(&self, now: u64, max_age_s: f64) -> Option<T> {
-        self.value
-            .filter(|_| now.saturating_sub(self.at_ns) as f64 * 1e-9 <= max_age_s)
-    }
-}
-
-fn track(status: Option<CarrierStatus>) -> Track {
-    match status {
-        Some(CarrierStatus::Tracking) => Track::Tracking,
-        Some(CarrierStatus::Coasting) => Track::Coasting,
-        Some(CarrierStatus::Lost) => Track::Lost,
-        _ => Track::Initializing,
-    }
-}
-
 /// Runs one SITL flight.
 pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let scenario = Scenario::load(&opts.scenario)?;
@@ -167,9 +137,12 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         .clone()
         .unwrap_or_else(|| format!("sitl-{}", std::process::id()));
     config.vehicle.namespace = namespace.clone();
-    let port = free_udp_port()?;
-    config.mavlink.endpoint = format!("udpin:127.0.0.1:{port}");
-    config.sitl.endpoint = format!("udpout:127.0.0.1:{port}");
+    let (sim_port, bridge_port) = match opts.link_proxy {
+        Some(ports) => ports,
+        None => free_udp_port().map(|p| (p, p))?,
+    };
+    config.mavlink.endpoint = format!("udpin:127.0.0.1:{bridge_port}");
+    config.sitl.endpoint = format!("udpout:127.0.0.1:{sim_port}");
     let run_dir = opts
         .run_dir
         .clone()
@@ -220,13 +193,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let render = scenario.camera.model == CameraKind::Render;
     let graph = graph::sitl_processes(render);
 
-    let mut truth = Latest::<GroundTruth>::new();
-    let mut reference = Latest::<VelocityReference>::new();
-    let mut estimate = Latest::<CarrierEstimate>::new();
-    let mut state = Latest::<FollowerState>::new();
-    let mut status = Latest::<AutopilotStatus>::new();
-    let mut command = Latest::<RateThrustCommand>::new();
-    let mut marker = Latest::<MarkerMeasurement>::new();
+    let mut truth = Latest::<GroundTruth>::default();
+    let mut inputs = Inputs::default();
+    let mut command = Latest::<RateThrustCommand>::default();
+    let mut marker = Latest::<MarkerMeasurement>::default();
     let mut policy = Policy::new(config.supervisor.clone());
     let mut observer = LandingObserver::new(scenario.duration_s, 1.0 / config.estimator.rate_hz);
     let mut setpoint_gap_max_s: f64 = 0.0;
@@ -302,7 +272,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                         observer.guidance(t.sim_time_s, mode, rel);
                     }
                 }
-                reference.set(v, now);
+                inputs.reference.set(v, now);
             })?;
             estimate_sub.drain(|r| {
                 let e = r.sample;
@@ -320,7 +290,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                         Vec3::from(t.carrier_velocity_enu_m_s),
                     );
                 }
-                estimate.set(e, now);
+                inputs.estimate.set(e, now);
             })?;
             command_sub.drain(|r| {
                 let c = r.sample;
@@ -337,10 +307,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             })?;
             marker_sub.drain(|r| marker.set(r.sample, now))?;
             if let Some(r) = state_sub.latest()? {
-                state.set(r.sample, now);
+                inputs.state.set(r.sample, now);
             }
             if let Some(r) = status_sub.latest()? {
-                status.set(r.sample, now);
+                inputs.status.set(r.sample, now);
             }
         }};
     }
@@ -357,10 +327,12 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             let ready = match p.outputs.first().copied() {
                 None => !flight_logs(&run_dir).is_empty(),
                 Some(remora_msgs::TOPIC_GROUND_TRUTH) => truth.count > 0,
-                Some(remora_msgs::TOPIC_FOLLOWER_STATE) => state.count > 0 && status.count > 0,
+                Some(remora_msgs::TOPIC_FOLLOWER_STATE) => {
+                    inputs.state.count > 0 && inputs.status.count > 0
+                }
                 Some(remora_msgs::TOPIC_MARKER) => marker.count > 0,
-                Some(remora_msgs::TOPIC_CARRIER_ESTIMATE) => estimate.count > 0,
-                Some(remora_msgs::TOPIC_VELOCITY_REFERENCE) => reference.count > 0,
+                Some(remora_msgs::TOPIC_CARRIER_ESTIMATE) => inputs.estimate.count > 0,
+                Some(remora_msgs::TOPIC_VELOCITY_REFERENCE) => inputs.reference.count > 0,
                 Some(remora_msgs::TOPIC_RATE_THRUST) => command.count > 0,
                 // Frames are not subscribed here: alive for a second is ready.
                 Some(_) => {
@@ -412,6 +384,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let watchdog = Instant::now() + Duration::from_secs_f64(scenario.duration_s + 30.0);
     let mut interrupted = false;
     let mut last_phase = policy.phase();
+    // Height above the deck (true) when a hold or abort began, and the lowest since.
+    let mut held_from: Option<(f64, f64)> = None;
+    let mut max_descent_while_held_m: f64 = 0.0;
+    let mut last_command_world_s: f64 = 0.0;
     loop {
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
@@ -423,37 +399,27 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             continue;
         }
         let now = now_ns();
-        let now_s = now as f64 * 1e-9;
         let world_s = truth.value.map_or(0.0, |t| t.sim_time_s);
-        let limits = &config.inputs;
-        let obs = Observations {
-            now_s,
-            graph_ready: true,
-            estimate: estimate
-                .fresh(now, limits.carrier_estimate_max_age_s)
-                .map(|e| EstimateView {
-                    status: track(e.status()),
-                    measurement_age_s: e.last_measurement_age_s
-                        + (now.saturating_sub(e.header.stamp_ns)) as f64 * 1e-9,
-                    deck_height_m: e.position_enu_m[2],
-                }),
-            follower_height_m: state
-                .fresh(now, limits.follower_state_max_age_s * 4.0)
-                .map(|s| s.position_enu_m[2]),
-            autopilot: status
-                .fresh(now, limits.autopilot_status_max_age_s)
-                .filter(|s| s.link_alive != 0)
-                .map(|s| AutopilotView {
-                    offboard_active: s.offboard_active != 0,
-                    armed: s.armed != 0,
-                    landed: s.landed == remora_msgs::LandedState::OnGround as u8,
-                }),
-            landing: reference.value.and_then(|r| r.mode())
-                == Some(remora_msgs::GuidanceMode::Land),
-            process_lost: procs.any_given_up(),
-        };
+        let obs = inputs.observations(now, &config.inputs, true, procs.any_given_up());
         policy.step(&obs);
         publish_decision(&mut commands, &policy)?;
+        if command.at_ns + 50_000_000 >= now {
+            last_command_world_s = world_s;
+        }
+        if let Some(t) = truth.value {
+            let h = t.follower_position_enu_m[2] - t.carrier_position_enu_m[2];
+            if matches!(
+                policy.phase(),
+                Phase::Holding | Phase::Aborting | Phase::HandedBack
+            ) && !observer.has_contact()
+            {
+                let (start, low) = held_from.get_or_insert((h, h));
+                *low = low.min(h);
+                max_descent_while_held_m = max_descent_while_held_m.max(*start - *low);
+            } else {
+                held_from = None;
+            }
+        }
         if policy.phase() != last_phase {
             let line = format!(
                 "t {world_s:.2} s: {:?} -> {:?} ({:?})",
@@ -543,8 +509,8 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     );
     let mut counts = BTreeMap::new();
     counts.insert("ground_truth", truth.count);
-    counts.insert("velocity_reference", reference.count);
-    counts.insert("carrier_estimate", estimate.count);
+    counts.insert("velocity_reference", inputs.reference.count);
+    counts.insert("carrier_estimate", inputs.estimate.count);
     counts.insert("rate_thrust", command.count);
     counts.insert("marker", marker.count);
     let extra = json!({
@@ -560,6 +526,8 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             "holds": policy.holds(),
             "events": events_log,
             "samples_seen": counts,
+            "last_command_world_s": last_command_world_s,
+            "max_descent_while_held_m": max_descent_while_held_m,
             "interrupted": interrupted,
         }
     });

@@ -9,5 +9,6 @@
 //! Under systemd the units start and restart the processes; the supervisor then only runs the
 //! policy (the `remora-supervisor` binary). In SITL, `remora sitl` runs both.
 
+pub mod monitor;
 pub mod policy;
 pub mod process;
