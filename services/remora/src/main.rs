@@ -16,9 +16,12 @@ const USAGE: &str = "usage:
   remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
       scenario's seed). Prints a table, or one JSON object with --json.
-  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR] [--json]
+  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
+              [--link-proxy SIM_PORT:BRIDGE_PORT] [--json]
       Real-time SITL: the whole process graph against the simulated autopilot, supervised by
       this process; ends with the landing report of one run. Exit 0 if it landed.
+      --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
+      127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
   remora check-config FILE
       Validates a configuration file; prints every invalid key and exits non-zero.
   remora --version";
@@ -121,6 +124,7 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         config: None,
         namespace: None,
         run_dir: None,
+        link_proxy: None,
     };
     let mut json = false;
     let mut scenario = None;
@@ -130,6 +134,14 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             Long("config") => opts.config = Some(parser.value()?.into()),
             Long("namespace") => opts.namespace = Some(parser.value()?.string()?),
             Long("run-dir") => opts.run_dir = Some(parser.value()?.into()),
+            Long("link-proxy") => {
+                let v = parser.value()?.string()?;
+                let ports = v
+                    .split_once(':')
+                    .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
+                    .with_context(|| format!("--link-proxy SIM_PORT:BRIDGE_PORT (got {v:?})"))?;
+                opts.link_proxy = Some(ports);
+            }
             Long("json") => json = true,
             other => bail!("{}\n{USAGE}", other.unexpected()),
         }
