@@ -1,0 +1,141 @@
+//! `remora-supervisor`: the supervisor as a service, for a graph that systemd runs (one unit per
+//! process, per-process restart by systemd). It does not spawn anything: it watches the inputs
+//! and decides the failsafes (DESIGN.md §6).
+//!
+//! | topic | type | direction | rate / buffer |
+//! |---|---|---|---|
+//! | carrier_estimate | CarrierEstimate | in | latest, gated by `inputs.carrier_estimate_max_age_s` |
+//! | follower_state | FollowerState | in | latest |
+//! | autopilot_status | AutopilotStatus | in | latest |
+//! | velocity_reference | VelocityReference | in | latest (land mode) |
+//! | supervisor_command | SupervisorCommand | out | `supervisor.rate_hz` (20 Hz) |
+//!
+//! The graph counts as ready when every flight process publishes (follower state, status,
+//! estimate, reference); until then the command is Standby without the offboard request.
+//! After a landing or a hand back the flight is over: the process keeps commanding that final
+//! state until it is restarted (the next flight).
+
+use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_config::InputLimits;
+use remora_msgs::{
+    AutopilotStatus, CarrierEstimate, FollowerState, Header, SupervisorCommand, VelocityReference,
+};
+use remora_supervisor::monitor::Inputs;
+use remora_supervisor::policy::Policy;
+use std::process::ExitCode;
+use std::time::Duration;
+
+const NAME: &str = "remora-supervisor";
+
+fn main() -> ExitCode {
+    let Some((_args, setup)) = remora_config::service::start(NAME, &[]) else {
+        return ExitCode::SUCCESS;
+    };
+    match run(setup.config) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{NAME}: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(config: remora_config::Config) -> anyhow::Result<()> {
+    let limits = config.inputs.clone();
+    let bus = Bus::open(&config.vehicle.namespace, "supervisor")?;
+    let estimates = bus.subscriber::<CarrierEstimate>(SubscriberOptions::latest())?;
+    let states = bus.subscriber::<FollowerState>(SubscriberOptions::latest())?;
+    let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest())?;
+    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest())?;
+    let mut commands = bus.publisher::<SupervisorCommand>()?;
+    let ns = InputLimits::ns;
+    let mut gates = [
+        InputGate::new("carrier_estimate", ns(limits.carrier_estimate_max_age_s)),
+        InputGate::new("follower_state", ns(limits.follower_state_max_age_s)),
+        InputGate::new("autopilot_status", ns(limits.autopilot_status_max_age_s)),
+        InputGate::new(
+            "velocity_reference",
+            ns(limits.velocity_reference_max_age_s),
+        ),
+    ];
+    let waitset = WaitSet::new()?;
+    let mut waiter = waitset.waiter();
+    let tick = waiter.every(Duration::from_secs_f64(1.0 / config.supervisor.rate_hz))?;
+    let mut policy = Policy::new(config.supervisor.clone());
+    let mut inputs = Inputs::default();
+    let mut last_phase = policy.phase();
+    eprintln!(
+        "{NAME}: ready: namespace {}, {} Hz",
+        config.vehicle.namespace, config.supervisor.rate_hz
+    );
+    loop {
+        let wake = waiter.wait()?;
+        if wake.shutdown_requested() {
+            break;
+        }
+        if !wake.fired(tick) {
+            continue;
+        }
+        let now = now_ns();
+        if let Some(r) = estimates.latest()? {
+            if gates[0].admit(&r, now).is_ok() {
+                inputs.estimate.set(r.sample, now);
+            }
+        }
+        if let Some(r) = states.latest()? {
+            if gates[1].admit(&r, now).is_ok() {
+                inputs.state.set(r.sample, now);
+            }
+        }
+        if let Some(r) = statuses.latest()? {
+            if gates[2].admit(&r, now).is_ok() {
+                inputs.status.set(r.sample, now);
+            }
+        }
+        if let Some(r) = references.latest()? {
+            if gates[3].admit(&r, now).is_ok() {
+                inputs.reference.set(r.sample, now);
+            }
+        }
+        let ready = inputs.estimate.count > 0
+            && inputs.state.count > 0
+            && inputs.status.count > 0
+            && inputs.reference.count > 0;
+        policy.step(&inputs.observations(now, &limits, ready, false));
+        if policy.phase() != last_phase {
+            eprintln!(
+                "{NAME}: {:?} -> {:?} ({:?})",
+                last_phase,
+                policy.phase(),
+                policy.reason()
+            );
+            last_phase = policy.phase();
+        }
+        let d = policy.decision();
+        commands.publish(SupervisorCommand::new(
+            Header::stamped(now, 0),
+            d.state,
+            d.request_offboard,
+            d.hold_descent,
+            d.abort,
+            d.safe_height_m,
+        ))?;
+    }
+    // Stopped while in control: hand back for a moment, so the bridge asks for position hold.
+    policy.shut_down(now_ns() as f64 * 1e-9);
+    let d = policy.decision();
+    for _ in 0..10 {
+        commands.publish(SupervisorCommand::new(
+            Header::stamped(now_ns(), 0),
+            d.state,
+            d.request_offboard,
+            d.hold_descent,
+            d.abort,
+            d.safe_height_m,
+        ))?;
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let rejected: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
+    eprintln!("{NAME}: stopped ({rejected} input samples rejected)");
+    Ok(())
+}
