@@ -11,7 +11,7 @@
 //! Opens every subscriber, then creates the file with its channels (an existing `--output` file
 //! is refused; a default name already taken gets `-1`, `-2`, … appended), then prints one line
 //! on stderr:
-//! `remora-recorder: ready: namespace NS, 9 topics, recording to PATH`. It publishes nothing:
+//! `remora-recorder: ready: namespace NS, 10 topics, recording to PATH`. It publishes nothing:
 //! readiness is that line, or the file's existence. It wakes on the topics' events (and every
 //! 0.5 s to write the current chunk), stops on SIGINT/SIGTERM by draining its buffers, writing
 //! the loss accounting and the summary, printing the accounting on stderr, and exiting 0.
@@ -57,6 +57,7 @@ trait Input {
 
 struct SampleInput<T: Message + Recordable> {
     subscriber: Subscriber<T>,
+    topic: &'static str,
 }
 
 impl<T: Message + Recordable> Input for SampleInput<T> {
@@ -64,19 +65,14 @@ impl<T: Message + Recordable> Input for SampleInput<T> {
         self.subscriber.listener()
     }
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
-        log.add_topic::<T>(<T as Message>::TOPIC, self.subscriber.service_name())
+        log.add_topic::<T>(self.topic, self.subscriber.service_name())
             .map_err(|e| e.to_string())
     }
     fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
         let mut n = 0;
         while let Some(rx) = self.subscriber.receive().map_err(|e| e.to_string())? {
-            log.record(
-                <T as Message>::TOPIC,
-                rx.publisher.0,
-                rx.received_ns,
-                &rx.sample,
-            )
-            .map_err(|e| e.to_string())?;
+            log.record(self.topic, rx.publisher.0, rx.received_ns, &rx.sample)
+                .map_err(|e| e.to_string())?;
             n += 1;
         }
         Ok(n)
@@ -119,10 +115,18 @@ impl Input for FrameInput {
 }
 
 fn sample_input<T: Message + Recordable>(bus: &Bus) -> Result<Box<dyn Input>, String> {
+    sample_input_on::<T>(bus, <T as Message>::TOPIC)
+}
+
+/// `T` on another topic than its own (`setpoint_sent` carries RateThrustCommand).
+fn sample_input_on<T: Message + Recordable>(
+    bus: &Bus,
+    topic: &'static str,
+) -> Result<Box<dyn Input>, String> {
     let subscriber = bus
-        .subscriber::<T>(SubscriberOptions::lossless(SAMPLE_BUFFER))
+        .subscriber_on::<T>(topic, SubscriberOptions::lossless(SAMPLE_BUFFER))
         .map_err(|e| e.to_string())?;
-    Ok(Box::new(SampleInput { subscriber }))
+    Ok(Box::new(SampleInput { subscriber, topic }))
 }
 
 fn frame_input(bus: &Bus) -> Result<Box<dyn Input>, String> {
@@ -165,6 +169,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         sample_input::<AutopilotStatus>(&bus)?,
         sample_input::<GroundTruth>(&bus)?,
         frame_input(&bus)?,
+        sample_input_on::<RateThrustCommand>(&bus, remora_msgs::TOPIC_SETPOINT_SENT)?,
     ];
     // the file is created once every subscriber is open: its existence means "recording"
     let mut log = FlightLogWriter::create(&path, namespace, unix_s, now_ns())
@@ -190,9 +195,14 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         inputs.len(),
         path.display()
     );
+    // systemd (Type=notify): dependants start once the ports are open.
+    remora_bus::sd_notify::ready();
+    // systemd WatchdogSec=: one ping per half period while the loop turns (it ticks).
+    let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
 
     let mut stop = stopped_early;
     while !stop {
+        watchdog.kick();
         let wake = waiter.wait().map_err(|e| e.to_string())?;
         for (input, source) in inputs.iter().zip(&sources) {
             if wake.fired(*source) || wake.fired(tick) {

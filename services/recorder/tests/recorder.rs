@@ -511,7 +511,7 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
     topics.sort();
     let mut expected: Vec<String> = remora_msgs::ALL_TOPICS
         .iter()
-        .filter(|t| **t != TOPIC_CAMERA_FRAME)
+        .filter(|t| **t != TOPIC_CAMERA_FRAME && **t != remora_msgs::TOPIC_SETPOINT_SENT)
         .map(|t| t.to_string())
         .collect();
     expected.sort();

@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+//! remora report LOG [--scenario FILE] [--json] [--plots DIR]
 //! remora check-config FILE
 //! ```
 
@@ -22,6 +23,10 @@ const USAGE: &str = "usage:
       this process; ends with the landing report of one run. Exit 0 if it landed.
       --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
       127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
+  remora report LOG [--scenario FILE] [--json] [--plots DIR]
+      One flight from its flight log (MCAP): landing metrics (within the scenario's duration if
+      given), the latency chain (per hop and end to end), loop jitter; --plots DIR draws the
+      PNG figures with matplotlib from the project's .venv (or $REMORA_PYTHON).
   remora check-config FILE
       Validates a configuration file; prints every invalid key and exits non-zero.
   remora --version";
@@ -54,6 +59,7 @@ fn run() -> anyhow::Result<ExitCode> {
     match command.as_str() {
         "sim" => sim(parser),
         "sitl" => sitl(parser),
+        "report" => report(parser),
         "check-config" => {
             let path: PathBuf = match parser.next()? {
                 Some(Value(v)) => v.into(),
@@ -117,6 +123,94 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn report(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut log_path: Option<PathBuf> = None;
+    let mut scenario_path: Option<PathBuf> = None;
+    let mut plots: Option<PathBuf> = None;
+    let mut json = false;
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Value(v) if log_path.is_none() => log_path = Some(v.into()),
+            Long("scenario") => scenario_path = Some(parser.value()?.into()),
+            Long("plots") => plots = Some(parser.value()?.into()),
+            Long("json") => json = true,
+            other => bail!("{}\n{USAGE}", other.unexpected()),
+        }
+    }
+    let Some(log_path) = log_path else {
+        bail!("report needs a flight LOG\n{USAGE}")
+    };
+    let (duration_s, estimator_period_s) = match &scenario_path {
+        Some(p) => {
+            let scenario = Scenario::load(p)?;
+            let config = scenario.config_over(&Config::default(), &p.display().to_string())?;
+            (scenario.duration_s, 1.0 / config.estimator.rate_hz)
+        }
+        None => (f64::INFINITY, 1.0 / Config::default().estimator.rate_hz),
+    };
+    let log = remora_recorder::FlightLog::open(&log_path)
+        .with_context(|| format!("reading {}", log_path.display()))?;
+    let flight = remora::flight::FlightReport::from_log(&log, duration_s, estimator_period_s)?;
+    let written = match &plots {
+        Some(dir) => flight.plot(dir, &remora::flight::venv_python())?,
+        None => Vec::new(),
+    };
+    if json {
+        let mut v = flight.to_json();
+        v["log"] = serde_json::json!(log_path);
+        v["plots"] = serde_json::json!(written);
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        let m = &flight.metrics;
+        println!(
+            "{}: {:?}  ttl {}  final in-plane {}  touchdown offset {}  mode switches {}",
+            log_path.display(),
+            m.outcome,
+            m.ttl_s.map_or("-".into(), |t| format!("{t:.2} s")),
+            m.final_inplane_error_m
+                .map_or("-".into(), |e| format!("{:.1} mm", e * 1e3)),
+            m.touchdown_offset_m
+                .map_or("-".into(), |e| format!("{:.1} mm", e * 1e3)),
+            m.mode_switches
+        );
+        print!("{}", flight.latency.to_table());
+        for p in &written {
+            println!("wrote {}", p.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The latency, jitter and CPU lines of a SITL report's `extra`.
+fn print_profile(extra: &serde_json::Value) {
+    let d =
+        |v: &serde_json::Value| format!("p50 {} p99 {} max {} µs", v["p50"], v["p99"], v["max"]);
+    let l = &extra["latency_us"];
+    println!("latency state_to_wire   {}", d(&l["state_to_wire"]));
+    println!("latency capture_to_wire {}", d(&l["capture_to_wire"]));
+    if let Some(hops) = l["hops"].as_object() {
+        for (topic, h) in hops {
+            println!("  hop {topic:<20} {}", d(h));
+        }
+    }
+    if let Some(j) = extra["jitter"].as_object() {
+        for (k, v) in j {
+            println!(
+                "jitter {k:<8} period {}; |period - median| {}",
+                d(&v["period_us"]),
+                d(&v["jitter_us"])
+            );
+        }
+    }
+    println!(
+        "cpu graph {}% of one core (simulator {}%): {}",
+        extra["cpu"]["graph_percent"],
+        extra["cpu"]["simulator_percent"],
+        extra["cpu"]["per_process"]
+    );
+}
+
 fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     use lexopt::prelude::*;
     let mut opts = remora::sitl::SitlOptions {
@@ -160,6 +254,7 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             result.extra["outcome"], result.extra["setpoint_gap_max_s"]
         );
         println!("flight logs {}", result.extra["sitl"]["flight_logs"]);
+        print_profile(&result.extra);
     }
     Ok(if result.success {
         ExitCode::SUCCESS

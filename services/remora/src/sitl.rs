@@ -388,6 +388,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let mut held_from: Option<(f64, f64)> = None;
     let mut max_descent_while_held_m: f64 = 0.0;
     let mut last_command_world_s: f64 = 0.0;
+    let mut procstat = crate::procstat::ProcSampler::new(); // CPU/memory of the flight
     loop {
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
@@ -403,6 +404,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         let obs = inputs.observations(now, &config.inputs, true, procs.any_given_up());
         policy.step(&obs);
         publish_decision(&mut commands, &policy)?;
+        procstat.sample_summary(&procs.summary());
         if command.at_ns + 50_000_000 >= now {
             last_command_world_s = world_s;
         }
@@ -513,7 +515,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     counts.insert("carrier_estimate", inputs.estimate.count);
     counts.insert("rate_thrust", command.count);
     counts.insert("marker", marker.count);
-    let extra = json!({
+    let mut extra = json!({
         "outcome": outcome,
         "setpoint_gap_max_s": setpoint_gap_max_s,
         "samples_rejected": samples_rejected,
@@ -531,6 +533,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             "interrupted": interrupted,
         }
     });
+    crate::latency::add_to_sitl_report(&mut extra, &flight_logs(&run_dir), &procstat, &graph);
     Ok(SitlResult {
         report,
         extra,

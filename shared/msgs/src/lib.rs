@@ -48,9 +48,14 @@ pub const TOPIC_AUTOPILOT_STATUS: &str = "autopilot_status";
 pub const TOPIC_GROUND_TRUTH: &str = "ground_truth";
 /// Topic of camera images: `[u8]` payload with a [`FrameHeader`] user header.
 pub const TOPIC_CAMERA_FRAME: &str = "camera_frame";
+/// Topic of the MAVLink bridge's record of each setpoint it put on the wire: a
+/// [`RateThrustCommand`] as sent, `stamp_ns`/`origin_ns` copied from the command,
+/// `publish_ns` = the moment the SET_ATTITUDE_TARGET bytes were handed to the socket (the
+/// end point of latency profiling). Published after the send, never on the command's path.
+pub const TOPIC_SETPOINT_SENT: &str = "setpoint_sent";
 
 /// Every topic, for tools that walk the whole graph (recorder, supervisor liveness).
-pub const ALL_TOPICS: [&str; 9] = [
+pub const ALL_TOPICS: [&str; 10] = [
     TOPIC_FOLLOWER_STATE,
     TOPIC_MARKER,
     TOPIC_CARRIER_ESTIMATE,
@@ -60,6 +65,7 @@ pub const ALL_TOPICS: [&str; 9] = [
     TOPIC_AUTOPILOT_STATUS,
     TOPIC_GROUND_TRUTH,
     TOPIC_CAMERA_FRAME,
+    TOPIC_SETPOINT_SENT,
 ];
 
 /// Largest allowed deviation of a stored quaternion's norm from 1.

@@ -15,6 +15,10 @@
 //! flow (PX4 wants the stream before it engages offboard), adaptation starts only in offboard.
 //! A (re)started process starts from reset.
 //!
+//! Test hook: `REMORA_CONTROL_TEST_DELAY_US=N` in the environment makes the process sleep N µs
+//! between computing each command and publishing it (the latency-profiling test checks that
+//! the delay shows up in the control stage and nowhere else). Never set it in flight.
+//!
 //! stderr: one `ready` line once the ports are open, then reference/offboard changes and a
 //! rejection summary at most every 5 s. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus
 //! error, 2 on bad arguments or configuration.
@@ -65,6 +69,14 @@ fn run(config: &Config) -> Result<()> {
     let mut reference: Option<VelocityReference> = None;
     let mut status: Option<AutopilotStatus> = None;
     let mut law = ControlService::new(config.control.clone(), config.guidance.heading_enu_rad);
+    let test_delay = std::env::var("REMORA_CONTROL_TEST_DELAY_US")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .filter(|us| *us > 0)
+        .map(std::time::Duration::from_micros);
+    if let Some(d) = test_delay {
+        eprintln!("{NAME}: test hook: every command is delayed by {d:?}");
+    }
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -76,6 +88,8 @@ fn run(config: &Config) -> Result<()> {
         law.controller().kind(),
         commands.service_name()
     );
+    // systemd (Type=notify): dependants start once the ports are open.
+    remora_bus::sd_notify::ready();
 
     let mut was_commanding: Option<bool> = None;
     let mut was_adapting = false;
@@ -116,6 +130,9 @@ fn run(config: &Config) -> Result<()> {
                     command
                         .validate()
                         .context("the controller produced an invalid command")?;
+                    if let Some(d) = test_delay {
+                        std::thread::sleep(d); // test hook, see REMORA_CONTROL_TEST_DELAY_US
+                    }
                     let seq = commands.publish(command)?;
                     if seq == 1 {
                         eprintln!("{NAME}: first rate/thrust command published");

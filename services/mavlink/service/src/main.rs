@@ -4,6 +4,7 @@
 //! | reads | writes |
 //! |---|---|
 //! | `rate_thrust` RateThrustCommand (stream, buffer 16; gate max age = `mavlink.setpoint_timeout_s`) | SET_ATTITUDE_TARGET on the link, sent the moment a fresh valid command arrives (the "bytes on the socket" point of latency profiling) |
+//! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
 //! | `supervisor_command` SupervisorCommand (latest; gate max age = `inputs.supervisor_command_max_age_s`) | COMMAND_LONG DO_SET_MODE (offboard / hold), COMPONENT_ARM_DISARM (disarm on land) |
 //! | `carrier_estimate` CarrierEstimate (latest; gate max age = `inputs.carrier_estimate_max_age_s`) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
 //! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz); HEARTBEAT (1 Hz) on the link |
@@ -172,6 +173,9 @@ fn run(config: Config) -> Result<()> {
     let mut status_pub = bus
         .publisher::<remora_msgs::AutopilotStatus>()
         .context("autopilot_status publisher")?;
+    let mut sent_pub = bus
+        .publisher_on::<RateThrustCommand>(remora_msgs::TOPIC_SETPOINT_SENT)
+        .context("setpoint_sent publisher")?;
 
     let shared = Arc::new(Shared {
         stop: AtomicBool::new(false),
@@ -213,14 +217,17 @@ fn run(config: Config) -> Result<()> {
     let on_carrier = waiter.attach(&carrier)?;
     let on_tick = waiter.every(TICK)?;
 
-    let send = |m: &MavMessage, errors_logged: &mut u64| {
+    // true if the bytes were handed to the socket
+    let send = |m: &MavMessage, errors_logged: &mut u64| -> bool {
         if let Err(e) = link.send(m) {
             // Counted by the link; logged once, then in the counters line.
             if *errors_logged == 0 {
                 eprintln!("{NAME}: {e} (further send errors only counted)");
             }
             *errors_logged += 1;
+            return false;
         }
+        true
     };
 
     eprintln!(
@@ -235,6 +242,10 @@ fn run(config: Config) -> Result<()> {
         params.target_system,
         params.target_component,
     );
+    // systemd (Type=notify): dependants start once the ports are open.
+    remora_bus::sd_notify::ready();
+    // systemd WatchdogSec=: one ping per half period while the loop turns (it ticks).
+    let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
 
     let mut last_log = (start, String::new());
     let counters_line = |bridge: &Bridge,
@@ -266,6 +277,7 @@ fn run(config: Config) -> Result<()> {
     };
 
     let result: Result<()> = loop {
+        watchdog.kick();
         let wake = match waiter.wait() {
             Ok(w) => w,
             Err(e) => break Err(anyhow!(e).context("waiting on the WaitSet")),
@@ -300,8 +312,17 @@ fn run(config: Config) -> Result<()> {
                 let now = now_ns();
                 if command_gate.admit(&rx, now).is_ok()
                     && let Some(m) = bridge.on_command(rate_thrust_in(&rx.sample), now)
+                    && send(&m, &mut send_errors_logged)
                 {
-                    send(&m, &mut send_errors_logged);
+                    // publish() stamps publish_ns now: the wire time of latency profiling
+                    let mut sent = rx.sample;
+                    sent.header = remora_msgs::Header::stamped(
+                        rx.sample.header.stamp_ns,
+                        rx.sample.header.origin_ns,
+                    );
+                    if sent_pub.publish(sent).is_err() {
+                        status_publish_errors += 1;
+                    }
                 }
             }
         }
@@ -317,7 +338,7 @@ fn run(config: Config) -> Result<()> {
 
         let now = now_ns();
         for m in bridge.tick(now) {
-            send(&m, &mut send_errors_logged);
+            let _ = send(&m, &mut send_errors_logged);
         }
 
         if wake.fired(on_tick) {
@@ -365,7 +386,7 @@ fn run(config: Config) -> Result<()> {
         )
     );
     drop(waiter);
-    drop((commands, supervisor, carrier, status_pub));
+    drop((commands, supervisor, carrier, status_pub, sent_pub));
     drop(bus);
     if result.is_ok() {
         eprintln!("{NAME}: stopped");
