@@ -18,11 +18,12 @@ pub enum ModelKind {
     /// Constant acceleration, state [x, v, a] (9): noise `[estimator.ca]`.
     Ca,
     /// Coordinated turn, state [x, v, ω] (7), horizontal turn at rate ω, vertical constant
-    /// velocity; an extended Kalman filter: noise `[estimator.ct]`.
+    /// velocity; an extended Kalman filter: noise `[estimator.ct]`. The default: the only
+    /// model meeting every circle and line target of the sweep at 30 Hz (docs/estimator-models.md).
+    #[default]
     Ct,
     /// Interacting multiple models: CV (noise `q_v`, ω carried) and CT (noise
     /// `[estimator.ct]`) on the state [x, v, ω], mixed by `[estimator.imm]`.
-    #[default]
     Imm,
 }
 
@@ -177,7 +178,7 @@ impl ImmParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EstimatorParams {
-    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"` or `"imm"`. Default `"imm"`, chosen
+    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"` or `"imm"`. Default `"ct"`, chosen
     /// from the sweep in docs/estimator-models.md.
     pub model: ModelKind,
     /// Constant-acceleration model noise (used when `model = "ca"`).
