@@ -209,6 +209,7 @@ impl Policy {
             _ => None,
         };
         let in_offboard = o.autopilot.map(|a| a.offboard_active);
+        let estimate_lost = matches!(o.estimate.map(|e| e.status), Some(Track::Lost));
         let p = &self.params;
 
         match self.phase {
@@ -232,7 +233,10 @@ impl Policy {
                     self.abort(Reason::ProcessLost, now);
                 } else if in_offboard == Some(false) {
                     self.hand_back(Reason::AutopilotLeftOffboard, now);
-                } else if marker_age > p.marker_abort_s {
+                } else if marker_age > p.marker_abort_s || estimate_lost {
+                    // A lost estimate (estimator.lost_after_s) silences guidance: waiting for
+                    // marker_abort_s would leave the autopilot without setpoints until its
+                    // failsafe. Abort at once (guidance's abort climb needs no estimate).
                     self.abort(Reason::MarkerLost, now);
                 } else {
                     let coasting = !matches!(o.estimate.map(|e| e.status), Some(Track::Tracking));
@@ -402,6 +406,21 @@ mod tests {
         let d = p.step(&obs(2.9));
         assert!(!d.hold_descent && d.state == SupervisorState::Offboard);
         assert_eq!(p.holds(), 1);
+    }
+
+    #[test]
+    fn an_estimate_declared_lost_aborts_before_the_abort_time() {
+        // GIVEN in control, the marker unseen for 2.1 s (< marker_abort_s = 3 s)
+        let mut p = in_control();
+        let mut o = obs(5.0);
+        lose_marker(&mut o, 2.9);
+        assert!(!p.step(&o).abort);
+        // WHEN the estimator declares the estimate lost (guidance falls silent on it)
+        o.estimate.as_mut().unwrap().status = Track::Lost;
+        // THEN abort at once, not after marker_abort_s with the autopilot left without setpoints
+        let d = p.step(&o);
+        assert!(d.abort && d.hold_descent && d.state == SupervisorState::Abort);
+        assert_eq!(p.reason(), Some(Reason::MarkerLost));
     }
 
     #[test]
