@@ -10,6 +10,7 @@
 //! InputGate                       per input: validate(), seq order, staleness, counters, age
 //! now_ns()                        CLOCK_MONOTONIC ns, the clock of every header stamp
 //! remove_dead_nodes()             reclaim /dev/shm + /tmp/iceoryx2 resources of dead processes
+//! sd_notify::{ready, Watchdog}    systemd readiness / liveness (no-op outside systemd)
 //! ```
 //!
 //! A service's loop, with the law kept pure and time injected:
@@ -64,6 +65,7 @@ mod gate;
 mod names;
 mod pubsub;
 mod qos;
+pub mod sd_notify;
 mod wait;
 
 pub use bus::{Bus, BusOptions, CleanupReport, remove_dead_nodes};

@@ -71,11 +71,16 @@ fn run(config: &Config) -> Result<()> {
         config.estimator.rate_hz,
         estimates.service_name()
     );
+    // systemd (Type=notify): dependants start once the ports are open.
+    remora_bus::sd_notify::ready();
+    // systemd WatchdogSec=: one ping per half period while the loop turns (it ticks).
+    let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
 
     let mut last_status = None;
     let mut last_report_ns = now_ns();
     let mut reported = (0, 0, 0, 0);
     loop {
+        watchdog.kick();
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
             break;
