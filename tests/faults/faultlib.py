@@ -181,6 +181,7 @@ class LinkProxy:
         self._in_control = False
         self._last_sp = None  # receipt time of the last setpoint sent while in control
         self._offboard = False
+        self.final_mode = None
         self._armed = False
         self._handed_back = False
         self._n_odometry = 0
@@ -207,6 +208,7 @@ class LinkProxy:
             "n_violations": len(self.violations),
             "bad_frames": self.bad,
             "injected": self.injected,
+            "final_mode": self.final_mode,
         }
 
     # -- checks ---------------------------------------------------------------------------------
@@ -244,7 +246,10 @@ class LinkProxy:
         name = msg.get_type()
         self.counts["autopilot." + name] = self.counts.get("autopilot." + name, 0) + 1
         if name == "HEARTBEAT" and msg.get_srcComponent() == 1:
-            self._offboard = ((msg.custom_mode >> 16) & 0xFF) == PX4_MAIN_OFFBOARD
+            main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+            self._offboard = main == PX4_MAIN_OFFBOARD
+            self.final_mode = {(6, 0): "offboard", (4, 3): "hold", (3, 0): "position"}.get(
+                (main, sub), f"main {main} sub {sub}")
             self._armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             self._update_control(t)
 
