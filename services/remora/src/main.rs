@@ -29,6 +29,9 @@ const USAGE: &str = "usage:
       PNG figures with matplotlib from the project's .venv (or $REMORA_PYTHON).
   remora check-config FILE
       Validates a configuration file; prints every invalid key and exits non-zero.
+  remora graph [--json]
+      The process graph (shared/config/src/graph.rs): the vehicle's processes (the systemd
+      units) and the SITL ones, as JSON.
   remora --version";
 
 fn main() -> ExitCode {
@@ -59,6 +62,7 @@ fn run() -> anyhow::Result<ExitCode> {
     match command.as_str() {
         "sim" => sim(parser),
         "sitl" => sitl(parser),
+        "graph" => graph(parser),
         "report" => report(parser),
         "check-config" => {
             let path: PathBuf = match parser.next()? {
@@ -261,4 +265,35 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+/// `remora graph [--json]`: the process table as JSON (the deploy tests read the units' names
+/// and dependencies against it). JSON is the only format; `--json` is accepted for clarity.
+fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use remora_config::graph::{self, ProcessSpec};
+    while let Some(arg) = parser.next()? {
+        match arg {
+            lexopt::Arg::Long("json") => {}
+            other => bail!("{}\n{USAGE}", other.unexpected()),
+        }
+    }
+    let list = |ps: Vec<ProcessSpec>| -> Vec<serde_json::Value> {
+        ps.iter()
+            .map(|p| {
+                serde_json::json!({
+                    "name": p.name, "binary": p.binary,
+                    "runtime": format!("{:?}", p.runtime).to_lowercase(),
+                    "role": format!("{:?}", p.role), "inputs": p.inputs, "outputs": p.outputs,
+                    "after": p.after, "rate_hz": p.rate_hz,
+                })
+            })
+            .collect()
+    };
+    let out = serde_json::json!({
+        "vehicle": list(graph::vehicle_processes()),
+        "sitl": list(graph::sitl_processes(false)),
+        "sitl_render": list(graph::sitl_processes(true)),
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(ExitCode::SUCCESS)
 }
