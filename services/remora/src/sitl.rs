@@ -384,6 +384,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let watchdog = Instant::now() + Duration::from_secs_f64(scenario.duration_s + 30.0);
     let mut interrupted = false;
     let mut last_phase = policy.phase();
+    let mut silent_processes: Vec<&str> = Vec::new();
     // Height above the deck (true) when a hold or abort began, and the lowest since.
     let mut held_from: Option<(f64, f64)> = None;
     let mut max_descent_while_held_m: f64 = 0.0;
@@ -437,6 +438,33 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             let line = format!("t {world_s:.2} s: {e:?}");
             eprintln!("remora sitl: {line}");
             events_log.push(line);
+        }
+        // Liveness by sample age: a process alive but silent (stalled, wedged) is reported once
+        // per silence; the policy already treats its stale output as absent.
+        let last_output_ns = [
+            ("sim", truth.at_ns),
+            ("mavlink", inputs.state.at_ns),
+            ("vision", marker.at_ns),
+            ("estimator", inputs.estimate.at_ns),
+            ("guidance", inputs.reference.at_ns),
+            ("control", command.at_ns),
+        ];
+        for (name, at_ns) in last_output_ns {
+            let silent = now.saturating_sub(at_ns) as f64 * 1e-9 > sp.liveness_timeout_s;
+            if silent != silent_processes.contains(&name) {
+                let line = if silent {
+                    silent_processes.push(name);
+                    format!(
+                        "t {world_s:.2} s: {name} silent for more than {} s",
+                        sp.liveness_timeout_s
+                    )
+                } else {
+                    silent_processes.retain(|n| *n != name);
+                    format!("t {world_s:.2} s: {name} publishing again")
+                };
+                eprintln!("remora sitl: {line}");
+                events_log.push(line);
+            }
         }
         // Faults, on the world clock (which starts when offboard engages).
         if world_s > 0.0 {
