@@ -6,6 +6,7 @@
 //! | `hops[topic]` | `header.publish_ns` | the recorder's receive (`log_time`) | the sample itself |
 //! | `state_to_wire` | FollowerState stamp (bridge's receipt of the autopilot's message) | `setpoint_sent.publish_ns` (bytes handed to the socket) | every setpoint sent |
 //! | `capture_to_wire` | camera capture (`origin_ns`) | `setpoint_sent.publish_ns` | the first setpoint carrying a new capture |
+//! | `frame_to_wire` | camera frame in shared memory (`camera_frame.publish_ns`) | `setpoint_sent.publish_ns` | the first setpoint carrying that frame's capture (the graph's part, without the camera's own) |
 //! | `information_age` | camera capture | `setpoint_sent.publish_ns` | every setpoint with a capture (age of the vision information behind each command) |
 //! | `stages[..]` | one stage's input published | its output published | stamp (state chain) or origin (vision chain) |
 //!
@@ -16,8 +17,9 @@
 //! stage's time runs from the publish of its input to the publish of its output, so it is
 //! the hop into the stage + its wait for its own tick + its compute.
 //!
-//! Vision chain stages: `vision` capture → MarkerMeasurement published (frame transport +
-//! detection); `estimator` marker → first CarrierEstimate carrying that capture; `guidance`
+//! Vision chain stages: `camera` capture → frame published (exposure-to-memory, in SITL the
+//! renderer's time); `detection` frame published → MarkerMeasurement published (frame hop +
+//! ArUco + pose); `vision` capture → MarkerMeasurement published (the two); `estimator` marker → first CarrierEstimate carrying that capture; `guidance`
 //! → first VelocityReference carrying it (waits for the 50 Hz tick); `control` → first
 //! RateThrustCommand carrying it (waits for the next FollowerState, ≈200 Hz); `bridge` → its
 //! setpoint on the wire. State chain stages: `bridge_rx` autopilot message received →
@@ -153,6 +155,7 @@ pub struct LatencyReport {
     pub hops: BTreeMap<String, Dist>,
     pub state_to_wire: Dist,
     pub capture_to_wire: Dist,
+    pub frame_to_wire: Dist,
     pub information_age: Dist,
     /// Consumer-side stages, see the module doc.
     pub stages: BTreeMap<&'static str, Dist>,
@@ -244,6 +247,10 @@ impl LatencyReport {
         let reference_first = first_by_origin(references.iter().map(|m| h(&m.sample.header)));
         let command_first = first_by_origin(commands.iter().map(|m| h(&m.sample.header)));
         let captures: HashMap<u64, u64> = marker_first.keys().map(|o| (*o, *o)).collect();
+        let frames = log.frame_headers().unwrap_or_default();
+        let frame_first = first_by_origin(frames.iter().map(|f| h(&f.header)));
+        let frame_captures: HashMap<u64, u64> = frame_first.keys().map(|o| (*o, *o)).collect();
+        let frame_to_wire = stage(&wire_first, &frame_first);
 
         let by_stamp = |v: &mut dyn Iterator<Item = (u64, u64)>| -> HashMap<u64, u64> {
             let mut m = HashMap::new();
@@ -271,6 +278,10 @@ impl LatencyReport {
 
         let mut stages = BTreeMap::new();
         stages.insert("vision", stage(&marker_first, &captures));
+        if !frame_first.is_empty() {
+            stages.insert("camera", stage(&frame_first, &frame_captures));
+            stages.insert("detection", stage(&marker_first, &frame_first));
+        }
         stages.insert("estimator", stage(&estimate_first, &marker_first));
         stages.insert("guidance", stage(&reference_first, &estimate_first));
         stages.insert("control", stage(&command_first, &reference_first));
@@ -303,6 +314,7 @@ impl LatencyReport {
             hops,
             state_to_wire,
             capture_to_wire,
+            frame_to_wire,
             information_age,
             stages,
             jitter,
@@ -328,6 +340,7 @@ impl LatencyReport {
         json!({
             "capture_to_wire": self.capture_to_wire.to_json(),
             "state_to_wire": self.state_to_wire.to_json(),
+            "frame_to_wire": self.frame_to_wire.to_json(),
             "information_age": self.information_age.to_json(),
             "hops": self.hops.iter().map(|(k, d)| (k.clone(), d.to_json())).collect::<serde_json::Map<_, _>>(),
             "stages": map(&self.stages),
@@ -365,6 +378,7 @@ impl LatencyReport {
         );
         row(&mut s, "capture_to_wire", &self.capture_to_wire);
         row(&mut s, "state_to_wire", &self.state_to_wire);
+        row(&mut s, "frame_to_wire", &self.frame_to_wire);
         row(&mut s, "information_age", &self.information_age);
         let _ = writeln!(s, " hops (publish -> recorder receive)");
         for (k, d) in &self.hops {

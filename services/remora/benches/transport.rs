@@ -1,0 +1,163 @@
+//! The same stream of remora's own samples, in one run, through iceoryx2 with event wake-up
+//! (the graph's way: the subscriber's listener blocks until the publisher notifies), iceoryx2
+//! with busy polling (a spinning `receive()`), and UDP loopback (blocking `recv`, the struct's
+//! bytes as the datagram). One-way latency = receive time − `header.publish_ns`, both
+//! CLOCK_MONOTONIC; sender and receiver are two threads with their own iceoryx2 nodes (the
+//! transport is the same shared memory as between processes). Prints p50 / p99 / max in µs and
+//! the ratios to UDP. Asserts nothing.
+//!
+//! Run: `cargo bench -p remora --bench transport` (≈ 20 s). Env: `REMORA_BENCH_N` samples per
+//! case (default 3000), `REMORA_BENCH_HZ` send rate (default 1000).
+
+// Viewing a `#[repr(C)]` sample (no padding: explicit `reserved` bytes) as its datagram bytes.
+#![allow(unsafe_code)]
+
+use remora::latency::Dist;
+use remora_bus::{Bus, SubscriberOptions, now_ns};
+use remora_msgs::{FollowerState, Header, Message, RateThrustCommand};
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn as_bytes<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: T is a plain-old-data #[repr(C)] sample without implicit padding.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+fn from_bytes<T: Copy>(b: &[u8]) -> T {
+    assert_eq!(b.len(), size_of::<T>());
+    // SAFETY: the bytes were produced by `as_bytes::<T>` of a valid T.
+    unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) }
+}
+
+/// Sends `n` copies of `sample` at `hz`, each stamped just before it is handed over.
+fn pace(n: u64, hz: u64, mut send: impl FnMut()) {
+    let period = Duration::from_nanos(1_000_000_000 / hz);
+    let start = Instant::now();
+    for k in 0..n {
+        let due = start + period * (k as u32);
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+        send();
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Wake {
+    Event,
+    BusyPoll,
+}
+
+fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, tag: &str) -> Dist {
+    let ns = format!("bench-{}-{}", std::process::id(), tag.to_lowercase());
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let ns_rx = ns.clone();
+    let receiver = std::thread::spawn(move || {
+        let bus = Bus::open(&ns_rx, "rx").expect("bus");
+        let sub = bus
+            .subscriber::<T>(SubscriberOptions::lossless(64))
+            .expect("subscriber");
+        ready_tx.send(()).unwrap();
+        let mut lat = Vec::with_capacity(n as usize);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while (lat.len() as u64) < n && Instant::now() < deadline {
+            if wake == Wake::Event {
+                let _ = sub.wait(Duration::from_millis(100)).expect("wait");
+            }
+            while let Some(rx) = sub.receive().expect("receive") {
+                let now = now_ns();
+                lat.push((now - rx.sample.header().publish_ns) as f64 * 1e-3);
+            }
+        }
+        lat
+    });
+    ready_rx.recv().unwrap();
+    let bus = Bus::open(&ns, "tx").expect("bus");
+    let mut publisher = bus.publisher::<T>().expect("publisher");
+    std::thread::sleep(Duration::from_millis(100)); // the subscriber connects
+    pace(n, hz, || {
+        let mut s = sample;
+        *s.header_mut() = Header::stamped(now_ns(), 0);
+        publisher.publish(s).expect("publish");
+    });
+    Dist::from_us(receiver.join().unwrap())
+}
+
+fn udp<T: Message>(sample: T, n: u64, hz: u64) -> Dist {
+    let rx_socket = UdpSocket::bind("127.0.0.1:0").unwrap();
+    rx_socket
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let addr = rx_socket.local_addr().unwrap();
+    let receiver = std::thread::spawn(move || {
+        let mut buf = vec![0u8; 2048];
+        let mut lat = Vec::with_capacity(n as usize);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while (lat.len() as u64) < n && Instant::now() < deadline {
+            if let Ok(len) = rx_socket.recv(&mut buf) {
+                let now = now_ns();
+                let s: T = from_bytes(&buf[..len]);
+                lat.push((now - s.header().publish_ns) as f64 * 1e-3);
+            }
+        }
+        lat
+    });
+    let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    tx.connect(addr).unwrap();
+    pace(n, hz, || {
+        let mut s = sample;
+        let now = now_ns();
+        *s.header_mut() = Header {
+            seq: 0,
+            stamp_ns: now,
+            origin_ns: 0,
+            publish_ns: now,
+        };
+        tx.send(as_bytes(&s)).unwrap();
+    });
+    Dist::from_us(receiver.join().unwrap())
+}
+
+fn row(name: &str, d: &Dist, udp: &Dist) {
+    println!(
+        "  {name:<22} n={:<6} p50 {:>7.2} µs  p99 {:>7.2} µs  max {:>8.1} µs   p50/UDP {:>5.2}  p99/UDP {:>5.2}",
+        d.len(),
+        d.percentile(50.0),
+        d.percentile(99.0),
+        d.max(),
+        d.percentile(50.0) / udp.percentile(50.0),
+        d.percentile(99.0) / udp.percentile(99.0),
+    );
+}
+
+fn case<T: Message>(name: &str, sample: T, n: u64, hz: u64) {
+    println!("{name} ({} bytes), {n} samples at {hz} Hz:", size_of::<T>());
+    let u = udp(sample, n, hz);
+    let e = iceoryx2(sample, n, hz, Wake::Event, &format!("{name}-event"));
+    let b = iceoryx2(sample, n, hz, Wake::BusyPoll, &format!("{name}-poll"));
+    row("iceoryx2 event wake-up", &e, &u);
+    row("iceoryx2 busy-poll", &b, &u);
+    row("UDP loopback", &u, &u);
+}
+
+fn main() {
+    // `cargo bench` passes --bench; nothing to parse.
+    let n = env_or("REMORA_BENCH_N", 3000);
+    let hz = env_or("REMORA_BENCH_HZ", 1000).max(1);
+    println!(
+        "transport bench: one-way latency, two threads, {} cores",
+        std::thread::available_parallelism().map_or(1, |c| c.get())
+    );
+    let state: FollowerState = from_bytes(&vec![0u8; size_of::<FollowerState>()]);
+    let command: RateThrustCommand = from_bytes(&vec![0u8; size_of::<RateThrustCommand>()]);
+    case("FollowerState", state, n, hz);
+    case("RateThrustCommand", command, n, hz);
+}
