@@ -439,6 +439,15 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             eprintln!("remora sitl: {line}");
             events_log.push(line);
         }
+        // A gap still open is a gap too (the drain above only sees gaps that ended).
+        if matches!(
+            policy.phase(),
+            Phase::InControl | Phase::Holding | Phase::Aborting
+        ) && command.count > 0
+        {
+            setpoint_gap_max_s =
+                setpoint_gap_max_s.max(now.saturating_sub(command.at_ns) as f64 * 1e-9);
+        }
         // Liveness by sample age: a process alive but silent (stalled, wedged) is reported once
         // per silence; the policy already treats its stale output as absent.
         let last_output_ns = [
