@@ -3,12 +3,10 @@
 //! marker is in view, `detected = 0` during the scenario's marker_loss fault; SIGTERM → exit 0.
 //! Without `--scenario` it refuses to start (exit 2).
 
-mod common;
-
-use common::Service;
 use remora_bus::{Bus, SubscriberOptions, now_ns};
 use remora_core::{Quat, Vec3};
 use remora_msgs::{BodyTruth, Contact, GroundTruth, Header, MarkerMeasurement};
+use remora_testkit::{Service, namespace};
 use std::time::Duration;
 
 const SCENARIO: &str = r#"
@@ -57,7 +55,7 @@ fn truth(stamp_ns: u64, sim_time_s: f64) -> GroundTruth {
 
 #[test]
 fn one_marker_sample_per_frame_and_none_detected_during_a_marker_loss() {
-    let ns = common::namespace("camera");
+    let ns = namespace("camera");
     let path = std::env::temp_dir().join(format!("{ns}.toml"));
     std::fs::write(&path, SCENARIO).unwrap();
     let bus = Bus::open(&ns, "test").unwrap();
@@ -124,7 +122,7 @@ fn one_marker_sample_per_frame_and_none_detected_during_a_marker_loss() {
 
 #[test]
 fn refuses_to_start_without_a_scenario() {
-    let ns = common::namespace("camera-noscn");
+    let ns = namespace("camera-noscn");
     let mut service = Service::start(env!("CARGO_BIN_EXE_remora-camera-model"), &ns, &[]);
     service.wait_for_line("--scenario");
     let status = service.wait();

@@ -5,31 +5,16 @@
 //!
 //! Run: `cargo bench -p remora-estimator --bench models`.
 
-// The counting allocator needs `unsafe impl GlobalAlloc`; nothing else here is unsafe.
-#![allow(unsafe_code)]
-
 use remora_core::{Quat, Vec3};
 use remora_estimator::{
     CarrierFilter, EstimatorParams, FollowerSample, MarkerObservation, ModelKind,
 };
-use std::alloc::{GlobalAlloc, Layout, System};
+use remora_testkit::bench::{CountingAllocator, Distribution};
 use std::hint::black_box;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 fn carrier_at(t: f64) -> Vec3 {
     Vec3::new((0.4 * t).cos(), (0.4 * t).sin(), 1.0)
@@ -82,22 +67,22 @@ fn main() {
         for _ in 0..300 {
             step(&mut f);
         }
+        // The samples' buffer is allocated before the count starts.
         let mut ns = Vec::with_capacity(steps);
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let before = CountingAllocator::allocations();
         for _ in 0..steps {
             let t0 = Instant::now();
             step(&mut f);
             ns.push(t0.elapsed().as_nanos() as f64);
         }
-        let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
-        ns.sort_by(|a, b| a.total_cmp(b));
-        let q = |p: f64| ns[((p * ns.len() as f64).ceil() as usize).clamp(1, ns.len()) - 1];
+        let allocations = CountingAllocator::allocations() - before;
+        let d = Distribution::of(ns);
         println!(
             "{:<4} p50 {:>7.0} ns  p99 {:>7.0} ns  max {:>8.0} ns  allocations/step {}",
             model.name(),
-            q(0.5),
-            q(0.99),
-            ns[ns.len() - 1],
+            d.p50,
+            d.p99,
+            d.max,
             allocations as f64 / steps as f64
         );
     }

@@ -7,9 +7,6 @@
 //!
 //! Run: `cargo bench -p remora --bench layers`.
 
-// The counting allocator needs `unsafe impl GlobalAlloc`; nothing else here is unsafe.
-#![allow(unsafe_code)]
-
 use remora::lockstep::{self, Setup};
 use remora_config::{Config, Scenario};
 use remora_control::{Controller, ControllerInputs, VelocityReference};
@@ -17,47 +14,19 @@ use remora_core::{Quat, Vec3};
 use remora_estimator::{CarrierEstimator, FollowerSample, MarkerObservation};
 use remora_guidance::Guidance;
 use remora_sim::{FollowerState, RateThrustCommand, World};
-use std::alloc::{GlobalAlloc, Layout, System};
+use remora_testkit::bench::{CountingAllocator, Distribution, time_each};
 use std::hint::black_box;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::Instant;
 
-struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
-fn print_distribution(name: &str, mut ns: Vec<f64>) {
-    ns.sort_by(|a, b| a.total_cmp(b));
-    let q = |p: f64| ns[((p * ns.len() as f64).ceil() as usize).clamp(1, ns.len()) - 1];
+fn print_distribution(name: &str, ns: Vec<f64>) {
+    let d = Distribution::of(ns);
     println!(
         "{name:<34} n={:<7} p50 {:>9.0} ns  p99 {:>9.0} ns  max {:>9.0} ns",
-        ns.len(),
-        q(0.5),
-        q(0.99),
-        ns[ns.len() - 1]
+        d.n, d.p50, d.p99, d.max
     );
-}
-
-/// Times `f` once per call, `n` calls.
-fn time_each(n: usize, mut f: impl FnMut(usize)) -> Vec<f64> {
-    (0..n)
-        .map(|i| {
-            let t0 = Instant::now();
-            f(i);
-            t0.elapsed().as_nanos() as f64
-        })
-        .collect()
 }
 
 fn main() {
@@ -157,7 +126,7 @@ fn main() {
     );
 
     // Allocations per control step: a full layer chain, many steps.
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = CountingAllocator::allocations();
     for i in 0..10_000 {
         let tt = t + i as f64 * 0.004;
         let _ = est.push_follower(pose(tt));
@@ -187,7 +156,7 @@ fn main() {
             true,
         ));
     }
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    let allocations = CountingAllocator::allocations() - before;
     println!("heap allocations over 10000 estimator+guidance+control+world steps: {allocations}");
 
     // Lockstep speed: whole landings.

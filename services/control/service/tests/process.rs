@@ -3,12 +3,10 @@
 //! the state's stamp and the reference's origin; a reference gone stale → silence again;
 //! SIGTERM → exit 0.
 
-mod common;
-
-use common::Service;
 use remora_bus::{Bus, SubscriberOptions, now_ns};
 use remora_core::{Mat3, Quat, Vec3};
 use remora_msgs::{FollowerState, GuidanceMode, Header, RateThrustCommand, VelocityReference};
+use remora_testkit::{Service, namespace};
 use std::collections::HashSet;
 use std::time::Duration;
 
@@ -40,7 +38,7 @@ fn reference(stamp_ns: u64, origin_ns: u64) -> VelocityReference {
 
 #[test]
 fn commands_answer_states_only_while_a_fresh_reference_exists() {
-    let ns = common::namespace("control");
+    let ns = namespace("control");
     let bus = Bus::open(&ns, "test").unwrap();
     let mut states = bus.publisher::<FollowerState>().unwrap();
     let mut references = bus.publisher::<VelocityReference>().unwrap();

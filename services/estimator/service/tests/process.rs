@@ -3,13 +3,11 @@
 //! hovering Carrier → estimates near the truth, tracking, predicted to their stamp, carrying
 //! the capture time of a fused frame; SIGTERM → exit 0.
 
-mod common;
-
-use common::Service;
 use remora_bus::{Bus, SubscriberOptions, now_ns};
 use remora_core::{Quat, Vec3};
 use remora_estimator::{CameraMount, EstimatorParams, FollowerSample};
 use remora_msgs::{CarrierEstimate, CarrierStatus, FollowerState, Header, MarkerMeasurement};
+use remora_testkit::{Service, namespace};
 use std::collections::HashSet;
 use std::time::Duration;
 
@@ -17,7 +15,7 @@ const MS: u64 = 1_000_000;
 
 #[test]
 fn a_consistent_marker_and_state_stream_gives_the_carrier() {
-    let ns = common::namespace("estimator");
+    let ns = namespace("estimator");
     let bus = Bus::open(&ns, "test").unwrap();
     let mut states = bus.publisher::<FollowerState>().unwrap();
     let mut markers = bus.publisher::<MarkerMeasurement>().unwrap();

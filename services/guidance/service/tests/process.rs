@@ -3,15 +3,13 @@
 //! carrying the estimate's origin, steering towards the deck; Abort without an estimate → the
 //! climb; SIGTERM → exit 0.
 
-mod common;
-
-use common::Service;
 use remora_bus::{Bus, Publisher, SubscriberOptions, now_ns};
 use remora_core::{Quat, Vec3};
 use remora_msgs::{
     CarrierEstimate, CarrierStatus, FollowerState, GuidanceMode, Header, SupervisorCommand,
     SupervisorState, VelocityReference,
 };
+use remora_testkit::{Service, namespace};
 use std::collections::HashSet;
 use std::time::Duration;
 
@@ -81,7 +79,7 @@ impl Feed {
 
 #[test]
 fn references_flow_only_under_a_fresh_supervisor_command() {
-    let ns = common::namespace("guidance");
+    let ns = namespace("guidance");
     let bus = Bus::open(&ns, "test").unwrap();
     let mut feed = Feed {
         states: bus.publisher().unwrap(),

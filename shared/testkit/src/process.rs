@@ -1,7 +1,5 @@
-//! Shared by this crate's multi-process tests: start the real binary in a namespace of its own,
-//! read its stderr, stop it with SIGTERM; a watchdog kills it after [`WATCHDOG`].
-
-#![allow(dead_code)]
+//! Multi-process tests: start the real binary in a namespace of its own, read its stderr, stop
+//! it with SIGTERM; a watchdog kills it after [`WATCHDOG`].
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -16,6 +14,7 @@ pub fn namespace(name: &str) -> String {
     format!("t{}-{name}", std::process::id())
 }
 
+/// A running child process of the binary under test.
 pub struct Service {
     child: Child,
     lines: Receiver<String>,

@@ -1,0 +1,14 @@
+//! Dev-only helpers shared by remora's multi-process tests and benchmarks (a
+//! `[dev-dependencies]` entry, never a dependency of a library or a binary).
+//!
+//! ```text
+//! process::{Service, namespace, WATCHDOG}   the real binary in a namespace of its own: stderr
+//!                                           lines, SIGTERM stop, a watchdog that SIGKILLs it
+//! bench::{CountingAllocator, Distribution}  heap allocations counted by a global allocator;
+//!                                           p50 / p99 / max of timed samples
+//! ```
+
+pub mod bench;
+pub mod process;
+
+pub use process::{Service, WATCHDOG, namespace};
