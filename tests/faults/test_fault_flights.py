@@ -166,7 +166,8 @@ def test_a_link_loss_shorter_than_the_failsafe_lands(tmp_path, record):
               "link-0.5", [("link_loss", 3.0, None, 0.5)])
     check_common(f)
     assert f.outcome == "landed", f.describe()
-    assert sim_counter(f, "rx_dropped_link_loss") > 0, f.describe()
+    assert "fault link_loss: MAVLink down" in f.log("sim"), f.describe()
+    assert sim_counter(f, "tx_dropped_link_loss") > 0, f.describe()
     assert sim_counter(f, "setpoint_loss_failsafes") == 0, f.describe()
 
 
