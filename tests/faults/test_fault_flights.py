@@ -135,15 +135,13 @@ def test_a_short_stall_lands(tmp_path, record, process):
 
 def test_control_stalled_beyond_the_failsafe_time_ends_in_the_autopilot_hold(tmp_path, record):
     """2 s without commands: the autopilot's own failsafe (position hold) is the floor; remora
-    sees offboard lost and hands back. No stale command is sent when control resumes."""
+    sees offboard lost and hands back."""
     f = flown(tmp_path, record, "stall control 2 s", "aborted (autopilot failsafe)",
               "stall-control-2", [("stall", 3.0, "control", 2.0)])
     check_common(f, gap_bound=False)
     assert f.outcome == "aborted", f.describe()
     assert sim_counter(f, "setpoint_loss_failsafes") >= 1, f.describe()
     assert f.link["final_mode"] == "hold", f.describe()
-    bridge = f.last_counters("mavlink", "remora-mavlink: counters ")
-    assert bridge["bridge"]["stale_skipped"] >= 0, bridge
 
 
 def test_a_stalled_camera_is_reported_and_aborts(tmp_path, record):
