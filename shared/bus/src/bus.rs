@@ -7,11 +7,13 @@ use crate::{BusError, Ipc, names};
 use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeBuilder, NodeState};
 use iceoryx2::prelude::{
-    CallbackProgression, FilePath, LogLevel, NodeName, SemanticString, ServiceName,
-    set_log_level_from_env_or,
+    CallbackProgression, FilePath, IceoryxSend, LogLevel, NodeName, SemanticString, ServiceName,
+    ZeroCopySend, set_log_level_from_env_or,
 };
+use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use remora_msgs::{FrameHeader, Message, TOPIC_CAMERA_FRAME};
+use std::fmt::Debug;
 use std::path::PathBuf;
 
 /// How to open a [`Bus`].
@@ -176,17 +178,11 @@ impl Bus {
         &self,
         service: &str,
     ) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, BusError> {
-        let q: &ServiceQos = &SAMPLE_QOS;
-        self.node
+        let builder = self
+            .node
             .service_builder(&self.service(service)?)
-            .publish_subscribe::<T>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
-            .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
-            .history_size(q.history_size)
-            .max_publishers(q.max_publishers)
-            .max_subscribers(q.max_subscribers)
-            .max_nodes(q.max_nodes)
+            .publish_subscribe::<T>();
+        with_qos(builder, &SAMPLE_QOS)
             .open_or_create()
             .map_err(|source| BusError::OpenPubSub {
                 service: service.to_owned(),
@@ -198,18 +194,12 @@ impl Bus {
         &self,
         service: &str,
     ) -> Result<publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>, BusError> {
-        let q: &ServiceQos = &FRAME_QOS;
-        self.node
+        let builder = self
+            .node
             .service_builder(&self.service(service)?)
             .publish_subscribe::<[u8]>()
-            .user_header::<FrameHeader>()
-            .enable_safe_overflow(true)
-            .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
-            .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
-            .history_size(q.history_size)
-            .max_publishers(q.max_publishers)
-            .max_subscribers(q.max_subscribers)
-            .max_nodes(q.max_nodes)
+            .user_header::<FrameHeader>();
+        with_qos(builder, &FRAME_QOS)
             .open_or_create()
             .map_err(|source| BusError::OpenPubSub {
                 service: service.to_owned(),
@@ -227,6 +217,23 @@ impl Bus {
                 source,
             })
     }
+}
+
+/// A publish-subscribe service builder with remora's QoS `q` (safe overflow: a slow subscriber
+/// loses its oldest samples, never blocks a publisher).
+fn with_qos<P, H>(builder: PubSubBuilder<P, H, Ipc>, q: &ServiceQos) -> PubSubBuilder<P, H, Ipc>
+where
+    P: Debug + IceoryxSend + ?Sized,
+    H: Debug + ZeroCopySend,
+{
+    builder
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(q.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(q.subscriber_max_borrowed_samples)
+        .history_size(q.history_size)
+        .max_publishers(q.max_publishers)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_nodes)
 }
 
 fn load_config(path: Option<&PathBuf>) -> Result<Config, BusError> {

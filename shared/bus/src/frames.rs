@@ -1,7 +1,7 @@
 //! Camera frames: `[u8]` slices with a [`FrameHeader`] user header, zero-copy on the receiving
 //! side.
 
-use crate::pubsub::PublisherId;
+use crate::pubsub::{PublisherId, create_notifier, create_subscriber, notify, wait};
 use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
 use iceoryx2::port::listener::Listener;
@@ -10,8 +10,10 @@ use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::AllocationStrategy;
 use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use remora_msgs::FrameHeader;
+use std::mem::MaybeUninit;
 use std::time::Duration;
 
 /// How a [`FramePublisher`] sizes its shared memory.
@@ -55,14 +57,7 @@ impl FramePublisher {
                 service: service.clone(),
                 source,
             })?;
-        let notifier =
-            events
-                .notifier_builder()
-                .create()
-                .map_err(|source| BusError::CreateNotifier {
-                    service: service.clone(),
-                    source,
-                })?;
+        let notifier = create_notifier(&service, events)?;
         Ok(Self {
             service,
             publisher,
@@ -76,24 +71,8 @@ impl FramePublisher {
     /// `header.seq`/`header.publish_ns` are stamped here, then notifies. The header is
     /// validated against `pixels.len()` first (a malformed frame is refused, not sent).
     pub fn publish(&mut self, header: FrameHeader, pixels: &[u8]) -> Result<u64, BusError> {
-        header
-            .validate_with_payload(pixels.len())
-            .map_err(|source| BusError::InvalidFrame {
-                service: self.service.clone(),
-                source,
-            })?;
-        let mut sample = self
-            .publisher
-            .loan_slice_uninit(pixels.len())
-            .map_err(|source| BusError::Loan {
-                service: self.service.clone(),
-                source,
-            })?;
-        let seq = self.seq + 1;
-        let h = sample.user_header_mut();
-        *h = header;
-        h.header.seq = seq;
-        h.header.publish_ns = now_ns();
+        let mut sample = self.loan(&header, pixels.len())?;
+        let seq = self.stamp(sample.user_header_mut(), header);
         sample
             .write_from_slice(pixels)
             .send()
@@ -101,9 +80,7 @@ impl FramePublisher {
                 service: self.service.clone(),
                 source,
             })?;
-        self.seq = seq;
-        self.notify()?;
-        Ok(seq)
+        self.sent(seq)
     }
 
     /// Renders straight into shared memory: loans `header.required_len()` bytes (zeroed),
@@ -113,44 +90,53 @@ impl FramePublisher {
         header: FrameHeader,
         fill: impl FnOnce(&mut [u8]),
     ) -> Result<u64, BusError> {
-        let len = header.required_len();
+        let mut sample = self
+            .loan(&header, header.required_len())?
+            .write_from_fn(|_| 0u8);
+        fill(sample.payload_mut());
+        let seq = self.stamp(sample.user_header_mut(), header);
+        sample.send().map_err(|source| BusError::Send {
+            service: self.service.clone(),
+            source,
+        })?;
+        self.sent(seq)
+    }
+
+    /// Validates `header` against a payload of `len` bytes, then loans `len` bytes.
+    fn loan(
+        &self,
+        header: &FrameHeader,
+        len: usize,
+    ) -> Result<SampleMutUninit<Ipc, [MaybeUninit<u8>], FrameHeader>, BusError> {
         header
             .validate_with_payload(len)
             .map_err(|source| BusError::InvalidFrame {
                 service: self.service.clone(),
                 source,
             })?;
-        let mut sample = self
-            .publisher
+        self.publisher
             .loan_slice_uninit(len)
             .map_err(|source| BusError::Loan {
                 service: self.service.clone(),
                 source,
-            })?
-            .write_from_fn(|_| 0u8);
-        fill(sample.payload_mut());
-        let seq = self.seq + 1;
-        let h = sample.user_header_mut();
-        *h = header;
-        h.header.seq = seq;
-        h.header.publish_ns = now_ns();
-        sample.send().map_err(|source| BusError::Send {
-            service: self.service.clone(),
-            source,
-        })?;
-        self.seq = seq;
-        self.notify()?;
-        Ok(seq)
+            })
     }
 
-    fn notify(&self) -> Result<(), BusError> {
-        self.notifier
-            .notify()
-            .map(|_| ())
-            .map_err(|source| BusError::Notify {
-                service: self.service.clone(),
-                source,
-            })
+    /// Writes `header` into the loaned sample's user header with the next `seq` and
+    /// `publish_ns` (now); returns that `seq`.
+    fn stamp(&self, user_header: &mut FrameHeader, header: FrameHeader) -> u64 {
+        let seq = self.seq + 1;
+        *user_header = header;
+        user_header.header.seq = seq;
+        user_header.header.publish_ns = now_ns();
+        seq
+    }
+
+    /// After a send: `seq` is the last published, the listeners are woken.
+    fn sent(&mut self, seq: u64) -> Result<u64, BusError> {
+        self.seq = seq;
+        notify(&self.service, &self.notifier)?;
+        Ok(seq)
     }
 
     /// The largest frame this publisher accepts, bytes.
@@ -212,23 +198,7 @@ impl FrameSubscriber {
         events: &event::PortFactory<Ipc>,
         options: SubscriberOptions,
     ) -> Result<Self, BusError> {
-        let listener =
-            events
-                .listener_builder()
-                .create()
-                .map_err(|source| BusError::CreateListener {
-                    service: service.clone(),
-                    source,
-                })?;
-        let subscriber = pubsub
-            .subscriber_builder()
-            .buffer_size(options.buffer_size)
-            .history_request(options.history)
-            .create()
-            .map_err(|source| BusError::CreateSubscriber {
-                service: service.clone(),
-                source,
-            })?;
+        let (subscriber, listener) = create_subscriber(&service, pubsub, events, options)?;
         Ok(Self {
             service,
             subscriber,
@@ -262,14 +232,7 @@ impl FrameSubscriber {
 
     /// Blocks until a publisher notifies or `timeout` passes; see [`crate::Subscriber::wait`].
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        let n = self
-            .listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|source| BusError::ListenerWait {
-                service: self.service.clone(),
-                source,
-            })?;
-        Ok(n > 0)
+        wait(&self.service, &self.listener, timeout)
     }
 
     /// `remora/<namespace>/camera_frame`.

@@ -6,8 +6,10 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
+use iceoryx2::prelude::{IceoryxSend, ZeroCopySend};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use remora_msgs::Message;
+use std::fmt::Debug;
 use std::time::Duration;
 
 /// Identity of one publisher port (iceoryx2's `UniquePublisherId`); a restarted process gets a
@@ -38,14 +40,7 @@ impl<T: Message> Publisher<T> {
                     service: service.clone(),
                     source,
                 })?;
-        let notifier =
-            events
-                .notifier_builder()
-                .create()
-                .map_err(|source| BusError::CreateNotifier {
-                    service: service.clone(),
-                    source,
-                })?;
+        let notifier = create_notifier(&service, events)?;
         Ok(Self {
             service,
             publisher,
@@ -58,36 +53,27 @@ impl<T: Message> Publisher<T> {
     /// sample to every connected subscriber, then notifies their listeners. `stamp_ns` and
     /// `origin_ns` are the caller's. Returns the sequence number given. The sample is not
     /// validated here: consumers' [`crate::InputGate`]s do that.
-    pub fn publish(&mut self, mut payload: T) -> Result<u64, BusError> {
+    pub fn publish(&mut self, payload: T) -> Result<u64, BusError> {
         let seq = self.seq + 1;
-        let sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|source| BusError::Loan {
-                service: self.service.clone(),
-                source,
-            })?;
-        let header = payload.header_mut();
-        header.seq = seq;
-        header.publish_ns = now_ns();
-        sample
-            .write_payload(payload)
-            .send()
-            .map_err(|source| BusError::Send {
-                service: self.service.clone(),
-                source,
-            })?;
-        self.seq = seq;
-        self.notifier.notify().map_err(|source| BusError::Notify {
-            service: self.service.clone(),
-            source,
+        self.send(payload, |payload| {
+            let header = payload.header_mut();
+            header.seq = seq;
+            header.publish_ns = now_ns();
         })?;
+        self.seq = seq;
+        notify(&self.service, &self.notifier)?;
         Ok(seq)
     }
 
     /// Sends `payload` with its header untouched (`seq`, `publish_ns` as given) and notifies:
     /// for log replay and fault-injection tests. Does not advance [`Publisher::last_seq`].
     pub fn publish_verbatim(&mut self, payload: T) -> Result<(), BusError> {
+        self.send(payload, |_| {})?;
+        notify(&self.service, &self.notifier)
+    }
+
+    /// Loans a slot, lets `stamp` edit `payload` (once the slot is held), writes and sends it.
+    fn send(&mut self, mut payload: T, stamp: impl FnOnce(&mut T)) -> Result<(), BusError> {
         let sample = self
             .publisher
             .loan_uninit()
@@ -95,6 +81,7 @@ impl<T: Message> Publisher<T> {
                 service: self.service.clone(),
                 source,
             })?;
+        stamp(&mut payload);
         sample
             .write_payload(payload)
             .send()
@@ -102,10 +89,6 @@ impl<T: Message> Publisher<T> {
                 service: self.service.clone(),
                 source,
             })?;
-        self.notifier.notify().map_err(|source| BusError::Notify {
-            service: self.service.clone(),
-            source,
-        })?;
         Ok(())
     }
 
@@ -151,25 +134,7 @@ impl<T: Message> Subscriber<T> {
         events: &event::PortFactory<Ipc>,
         options: SubscriberOptions,
     ) -> Result<Self, BusError> {
-        // listener first: a notification sent between the two creations is not lost
-        let listener =
-            events
-                .listener_builder()
-                .create()
-                .map_err(|source| BusError::CreateListener {
-                    service: service.clone(),
-                    source,
-                })?;
-        // history_request must be explicit: iceoryx2's default is the service's history size
-        let subscriber = pubsub
-            .subscriber_builder()
-            .buffer_size(options.buffer_size)
-            .history_request(options.history)
-            .create()
-            .map_err(|source| BusError::CreateSubscriber {
-                service: service.clone(),
-                source,
-            })?;
+        let (subscriber, listener) = create_subscriber(&service, pubsub, events, options)?;
         Ok(Self {
             service,
             subscriber,
@@ -214,14 +179,7 @@ impl<T: Message> Subscriber<T> {
     /// input; several inputs: use a [`crate::Waiter`]). Consumes the pending notifications;
     /// returns whether there were any. Drain with [`Subscriber::receive`] afterwards.
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        let n = self
-            .listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|source| BusError::ListenerWait {
-                service: self.service.clone(),
-                source,
-            })?;
-        Ok(n > 0)
+        wait(&self.service, &self.listener, timeout)
     }
 
     /// `remora/<namespace>/<topic>`.
@@ -233,4 +191,81 @@ impl<T: Message> Subscriber<T> {
     pub fn listener(&self) -> &Listener<Ipc> {
         &self.listener
     }
+}
+
+/// A subscriber and the listener that wakes on its topic.
+pub(crate) type SubscriberPorts<P, H> = (IoxSubscriber<Ipc, P, H>, Listener<Ipc>);
+
+/// The subscriber side of a topic (fixed-size samples or frames): its listener, then its
+/// subscriber. The listener comes first, so a notification sent between the two creations is
+/// not lost.
+pub(crate) fn create_subscriber<P, H>(
+    service: &str,
+    pubsub: &publish_subscribe::PortFactory<Ipc, P, H>,
+    events: &event::PortFactory<Ipc>,
+    options: SubscriberOptions,
+) -> Result<SubscriberPorts<P, H>, BusError>
+where
+    P: Debug + IceoryxSend + ?Sized + 'static,
+    H: Debug + ZeroCopySend,
+{
+    let listener =
+        events
+            .listener_builder()
+            .create()
+            .map_err(|source| BusError::CreateListener {
+                service: service.to_owned(),
+                source,
+            })?;
+    // history_request must be explicit: iceoryx2's default is the service's history size
+    let subscriber = pubsub
+        .subscriber_builder()
+        .buffer_size(options.buffer_size)
+        .history_request(options.history)
+        .create()
+        .map_err(|source| BusError::CreateSubscriber {
+            service: service.to_owned(),
+            source,
+        })?;
+    Ok((subscriber, listener))
+}
+
+/// The notifier that wakes the listeners of `service`.
+pub(crate) fn create_notifier(
+    service: &str,
+    events: &event::PortFactory<Ipc>,
+) -> Result<Notifier<Ipc>, BusError> {
+    events
+        .notifier_builder()
+        .create()
+        .map_err(|source| BusError::CreateNotifier {
+            service: service.to_owned(),
+            source,
+        })
+}
+
+/// Wakes the listeners of `service`.
+pub(crate) fn notify(service: &str, notifier: &Notifier<Ipc>) -> Result<(), BusError> {
+    notifier
+        .notify()
+        .map(|_| ())
+        .map_err(|source| BusError::Notify {
+            service: service.to_owned(),
+            source,
+        })
+}
+
+/// Blocks on `listener` until notified or `timeout` passes; whether there were notifications.
+pub(crate) fn wait(
+    service: &str,
+    listener: &Listener<Ipc>,
+    timeout: Duration,
+) -> Result<bool, BusError> {
+    let n = listener
+        .timed_wait(|_| {}, timeout)
+        .map_err(|source| BusError::ListenerWait {
+            service: service.to_owned(),
+            source,
+        })?;
+    Ok(n > 0)
 }
