@@ -56,7 +56,9 @@ pub struct SupervisorParams {
     pub marker_hold_s: f64,
     /// Marker unseen for longer than this → abort: climb to `safe_height_m` above the last known
     /// deck and hand control back to the autopilot's position hold, s, > marker_hold_s.
-    /// Default 3.0.
+    /// Default 3.0. The abort comes earlier when the estimator declares the Carrier lost
+    /// (`estimator.lost_after_s`, 2 s): guidance stops without an estimate, and waiting longer
+    /// would leave the autopilot's setpoint-loss failsafe to act first.
     pub marker_abort_s: f64,
     /// Height above the deck that hold and abort climb to, m, > 0. Default 1.5 (= h_s(0)).
     pub safe_height_m: f64,
