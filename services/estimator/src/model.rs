@@ -43,10 +43,7 @@ pub struct ConstantVelocity {
 
 impl MotionModel<6> for ConstantVelocity {
     fn predict(&self, x: &SVector<f64, 6>, dt_s: f64) -> (SVector<f64, 6>, SMatrix<f64, 6, 6>) {
-        let mut f = SMatrix::<f64, 6, 6>::identity();
-        for i in 0..3 {
-            f[(i, i + 3)] = dt_s;
-        }
+        let f = constant_velocity_transition(dt_s);
         (f * x, f)
     }
 
@@ -65,15 +62,35 @@ impl MotionModel<6> for ConstantVelocity {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 6>, SMatrix<f64, 6, 6>) {
-        let mut x = SVector::<f64, 6>::zeros();
-        x.fixed_rows_mut::<3>(0).copy_from(position_enu_m);
-        let mut p = SMatrix::<f64, 6, 6>::zeros();
-        for i in 0..3 {
-            p[(i, i)] = position_var_m2;
-            p[(i + 3, i + 3)] = velocity_var_m2_s2;
-        }
-        (x, p)
+        position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2)
     }
+}
+
+/// F of constant velocity on the first six states (position, velocity), identity elsewhere.
+fn constant_velocity_transition<const N: usize>(dt_s: f64) -> SMatrix<f64, N, N> {
+    let mut f = SMatrix::<f64, N, N>::identity();
+    for i in 0..3 {
+        f[(i, i + 3)] = dt_s;
+    }
+    f
+}
+
+/// The state and covariance of [`MotionModel::initial`] before a model's own prior: position
+/// `position_enu_m` with `position_var_m2` per axis, velocity 0 with `velocity_var_m2_s2` per
+/// axis, every other state 0 with variance 0.
+fn position_fix<const N: usize>(
+    position_enu_m: &Vec3,
+    position_var_m2: f64,
+    velocity_var_m2_s2: f64,
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    let mut x = SVector::<f64, N>::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(position_enu_m);
+    let mut p = SMatrix::<f64, N, N>::zeros();
+    for i in 0..3 {
+        p[(i, i)] = position_var_m2;
+        p[(i + 3, i + 3)] = velocity_var_m2_s2;
+    }
+    (x, p)
 }
 
 /// Per-axis blocks of the exactly discretised continuous white-noise models: for a chain of
@@ -128,13 +145,9 @@ impl MotionModel<9> for ConstantAcceleration {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 9>, SMatrix<f64, 9, 9>) {
-        let mut x = SVector::<f64, 9>::zeros();
-        x.fixed_rows_mut::<3>(0).copy_from(position_enu_m);
-        let mut p = SMatrix::<f64, 9, 9>::zeros();
-        for i in 0..3 {
-            p[(i, i)] = position_var_m2;
-            p[(i + 3, i + 3)] = velocity_var_m2_s2;
-            p[(i + 6, i + 6)] = self.initial_accel_var;
+        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
+        for i in 6..9 {
+            p[(i, i)] = self.initial_accel_var;
         }
         (x, p)
     }
@@ -228,13 +241,7 @@ impl MotionModel<7> for CoordinatedTurn {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 7>, SMatrix<f64, 7, 7>) {
-        let mut x = SVector::<f64, 7>::zeros();
-        x.fixed_rows_mut::<3>(0).copy_from(position_enu_m);
-        let mut p = SMatrix::<f64, 7, 7>::zeros();
-        for i in 0..3 {
-            p[(i, i)] = position_var_m2;
-            p[(i + 3, i + 3)] = velocity_var_m2_s2;
-        }
+        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
         p[(TURN_RATE, TURN_RATE)] = self.initial_turn_rate_var;
         (x, p)
     }
@@ -255,10 +262,7 @@ pub struct StraightWithTurnRate {
 
 impl MotionModel<7> for StraightWithTurnRate {
     fn predict(&self, x: &SVector<f64, 7>, dt_s: f64) -> (SVector<f64, 7>, SMatrix<f64, 7, 7>) {
-        let mut f = SMatrix::<f64, 7, 7>::identity();
-        for i in 0..3 {
-            f[(i, i + 3)] = dt_s;
-        }
+        let f = constant_velocity_transition(dt_s);
         (f * x, f)
     }
 
@@ -279,13 +283,7 @@ impl MotionModel<7> for StraightWithTurnRate {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 7>, SMatrix<f64, 7, 7>) {
-        let mut x = SVector::<f64, 7>::zeros();
-        x.fixed_rows_mut::<3>(0).copy_from(position_enu_m);
-        let mut p = SMatrix::<f64, 7, 7>::zeros();
-        for i in 0..3 {
-            p[(i, i)] = position_var_m2;
-            p[(i + 3, i + 3)] = velocity_var_m2_s2;
-        }
+        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
         p[(TURN_RATE, TURN_RATE)] = self.initial_turn_rate_var;
         (x, p)
     }
