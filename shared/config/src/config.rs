@@ -1,5 +1,6 @@
 //! The graph's configuration: one file, one section per process.
 
+use crate::toml_file;
 use remora_control::ControlParams;
 use remora_core::check::{Checker, InvalidValues};
 use remora_estimator::EstimatorParams;
@@ -113,6 +114,8 @@ impl SupervisorParams {
         c.positive("ready_timeout_s", self.ready_timeout_s);
         c.positive("liveness_timeout_s", self.liveness_timeout_s);
         c.positive("restart_backoff_s", self.restart_backoff_s);
+        // Written so that NaN fails too.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(self.restart_backoff_max_s >= self.restart_backoff_s) {
             c.fail(
                 "restart_backoff_max_s",
@@ -332,42 +335,22 @@ pub enum ConfigError {
     },
 }
 
+toml_file::impl_file_error!(ConfigError);
+
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        toml_file::load(path, Self::from_toml_str)
     }
 
     /// Parses and validates a configuration; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let table: toml::Table =
-            text.parse()
-                .map_err(|e: toml::de::Error| ConfigError::Syntax {
-                    origin: origin.to_string(),
-                    message: e.message().to_string(),
-                })?;
-        Self::from_table(table, origin)
+        Self::from_table(toml_file::parse_table(text, origin)?, origin)
     }
 
     /// Builds and validates a configuration from an already parsed TOML table.
     pub fn from_table(table: toml::Table, origin: &str) -> Result<Self, ConfigError> {
-        let config: Config =
-            serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-                ConfigError::Key {
-                    origin: origin.to_string(),
-                    key: e.path().to_string(),
-                    message: e.inner().to_string(),
-                }
-            })?;
-        config.validate().map_err(|values| ConfigError::Values {
-            origin: origin.to_string(),
-            values,
-        })?;
-        Ok(config)
+        toml_file::deserialize_valid(table, origin, Self::validate)
     }
 
     /// This configuration with `overrides` merged over it (tables merged key by key, other values

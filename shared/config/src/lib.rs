@@ -12,6 +12,7 @@ mod config;
 pub mod graph;
 mod scenario;
 pub mod service;
+mod toml_file;
 pub mod vision;
 
 pub use config::{

@@ -6,6 +6,7 @@
 //! other trajectories are accepted and unused, so the documented block can be copied whole.
 
 use crate::config::{Config, ConfigError};
+use crate::toml_file;
 use remora_control::VelocityController;
 use remora_core::check::{Checker, InvalidValues};
 use serde::{Deserialize, Serialize};
@@ -249,37 +250,19 @@ pub enum ScenarioError {
     Config { origin: String, source: ConfigError },
 }
 
+toml_file::impl_file_error!(ScenarioError);
+
 impl Scenario {
     /// Reads and validates a scenario file (its `[config]` overrides included, against the
     /// default configuration).
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml_str(&text, &path.display().to_string())
+        toml_file::load(path, Self::from_toml_str)
     }
 
     /// Parses and validates a scenario; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
-        let value: toml::Table =
-            text.parse()
-                .map_err(|e: toml::de::Error| ScenarioError::Syntax {
-                    origin: origin.to_string(),
-                    message: e.message().to_string(),
-                })?;
-        let scenario: Scenario = serde_path_to_error::deserialize(toml::Value::Table(value))
-            .map_err(|e| ScenarioError::Key {
-                origin: origin.to_string(),
-                key: e.path().to_string(),
-                message: e.inner().to_string(),
-            })?;
-        scenario
-            .validate()
-            .map_err(|values| ScenarioError::Values {
-                origin: origin.to_string(),
-                values,
-            })?;
+        let table = toml_file::parse_table(text, origin)?;
+        let scenario: Scenario = toml_file::deserialize_valid(table, origin, Self::validate)?;
         scenario.config_over(&Config::default(), origin)?;
         Ok(scenario)
     }
@@ -384,13 +367,13 @@ impl CarrierSpec {
 
 impl CameraSpec {
     fn validate(&self, c: &mut Checker) {
-        if let Some([w, h]) = self.resolution {
-            if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
-                c.fail(
-                    "resolution",
-                    format!("each side must be in [16, 8192] px (got [{w}, {h}])"),
-                );
-            }
+        if let Some([w, h]) = self.resolution
+            && (!(16..=8192).contains(&w) || !(16..=8192).contains(&h))
+        {
+            c.fail(
+                "resolution",
+                format!("each side must be in [16, 8192] px (got [{w}, {h}])"),
+            );
         }
         if let Some(v) = self.rate_hz {
             c.in_range("rate_hz", v, 0.1, 1000.0);
@@ -425,6 +408,83 @@ impl CameraSpec {
                     format!("must be in [0, marker_size_m = {outer}) (got {v})"),
                 );
             }
+        }
+    }
+}
+
+impl Scenario {
+    /// The world model's parameters for this scenario (the physics rate and the Follower's
+    /// airframe are the world model's defaults: a 1 kg, thrust-to-weight 2 multirotor).
+    pub fn world_params(&self) -> remora_sim::WorldParams {
+        use remora_sim::CarrierTrajectory as T;
+        let c = &self.carrier;
+        let center = c.center.unwrap_or_default();
+        let trajectory = match c.trajectory {
+            TrajectoryKind::Hover => T::Hover { center },
+            TrajectoryKind::Line => T::Line {
+                start: c.start.unwrap_or_default(),
+                velocity: c.velocity.unwrap_or_default(),
+            },
+            TrajectoryKind::Circle => T::Circle {
+                center,
+                radius: c.radius.unwrap_or_default(),
+                omega: c.omega.unwrap_or_default(),
+                phase: c.phase,
+            },
+            TrajectoryKind::Lemniscate => T::Lemniscate {
+                center,
+                half_width: c.radius.unwrap_or_default(),
+                omega: c.omega.unwrap_or_default(),
+            },
+            TrajectoryKind::Waypoints => T::Waypoints {
+                points: c.points.clone().unwrap_or_default(),
+                speed: c.speed.unwrap_or_default(),
+                smoothing_s: 1.0,
+            },
+        };
+        let mut carrier = remora_sim::CarrierParams {
+            trajectory,
+            deck_radius_m: c.deck_radius,
+            ..Default::default()
+        };
+        if let Some(w) = c.wobble_deg {
+            carrier.wobble.roll_amplitude_rad = w.to_radians();
+            carrier.wobble.pitch_amplitude_rad = w.to_radians();
+        }
+        let wind = remora_sim::WindParams {
+            mean_m_s2: self.wind.mean,
+            gust_std_m_s2: [self.wind.gust_std; 3],
+            gust_time_constant_s: self.wind.gust_tau_s,
+        };
+        remora_sim::WorldParams {
+            carrier,
+            wind,
+            ..Default::default()
+        }
+    }
+
+    /// The camera measurement model's parameters: the scenario's `[camera]` values over the
+    /// model's defaults, mounted as `estimator` assumes (a calibrated camera).
+    pub fn camera_params(
+        &self,
+        estimator: &remora_estimator::EstimatorParams,
+    ) -> remora_sim::CameraModelParams {
+        let d = remora_sim::CameraModelParams::default();
+        let s = &self.camera;
+        remora_sim::CameraModelParams {
+            resolution_px: s.resolution.unwrap_or(d.resolution_px),
+            horizontal_fov_deg: s.fov_deg.unwrap_or(d.horizontal_fov_deg),
+            rate_hz: s.rate_hz.unwrap_or(d.rate_hz),
+            latency_s: s.latency_s.unwrap_or(d.latency_s),
+            dropout_prob: s.dropout_prob.unwrap_or(d.dropout_prob),
+            bias_enu_m: s.bias.unwrap_or(d.bias_enu_m),
+            noise_std_enu_m: s.noise_std.unwrap_or(d.noise_std_enu_m),
+            marker_size_m: s.marker_size_m.unwrap_or(d.marker_size_m),
+            inner_marker_size_m: s.inner_marker_size_m.unwrap_or(d.inner_marker_size_m),
+            mount: remora_sim::CameraMount {
+                rotation_body_to_camera: estimator.camera_rotation_body,
+                offset_body_m: estimator.camera_offset_body_m,
+            },
         }
     }
 }
@@ -533,82 +593,5 @@ dropout_prob = 0.0
         let bad = format!("{DOC_EXAMPLE}\n[config.guidance]\nrm = 0.05\n");
         let msg = Scenario::from_toml_str(&bad, "s").unwrap_err().to_string();
         assert!(msg.contains("guidance.rm") || msg.contains("rm"), "{msg}");
-    }
-}
-
-impl Scenario {
-    /// The world model's parameters for this scenario (the physics rate and the Follower's
-    /// airframe are the world model's defaults: a 1 kg, thrust-to-weight 2 multirotor).
-    pub fn world_params(&self) -> remora_sim::WorldParams {
-        use remora_sim::CarrierTrajectory as T;
-        let c = &self.carrier;
-        let center = c.center.unwrap_or_default();
-        let trajectory = match c.trajectory {
-            TrajectoryKind::Hover => T::Hover { center },
-            TrajectoryKind::Line => T::Line {
-                start: c.start.unwrap_or_default(),
-                velocity: c.velocity.unwrap_or_default(),
-            },
-            TrajectoryKind::Circle => T::Circle {
-                center,
-                radius: c.radius.unwrap_or_default(),
-                omega: c.omega.unwrap_or_default(),
-                phase: c.phase,
-            },
-            TrajectoryKind::Lemniscate => T::Lemniscate {
-                center,
-                half_width: c.radius.unwrap_or_default(),
-                omega: c.omega.unwrap_or_default(),
-            },
-            TrajectoryKind::Waypoints => T::Waypoints {
-                points: c.points.clone().unwrap_or_default(),
-                speed: c.speed.unwrap_or_default(),
-                smoothing_s: 1.0,
-            },
-        };
-        let mut carrier = remora_sim::CarrierParams {
-            trajectory,
-            deck_radius_m: c.deck_radius,
-            ..Default::default()
-        };
-        if let Some(w) = c.wobble_deg {
-            carrier.wobble.roll_amplitude_rad = w.to_radians();
-            carrier.wobble.pitch_amplitude_rad = w.to_radians();
-        }
-        let wind = remora_sim::WindParams {
-            mean_m_s2: self.wind.mean,
-            gust_std_m_s2: [self.wind.gust_std; 3],
-            gust_time_constant_s: self.wind.gust_tau_s,
-        };
-        remora_sim::WorldParams {
-            carrier,
-            wind,
-            ..Default::default()
-        }
-    }
-
-    /// The camera measurement model's parameters: the scenario's `[camera]` values over the
-    /// model's defaults, mounted as `estimator` assumes (a calibrated camera).
-    pub fn camera_params(
-        &self,
-        estimator: &remora_estimator::EstimatorParams,
-    ) -> remora_sim::CameraModelParams {
-        let d = remora_sim::CameraModelParams::default();
-        let s = &self.camera;
-        remora_sim::CameraModelParams {
-            resolution_px: s.resolution.unwrap_or(d.resolution_px),
-            horizontal_fov_deg: s.fov_deg.unwrap_or(d.horizontal_fov_deg),
-            rate_hz: s.rate_hz.unwrap_or(d.rate_hz),
-            latency_s: s.latency_s.unwrap_or(d.latency_s),
-            dropout_prob: s.dropout_prob.unwrap_or(d.dropout_prob),
-            bias_enu_m: s.bias.unwrap_or(d.bias_enu_m),
-            noise_std_enu_m: s.noise_std.unwrap_or(d.noise_std_enu_m),
-            marker_size_m: s.marker_size_m.unwrap_or(d.marker_size_m),
-            inner_marker_size_m: s.inner_marker_size_m.unwrap_or(d.inner_marker_size_m),
-            mount: remora_sim::CameraMount {
-                rotation_body_to_camera: estimator.camera_rotation_body,
-                offset_body_m: estimator.camera_offset_body_m,
-            },
-        }
     }
 }
