@@ -132,7 +132,7 @@ if [ "$native" = 1 ]; then
     "${pip[@]}" install --no-index --find-links "$here/wheels" remora-vision
 else
     "${pip[@]}" install --no-index --find-links "$here/wheels" --only-binary=:all: \
-        --platform manylinux_2_28_aarch64 --implementation cp --python-version "$pyver" \
+        --platform manylinux_2_28_aarch64 --platform linux_aarch64 --implementation cp --python-version "$pyver" \
         --target "$stage/venv/lib/python$pyver/site-packages" remora-vision
 fi
 
