@@ -266,10 +266,10 @@ impl Policy {
                 }
             }
             Phase::Landing => {
-                if let Some(a) = o.autopilot {
-                    if !a.armed || a.landed {
-                        self.enter(Phase::Landed, now);
-                    }
+                if let Some(a) = o.autopilot
+                    && (!a.armed || a.landed)
+                {
+                    self.enter(Phase::Landed, now);
                 }
             }
             Phase::Landed | Phase::HandedBack => {}
@@ -309,7 +309,8 @@ mod tests {
         SupervisorParams::default()
     }
 
-    fn obs(now_s: f64) -> Observations {
+    /// Everything nominal at `now_s`: graph ready, estimate tracking, autopilot in offboard.
+    pub(super) fn obs(now_s: f64) -> Observations {
         Observations {
             now_s,
             graph_ready: true,
@@ -319,13 +320,18 @@ mod tests {
                 deck_height_m: 1.0,
             }),
             follower_height_m: Some(2.5),
-            autopilot: Some(AutopilotView {
-                offboard_active: true,
-                armed: true,
-                landed: false,
-            }),
+            autopilot: Some(autopilot(true)),
             landing: false,
             process_lost: false,
+        }
+    }
+
+    /// The autopilot armed in flight, in offboard or not.
+    fn autopilot(offboard_active: bool) -> AutopilotView {
+        AutopilotView {
+            offboard_active,
+            armed: true,
+            landed: false,
         }
     }
 
@@ -333,11 +339,7 @@ mod tests {
     fn in_control() -> Policy {
         let mut p = Policy::new(params());
         let mut o = obs(0.0);
-        o.autopilot = Some(AutopilotView {
-            offboard_active: false,
-            armed: true,
-            landed: false,
-        });
+        o.autopilot = Some(autopilot(false));
         assert_eq!(p.step(&o).state, SupervisorState::Standby);
         assert!(p.decision().request_offboard && p.decision().hold_descent);
         p.step(&obs(1.0));
@@ -349,6 +351,15 @@ mod tests {
         let e = o.estimate.as_mut().unwrap();
         e.status = Track::Coasting;
         e.measurement_age_s = o.now_s - since_s;
+    }
+
+    /// THEN with the marker unseen since `unseen_since_s`: a hold just after `marker_hold_s`,
+    /// an abort just after `marker_abort_s`.
+    fn holds_then_aborts(p: &mut Policy, o: &mut Observations, unseen_since_s: f64) {
+        o.now_s = unseen_since_s + params().marker_hold_s + 0.1;
+        assert!(p.step(o).hold_descent);
+        o.now_s = unseen_since_s + params().marker_abort_s + 0.1;
+        assert!(p.step(o).abort);
     }
 
     #[test]
@@ -378,11 +389,7 @@ mod tests {
     fn offboard_refused_hands_back() {
         let mut p = Policy::new(params());
         let mut o = obs(0.0);
-        o.autopilot = Some(AutopilotView {
-            offboard_active: false,
-            armed: true,
-            landed: false,
-        });
+        o.autopilot = Some(autopilot(false));
         p.step(&o);
         o.now_s = ENGAGE_TIMEOUT_S + 0.1;
         assert_eq!(p.step(&o).state, SupervisorState::HandBack);
@@ -453,10 +460,7 @@ mod tests {
         // THEN no abort for a marker never seen before the start
         assert_eq!(p.step(&o).state, SupervisorState::Offboard);
         // but holding and aborting when it stays unseen
-        o.now_s = 10.0 + params().marker_hold_s + 0.1;
-        assert!(p.step(&o).hold_descent);
-        o.now_s = 10.0 + params().marker_abort_s + 0.1;
-        assert!(p.step(&o).abort);
+        holds_then_aborts(&mut p, &mut o, 10.0);
     }
 
     #[test]
@@ -465,10 +469,7 @@ mod tests {
         let mut o = obs(1.0);
         p.step(&o);
         o.estimate = None;
-        o.now_s = 1.0 + params().marker_hold_s + 0.1;
-        assert!(p.step(&o).hold_descent);
-        o.now_s = 1.0 + params().marker_abort_s + 0.1;
-        assert!(p.step(&o).abort);
+        holds_then_aborts(&mut p, &mut o, 1.0);
     }
 
     #[test]
@@ -490,11 +491,7 @@ mod tests {
     fn autopilot_failsafe_or_pilot_takeover_is_respected() {
         let mut p = in_control();
         let mut o = obs(3.0);
-        o.autopilot = Some(AutopilotView {
-            offboard_active: false,
-            armed: true,
-            landed: false,
-        });
+        o.autopilot = Some(autopilot(false));
         assert_eq!(p.step(&o).state, SupervisorState::HandBack);
         assert_eq!(p.reason(), Some(Reason::AutopilotLeftOffboard));
         // A stale status (link down) is not a hand back by itself.
@@ -515,25 +512,14 @@ mod tests {
 
 #[cfg(test)]
 mod slow_camera_tests {
+    use super::tests::obs;
     use super::*;
 
     #[test]
     fn an_initializing_estimate_at_the_start_is_not_a_lost_marker() {
         let mut p = Policy::new(SupervisorParams::default());
-        let ap = Some(AutopilotView {
-            offboard_active: true,
-            armed: true,
-            landed: false,
-        });
-        let mut o = Observations {
-            now_s: 0.0,
-            graph_ready: true,
-            estimate: None,
-            follower_height_m: Some(2.5),
-            autopilot: ap,
-            landing: false,
-            process_lost: false,
-        };
+        let mut o = obs(0.0);
+        o.estimate = None;
         p.step(&o);
         for (t, age) in [(0.05, 0.05), (0.10, 0.1)] {
             o.now_s = t;
