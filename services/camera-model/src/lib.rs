@@ -127,17 +127,7 @@ impl FrameTracker {
         match delivered {
             Some(m) => {
                 // frames captured before the delivered one were not detected
-                while let Some(&c) = self.pending.front() {
-                    if c < m.capture_t_s - TIME_EPS_S {
-                        self.pending.pop_front();
-                        out.push(Frame {
-                            capture_t_s: c,
-                            detection: None,
-                        });
-                    } else {
-                        break;
-                    }
-                }
+                self.publish_undetected(out, |c| c < m.capture_t_s - TIME_EPS_S);
                 if self
                     .pending
                     .front()
@@ -152,18 +142,24 @@ impl FrameTracker {
             }
             None => {
                 // nothing due in the model: every frame due by now had no detection
-                while let Some(&c) = self.pending.front() {
-                    if c + self.latency_s <= t_s + TIME_EPS_S {
-                        self.pending.pop_front();
-                        out.push(Frame {
-                            capture_t_s: c,
-                            detection: None,
-                        });
-                    } else {
-                        break;
-                    }
-                }
+                let latency_s = self.latency_s;
+                self.publish_undetected(out, |c| c + latency_s <= t_s + TIME_EPS_S);
             }
+        }
+    }
+
+    /// Pops the oldest pending captures while `undetected(capture_t_s)` holds, each a frame
+    /// without a detection.
+    fn publish_undetected(&mut self, out: &mut Vec<Frame>, undetected: impl Fn(f64) -> bool) {
+        while let Some(&c) = self.pending.front() {
+            if !undetected(c) {
+                break;
+            }
+            self.pending.pop_front();
+            out.push(Frame {
+                capture_t_s: c,
+                detection: None,
+            });
         }
     }
 
