@@ -28,6 +28,7 @@ set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 DESTDIR=${DESTDIR:-}
 PREFIX=${PREFIX:-/opt/remora}
+case "$PREFIX" in /?*) ;; *) echo "install.sh: PREFIX must be an absolute folder" >&2; exit 2 ;; esac
 PYTHON=${PYTHON:-/usr/bin/python3}
 [ -x "$PYTHON" ] || PYTHON=$(command -v python3)
 unitdir=/etc/systemd/system
@@ -86,7 +87,7 @@ if [ "$mode" = uninstall ]; then
     done
     rm -f "$root$unitdir/remora.target" "$root/etc/sysusers.d/remora.conf" \
         "$root/etc/tmpfiles.d/remora.conf" "$root/usr/local/bin/remora"
-    rm -rf "${root:?}$PREFIX"
+    rm -rf -- "$root$PREFIX"
     if [ "$purge" = 1 ]; then
         rm -rf "$root/etc/remora" "$root/var/lib/remora"
         if live && id remora >/dev/null 2>&1; then userdel remora || true; fi
@@ -157,7 +158,7 @@ for d in "$root$PREFIX"/releases/*/; do
     d=$(basename "$d")
     [ "releases/$d" = "$(readlink "$root$PREFIX/current")" ] && continue
     [ -L "$root$PREFIX/previous" ] && [ "releases/$d" = "$(readlink "$root$PREFIX/previous")" ] && continue
-    rm -rf "${root:?}$PREFIX/releases/$d"
+    rm -rf -- "$root$PREFIX/releases/$d"
 done
 mkdir -p "$root/usr/local/bin"
 ln -sfn "$PREFIX/current/bin/remora" "$root/usr/local/bin/remora"
