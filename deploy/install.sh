@@ -128,7 +128,8 @@ cp "$here/VERSION" "$stage/VERSION"
 "$PYTHON" -m venv --without-pip "$stage/venv"
 pip_whl=$(ls "$here"/wheels/pip-*.whl | head -1)
 pyver=$("$PYTHON" -c 'import sys; print(f"{sys.version_info[0]}.{sys.version_info[1]}")')
-pip=("$stage/venv/bin/python" "$pip_whl/pip" --disable-pip-version-check --no-cache-dir --quiet)
+# --isolated: no pip configuration or PIP_* variable of the machine takes part (wheels only)
+pip=("$stage/venv/bin/python" "$pip_whl/pip" --isolated --disable-pip-version-check --no-cache-dir --quiet)
 if [ "$native" = 1 ]; then
     "${pip[@]}" install --no-index --find-links "$here/wheels" remora-vision
 else
