@@ -14,73 +14,40 @@ cases against the real `remora-mavlink` process fed over iceoryx2.
 
 import json
 import math
-import os
-import signal
 import socket
 import subprocess
-import time
-from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
+import pytest
 
-import pytest  # noqa: E402
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[2]
-G = 9.81
-WATCHDOG_S = 40
-
-# PX4 custom_mode of OFFBOARD (main mode 6 in byte 2).
-PX4_OFFBOARD = 6 << 16
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-ARMED = mavlink2.MAV_MODE_FLAG_SAFETY_ARMED | mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-DISARMED = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-
-
-def release_binary(name, env_var):
-    """A binary from target/release (what `scripts/test` builds with `cargo test --workspace
-    --release` before pytest), or the path in `env_var`. Missing: the test fails and says how
-    to build it (pytest never runs cargo, which would contend for the shared target dir)."""
-    env = os.environ.get(env_var)
-    if env:
-        return env
-    binary = ROOT / "target" / "release" / name
-    if not binary.exists():
-        pytest.fail(
-            f"{binary} is missing: build it with `cargo build --release --workspace` "
-            f"(or set {env_var}=PATH)"
-        )
-    return str(binary)
+from mavlink_peer import (
+    ARMED,
+    G,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    PX4_OFFBOARD,
+    DisarmingAutopilot,
+    assert_bounded_rate_setpoint,
+    assert_counter_clockwise_yaw_at_hover_thrust,
+    assert_disarm_retried_until_disarmed,
+    assert_nose_up_below_hover_thrust,
+    assert_offboard_requested_after_one_second_of_stream,
+    assert_onboard_controller_heartbeat,
+    assert_sustained_above_50_hz,
+    assert_unsigned_mavlink2_frames_from_the_bridge,
+    autopilot,
+    collect,
+    commands,
+    mavlink2,
+    of_type,
+    receive_datagrams,
+    release_binary,
+    setpoints,
+)
 
 
 @pytest.fixture(scope="session")
 def bridge_bin():
     return release_binary("remora-mavlink-bridge-test", "REMORA_MAVLINK_BRIDGE")
-
-
-@pytest.fixture(autouse=True)
-def watchdog():
-    def expired(_sig, _frame):
-        raise TimeoutError(f"test exceeded its {WATCHDOG_S} s watchdog")
-
-    old = signal.signal(signal.SIGALRM, expired)
-    signal.alarm(WATCHDOG_S)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture
-def port():
-    return free_udp_port()
 
 
 class Bridge:
@@ -119,49 +86,12 @@ def spawn(bridge_bin):
         b.kill()
 
 
-def autopilot(port, key=None):
-    """pymavlink as the autopilot, listening on the test's port."""
-    m = mavutil.mavlink_connection(
-        f"udpin:127.0.0.1:{port}", dialect="common", source_system=1, source_component=1
-    )
-    if key is not None:
-        m.setup_signing(key, sign_outgoing=True)
-    return m
-
-
-def collect(m, duration_s, heartbeat=None, on_msg=None):
-    """Receives for `duration_s`; returns [(t, msg)] (t = receipt time, s since start).
-
-    heartbeat(t) -> (base_mode, custom_mode) or None: the autopilot's HEARTBEAT, sent at 10 Hz
-    once the bridge has been heard from (a udpin peer can only answer after that).
-    """
-    t0 = time.monotonic()
-    got, next_hb, heard = [], 0.0, False
-    while (t := time.monotonic() - t0) < duration_s:
-        msg = m.recv_match(blocking=True, timeout=0.02)
-        if msg is not None and msg.get_type() != "BAD_DATA":
-            got.append((time.monotonic() - t0, msg))
-            if on_msg is not None:
-                on_msg(*got[-1])
-        # Any datagram (even one pymavlink rejects) tells the udpin peer where to answer.
-        heard = heard or bool(getattr(m, "clients", None))
-        if heartbeat is not None and heard and t >= next_hb:
-            hb = heartbeat(t)
-            if hb is not None:
-                m.mav.heartbeat_send(
-                    mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, hb[0], hb[1],
-                    mavlink2.MAV_STATE_ACTIVE,
-                )
-            next_hb = t + 0.1
-    return got
-
-
-def of_type(got, name):
-    return [(t, m) for t, m in got if m.get_type() == name]
-
-
-def commands(got, command):
-    return [(t, m) for t, m in of_type(got, "COMMAND_LONG") if m.command == command]
+def fly(spawn, port, args, collect_s, heartbeat=None, on_msg=None):
+    """The bridge with `args` against pymavlink for `collect_s`: (received, bridge counters)."""
+    m = autopilot(port)
+    b = spawn(port, *args)
+    got = collect(m, collect_s, heartbeat=heartbeat, on_msg=on_msg)
+    return got, b.finish()
 
 
 # --------------------------------------------------------------------------------------------
@@ -173,39 +103,19 @@ def test_every_datagram_is_mavlink2_with_valid_crc_and_our_ids(spawn, port):
     sock.bind(("127.0.0.1", port))
     sock.settimeout(0.1)
     b = spawn(port, "--duration-s", 2)
-    parser = mavlink2.MAVLink(None)
-    parser.robust_parsing = False  # a bad CRC or frame raises
-    datagrams, msgs = [], []
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 2.5:
-        try:
-            data, _ = sock.recvfrom(4096)
-        except socket.timeout:
-            continue
-        datagrams.append(data)
-        msgs.extend(parser.parse_buffer(data) or [])
-    sock.close()
+    datagrams, msgs = receive_datagrams(sock, 2.5)
     stats = b.finish()
-    assert len(datagrams) > 100
-    assert all(d[0] == 0xFD for d in datagrams), "MAVLink 2 magic byte"
-    assert all(d[2] == 0 for d in datagrams), "unsigned link: no incompatibility flags"
-    assert len(msgs) == len(datagrams), "one whole frame per datagram, all CRCs valid"
-    assert all((m.get_srcSystem(), m.get_srcComponent()) == (1, 191) for m in msgs)
+    assert_unsigned_mavlink2_frames_from_the_bridge(datagrams, msgs)
     assert stats["link"]["send_errors"] == 0
 
 
 def test_heartbeat_is_an_onboard_controller_at_about_1_hz(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 3.5)
-    got = collect(m, 3.8)
-    b.finish()
+    got, _ = fly(spawn, port, ["--duration-s", 3.5], 3.8)
     hbs = of_type(got, "HEARTBEAT")
     assert 3 <= len(hbs) <= 5
     for _, hb in hbs:
-        assert hb.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
-        assert hb.autopilot == mavlink2.MAV_AUTOPILOT_INVALID
+        assert_onboard_controller_heartbeat(hb)
         assert hb.get_header().mlen >= 9
-        assert hb.get_msgbuf()[0] == 0xFD
 
 
 # --------------------------------------------------------------------------------------------
@@ -213,22 +123,12 @@ def test_heartbeat_is_an_onboard_controller_at_about_1_hz(spawn, port):
 
 
 def test_set_attitude_target_is_sustained_above_50_hz_with_bounded_fields(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 4, "--command-hz", 100, "--rate-flu", "0.2,-0.1,0.3")
-    got = collect(m, 4.3)
-    stats = b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
-    assert len(sp) > 100
-    span = sp[-1][0] - sp[0][0]
-    assert span > 3.0
-    rate = (len(sp) - 1) / span
-    assert rate >= 50.0, f"{rate:.1f} Hz"
+    args = ["--duration-s", 4, "--command-hz", 100, "--rate-flu", "0.2,-0.1,0.3"]
+    got, stats = fly(spawn, port, args, 4.3)
+    sp = setpoints(got)
+    assert_sustained_above_50_hz(sp, more_than=100)
     for _, s in sp:
-        assert s.type_mask == mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE == 128
-        fields = [s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate, s.thrust, *s.q]
-        assert all(math.isfinite(f) for f in fields)
-        assert max(abs(s.body_roll_rate), abs(s.body_pitch_rate), abs(s.body_yaw_rate)) <= 10.0
-        assert 0.0 <= s.thrust <= 1.0
+        assert_bounded_rate_setpoint(s)
         # thrust_body (extension, 12 bytes after the 39-byte base payload) is all zeros, so
         # MAVLink 2 truncation leaves at most the base payload on the wire (pymavlink 2.4.50's
         # common.xml predates the extension).
@@ -239,40 +139,23 @@ def test_set_attitude_target_is_sustained_above_50_hz_with_bounded_fields(spawn,
 
 
 def test_counter_clockwise_yaw_is_negative_frd_z(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 1, "--rate-flu", "0,0,0.5")
-    got = collect(m, 1.2)
-    b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
-    assert sp
-    for _, s in sp:
-        assert (s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate) == (0.0, 0.0, -0.5)
-        assert abs(s.thrust - 0.5) < 1e-6, "g of specific thrust is hover thrust"
+    got, _ = fly(spawn, port, ["--duration-s", 1, "--rate-flu", "0,0,0.5"], 1.2)
+    assert_counter_clockwise_yaw_at_hover_thrust(setpoints(got))
 
 
 def test_west_and_down_command_signs(spawn, port):
     """A Follower facing east (identity ENU/FLU attitude) goes west and down with its nose up
     (FLU pitch rate < 0: rotating about FLU +y moves the nose down) and less than hover thrust.
     In FRD nose-up pitch is positive; thrust is hover_thrust · 0.8 g / g = 0.4 < 0.5."""
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 1, "--rate-flu", "0,-0.3,0", "--thrust-specific", 0.8 * G,
-              "--hover-thrust", 0.5)
-    got = collect(m, 1.2)
-    b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
-    assert sp
-    for _, s in sp:
-        assert s.body_pitch_rate == pytest.approx(0.3, abs=1e-7)
-        assert s.body_roll_rate == 0.0 and s.body_yaw_rate == 0.0
-        assert s.thrust == pytest.approx(0.4, abs=1e-6)
+    args = ["--duration-s", 1, "--rate-flu", "0,-0.3,0", "--thrust-specific", 0.8 * G,
+            "--hover-thrust", 0.5]
+    got, _ = fly(spawn, port, args, 1.2)
+    assert_nose_up_below_hover_thrust(setpoints(got))
 
 
 def test_no_setpoint_without_a_fresh_command(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 3, "--command-stop-s", 1.0)
-    got = collect(m, 3.3)
-    stats = b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
+    got, stats = fly(spawn, port, ["--duration-s", 3, "--command-stop-s", 1.0], 3.3)
+    sp = setpoints(got)
     assert sp
     # The bridge's own clock (time_boot_ms) shows nothing after the source stopped, and the
     # bridge kept running (heartbeats after the last setpoint).
@@ -283,21 +166,15 @@ def test_no_setpoint_without_a_fresh_command(spawn, port):
 
 
 def test_stale_commands_are_never_sent(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 1.5, "--stale-by-s", 0.2)
-    got = collect(m, 1.8)
-    stats = b.finish()
-    assert not of_type(got, "SET_ATTITUDE_TARGET")
+    got, stats = fly(spawn, port, ["--duration-s", 1.5, "--stale-by-s", 0.2], 1.8)
+    assert not setpoints(got)
     assert of_type(got, "HEARTBEAT")
     assert stats["bridge"]["stale_skipped"] == stats["commands_generated"] > 0
 
 
 def test_non_finite_commands_are_refused_not_sent(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 1.5, "--nan-every", 4)
-    got = collect(m, 1.8)
-    stats = b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
+    got, stats = fly(spawn, port, ["--duration-s", 1.5, "--nan-every", 4], 1.8)
+    sp = setpoints(got)
     assert all(math.isfinite(s.body_roll_rate) for _, s in sp)
     n = stats["commands_generated"]
     assert stats["bridge"]["refused_nonfinite"] == n // 4
@@ -362,63 +239,30 @@ def test_follower_state_is_decoded_into_enu_flu(spawn, port, kind):
 
 
 def test_offboard_is_requested_only_after_more_than_one_second_of_stream(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 3, "--wish", "offboard")
-    got = collect(m, 3.3, heartbeat=lambda t: (ARMED, 0))
-    stats = b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
-    req = [(t, c) for t, c in commands(got, MAV_CMD_DO_SET_MODE)]
-    assert req, "OFFBOARD requested"
-    t_req, c = req[0]
-    assert (c.param1, c.param2, c.param3) == (1.0, 6.0, 0.0)
+    args = ["--duration-s", 3, "--wish", "offboard"]
+    got, stats = fly(spawn, port, args, 3.3, heartbeat=lambda t: (ARMED, 0))
+    c = assert_offboard_requested_after_one_second_of_stream(got)
     assert (c.target_system, c.target_component) == (1, 1)
-    assert t_req - sp[0][0] > 1.0, "setpoints streamed > 1 s before the request"
     assert stats["status"]["heartbeat_seen"]
 
 
 def test_no_offboard_request_when_already_in_offboard(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 2.5, "--wish", "offboard")
-    got = collect(m, 2.8, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
-    b.finish()
+    args = ["--duration-s", 2.5, "--wish", "offboard"]
+    got, _ = fly(spawn, port, args, 2.8, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
     assert not commands(got, MAV_CMD_DO_SET_MODE)
 
 
 def test_disarm_is_sent_on_land_until_the_autopilot_reports_disarmed(spawn, port):
-    m = autopilot(port)
-    state = {"disarms": 0, "disarmed_at": None}
-
-    def on_msg(t, msg):
-        if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
-            state["disarms"] += 1
-            if state["disarms"] == 2:  # let one retry happen, then report disarmed
-                state["disarmed_at"] = t
-
-    def hb(t):
-        disarmed = state["disarmed_at"] is not None and t > state["disarmed_at"]
-        return (DISARMED if disarmed else ARMED, PX4_OFFBOARD)
-
-    b = spawn(port, "--duration-s", 3, "--wish", "offboard", "--land-at-s", 1.0)
-    got = collect(m, 3.3, heartbeat=hb, on_msg=on_msg)
-    stats = b.finish()
-    dis = commands(got, MAV_CMD_COMPONENT_ARM_DISARM)
-    assert len(dis) >= 2
-    for _, c in dis:
-        assert (c.param1, c.param2) == (0.0, 21196.0)
-        assert (c.target_system, c.target_component) == (1, 1)
-    confirmations = [c.confirmation for _, c in dis]
-    assert confirmations == list(range(len(dis)))
-    assert state["disarmed_at"] is not None
-    # Retries stop once the heartbeat shows disarmed (allow one in flight).
-    assert sum(1 for t, _ in dis if t > state["disarmed_at"] + 0.2) == 0
+    ap = DisarmingAutopilot()
+    args = ["--duration-s", 3, "--wish", "offboard", "--land-at-s", 1.0]
+    got, stats = fly(spawn, port, args, 3.3, heartbeat=ap.heartbeat, on_msg=ap.on_msg)
+    assert_disarm_retried_until_disarmed(got, ap)
     assert stats["landing"] is True
 
 
 def test_no_disarm_when_the_supervisor_does_not_allow_it(spawn, port):
-    m = autopilot(port)
-    b = spawn(port, "--duration-s", 2, "--land-at-s", 0.5, "--no-disarm-on-land")
-    got = collect(m, 2.3, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
-    b.finish()
+    args = ["--duration-s", 2, "--land-at-s", 0.5, "--no-disarm-on-land"]
+    got, _ = fly(spawn, port, args, 2.3, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
     assert not commands(got, MAV_CMD_COMPONENT_ARM_DISARM)
 
 
@@ -447,7 +291,7 @@ def test_signed_bridge_accepts_the_right_key(spawn, port, key_files):
     b = spawn(port, "--duration-s", 2, "--key-file", key, "--require-signing")
     got = collect(m, 2.3, heartbeat=lambda t: (ARMED, 0))
     stats = b.finish()
-    sp = of_type(got, "SET_ATTITUDE_TARGET")
+    sp = setpoints(got)
     assert sp, "pymavlink with the right key accepts the bridge's signed frames"
     assert all(s.get_msgbuf()[2] & 0x01 for _, s in sp), "incompatibility flag SIGNED"
     assert stats["link"]["received"] > 0 and stats["status"]["heartbeat_seen"]
@@ -460,7 +304,7 @@ def test_signed_bridge_rejects_a_wrong_key_both_ways(spawn, port, key_files):
     b = spawn(port, "--duration-s", 2, "--key-file", key, "--require-signing")
     got = collect(m, 2.3, heartbeat=lambda t: (ARMED, 0))
     stats = b.finish()
-    assert not of_type(got, "SET_ATTITUDE_TARGET"), "wrong key: pymavlink rejects the bridge's frames"
+    assert not setpoints(got), "wrong key: pymavlink rejects the bridge's frames"
     assert stats["link"]["rejected_bad_signature"] > 0
     assert stats["link"]["received"] == 0 and not stats["status"]["heartbeat_seen"]
 

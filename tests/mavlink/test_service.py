@@ -6,7 +6,7 @@ Each test starts `remora-mavlink --config FILE` (a unique namespace and a unique
 by default) and SupervisorCommand (20 Hz), and with `--watch` prints the FollowerState and
 AutopilotStatus samples the bridge publishes as JSON lines. pymavlink (not our crate) plays
 the autopilot on the UDP port. The bridge is stopped with SIGINT and must exit 0; its last
-`counters` line on stderr is parsed. Watchdog per test (from test_conformance), no asserted
+`counters` line on stderr is parsed. Watchdog per test (conftest.py), no asserted
 wall-clock bound.
 
 Binaries: target/release/remora-mavlink and remora-mavlink-feed (REMORA_MAVLINK_SERVICE /
@@ -15,7 +15,6 @@ REMORA_MAVLINK_FEED override them).
 
 import json
 import math
-import os
 import random
 import signal
 import socket
@@ -26,21 +25,29 @@ import uuid
 
 import pytest
 
-from test_conformance import (  # noqa: F401  (watchdog is an autouse fixture)
+from mavlink_peer import (
     ARMED,
-    DISARMED,
     G,
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_SET_MODE,
     PX4_OFFBOARD,
+    DisarmingAutopilot,
+    assert_bounded_rate_setpoint,
+    assert_counter_clockwise_yaw_at_hover_thrust,
+    assert_disarm_retried_until_disarmed,
+    assert_nose_up_below_hover_thrust,
+    assert_offboard_requested_after_one_second_of_stream,
+    assert_onboard_controller_heartbeat,
+    assert_sustained_above_50_hz,
+    assert_unsigned_mavlink2_frames_from_the_bridge,
     autopilot,
     collect,
     commands,
-    free_udp_port,
     mavlink2,
     of_type,
+    receive_datagrams,
     release_binary,
-    watchdog,
+    setpoints,
 )
 
 READY_TIMEOUT_S = 15
@@ -54,11 +61,6 @@ def service_bin():
 @pytest.fixture(scope="session")
 def feed_bin():
     return release_binary("remora-mavlink-feed", "REMORA_MAVLINK_FEED")
-
-
-@pytest.fixture
-def port():
-    return free_udp_port()
 
 
 @pytest.fixture
@@ -160,8 +162,15 @@ def graph(service_bin, feed_bin, tmp_path, namespace, port):
         p.kill()
 
 
-def setpoints(got):
-    return of_type(got, "SET_ATTITUDE_TARGET")
+def fly(graph, m, feed_args, collect_s, mavlink_toml="", heartbeat=None, on_msg=None):
+    """The bridge (with `mavlink_toml`) and the feed (with `feed_args`) against the autopilot
+    `m` for `collect_s`: (received, the feed's JSON lines, the bridge's counters)."""
+    start_service, start_feed = graph
+    svc = start_service(mavlink_toml)
+    feed = start_feed(*feed_args)
+    got = collect(m, collect_s, heartbeat=heartbeat, on_msg=on_msg)
+    lines = feed.finish()
+    return got, lines, svc.stop()
 
 
 # --------------------------------------------------------------------------------------------
@@ -175,25 +184,10 @@ def test_every_datagram_is_mavlink2_with_valid_crc_and_our_ids(graph, port):
     sock.settimeout(0.1)
     svc = start_service()
     feed = start_feed("--duration-s", 2, "--supervisor", "standby")
-    parser = mavlink2.MAVLink(None)
-    parser.robust_parsing = False  # a bad CRC or frame raises
-    datagrams, msgs = [], []
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 2.3:
-        try:
-            data, _ = sock.recvfrom(4096)
-        except socket.timeout:
-            continue
-        datagrams.append(data)
-        msgs.extend(parser.parse_buffer(data) or [])
-    sock.close()
+    datagrams, msgs = receive_datagrams(sock, 2.3)
     feed.finish()
     stats = svc.stop()
-    assert len(datagrams) > 100
-    assert all(d[0] == 0xFD for d in datagrams), "MAVLink 2 magic byte"
-    assert all(d[2] == 0 for d in datagrams), "unsigned link: no incompatibility flags"
-    assert len(msgs) == len(datagrams), "one whole frame per datagram, all CRCs valid"
-    assert all((m.get_srcSystem(), m.get_srcComponent()) == (1, 191) for m in msgs)
+    assert_unsigned_mavlink2_frames_from_the_bridge(datagrams, msgs)
     assert {m.get_type() for m in msgs} <= {"HEARTBEAT", "SET_ATTITUDE_TARGET"}
     assert stats["link"]["send_errors"] == 0
 
@@ -207,9 +201,7 @@ def test_heartbeat_is_an_onboard_controller(graph, port):
     hbs = of_type(got, "HEARTBEAT")
     assert 2 <= len(hbs) <= 4, "about 1 Hz"
     for _, hb in hbs:
-        assert hb.type == mavlink2.MAV_TYPE_ONBOARD_CONTROLLER
-        assert hb.autopilot == mavlink2.MAV_AUTOPILOT_INVALID
-        assert hb.get_msgbuf()[0] == 0xFD
+        assert_onboard_controller_heartbeat(hb)
     assert not setpoints(got), "nothing commanded, nothing sent"
 
 
@@ -218,26 +210,15 @@ def test_heartbeat_is_an_onboard_controller(graph, port):
 
 
 def test_set_attitude_target_is_sustained_above_50_hz_when_fed_at_200_hz(graph, port):
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 4, "--rate-hz", 200, "--rate-flu", "0.2,-0.1,0.3",
-                      "--supervisor", "standby")
-    got = collect(m, 4.3)
-    published = feed.finish()[-1]["commands_published"]
-    stats = svc.stop()
+    args = ["--duration-s", 4, "--rate-hz", 200, "--rate-flu", "0.2,-0.1,0.3",
+            "--supervisor", "standby"]
+    got, lines, stats = fly(graph, m, args, 4.3)
+    published = lines[-1]["commands_published"]
     sp = setpoints(got)
-    assert len(sp) > 200
-    span = sp[-1][0] - sp[0][0]
-    assert span > 3.0
-    rate = (len(sp) - 1) / span
-    assert rate >= 50.0, f"{rate:.1f} Hz"
+    assert_sustained_above_50_hz(sp, more_than=200)
     for _, s in sp:
-        assert s.type_mask == mavlink2.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE == 128
-        fields = [s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate, s.thrust, *s.q]
-        assert all(math.isfinite(f) for f in fields)
-        assert max(abs(s.body_roll_rate), abs(s.body_pitch_rate), abs(s.body_yaw_rate)) <= 10.0
-        assert 0.0 <= s.thrust <= 1.0
+        assert_bounded_rate_setpoint(s)
         assert (s.target_system, s.target_component) == (1, 1)
         # FLU (0.2, -0.1, 0.3) is FRD (0.2, 0.1, -0.3)
         assert (s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate) == pytest.approx(
@@ -250,46 +231,23 @@ def test_set_attitude_target_is_sustained_above_50_hz_when_fed_at_200_hz(graph, 
 
 
 def test_counter_clockwise_yaw_is_negative_frd_z_at_hover_thrust(graph, port):
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 1, "--rate-flu", "0,0,0.5")
-    got = collect(m, 1.2)
-    feed.finish()
-    svc.stop()
-    sp = setpoints(got)
-    assert sp
-    for _, s in sp:
-        assert (s.body_roll_rate, s.body_pitch_rate, s.body_yaw_rate) == (0.0, 0.0, -0.5)
-        assert abs(s.thrust - 0.5) < 1e-6, "g of specific thrust is hover thrust"
+    got, _, _ = fly(graph, m, ["--duration-s", 1, "--rate-flu", "0,0,0.5"], 1.2)
+    assert_counter_clockwise_yaw_at_hover_thrust(setpoints(got))
 
 
 def test_west_and_down_command_signs(graph, port):
     """A Follower east of and above the Carrier, facing east, is commanded west and down:
     nose up (FLU pitch rate < 0, FRD > 0) and less than hover thrust (0.5 · 0.8 g / g)."""
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service("hover_thrust = 0.5")
-    feed = start_feed("--duration-s", 1, "--rate-flu", "0,-0.3,0", "--thrust-specific", 0.8 * G)
-    got = collect(m, 1.2)
-    feed.finish()
-    svc.stop()
-    sp = setpoints(got)
-    assert sp
-    for _, s in sp:
-        assert s.body_pitch_rate == pytest.approx(0.3, abs=1e-7)
-        assert s.body_roll_rate == 0.0 and s.body_yaw_rate == 0.0
-        assert s.thrust == pytest.approx(0.4, abs=1e-6)
+    args = ["--duration-s", 1, "--rate-flu", "0,-0.3,0", "--thrust-specific", 0.8 * G]
+    got, _, _ = fly(graph, m, args, 1.2, mavlink_toml="hover_thrust = 0.5")
+    assert_nose_up_below_hover_thrust(setpoints(got))
 
 
 def test_no_setpoint_without_a_fresh_command(graph, port):
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 3, "--command-stop-s", 1.0)
-    got = collect(m, 3.3)
-    feed.finish()
-    stats = svc.stop()
+    got, _, stats = fly(graph, m, ["--duration-s", 3, "--command-stop-s", 1.0], 3.3)
     sp = setpoints(got)
     assert sp
     last_sp = sp[-1][0]
@@ -298,23 +256,14 @@ def test_no_setpoint_without_a_fresh_command(graph, port):
 
 
 def test_stale_and_non_finite_commands_are_never_sent(graph, port):
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 1.5, "--stale-by-s", 0.2)
-    got = collect(m, 1.7)
-    feed.finish()
-    stats = svc.stop()
+    got, _, stats = fly(graph, m, ["--duration-s", 1.5, "--stale-by-s", 0.2], 1.7)
     assert not setpoints(got)
     assert stats["gates"]["rate_thrust"]["stale"] > 100
     assert stats["bridge"]["setpoints_sent"] == 0
 
     # NaN every 4th command: refused by the gate, the others go out.
-    svc = start_service()
-    feed = start_feed("--duration-s", 1.5, "--nan-every", 4)
-    got = collect(m, 1.7)
-    feed.finish()
-    stats = svc.stop()
+    got, _, stats = fly(graph, m, ["--duration-s", 1.5, "--nan-every", 4], 1.7)
     sp = setpoints(got)
     assert sp and all(math.isfinite(s.body_roll_rate) for _, s in sp)
     gate = stats["gates"]["rate_thrust"]
@@ -328,31 +277,18 @@ def test_stale_and_non_finite_commands_are_never_sent(graph, port):
 
 
 def test_offboard_is_requested_after_more_than_one_second_of_stream(graph, port):
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 3, "--supervisor", "offboard")
-    got = collect(m, 3.2, heartbeat=lambda t: (ARMED, 0))
-    feed.finish()
-    svc.stop()
-    sp = setpoints(got)
-    req = commands(got, MAV_CMD_DO_SET_MODE)
-    assert req, "OFFBOARD requested"
-    t_req, c = req[0]
-    assert (c.param1, c.param2, c.param3) == (1.0, 6.0, 0.0)
-    assert t_req - sp[0][0] > 1.0, "setpoints streamed > 1 s before the request"
+    args = ["--duration-s", 3, "--supervisor", "offboard"]
+    got, _, _ = fly(graph, m, args, 3.2, heartbeat=lambda t: (ARMED, 0))
+    assert_offboard_requested_after_one_second_of_stream(got)
 
 
 def test_a_stale_supervisor_hands_back_to_hold_while_offboard(graph, port):
     """The supervisor stops at 1 s while the autopilot is in OFFBOARD: the bridge requests the
     hold mode (PX4 AUTO.LOITER: main 4, sub 3) and keeps the setpoints flowing meanwhile."""
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 2.5, "--supervisor", "offboard", "--supervisor-stop-s", 1.0)
-    got = collect(m, 2.7, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
-    feed.finish()
-    svc.stop()
+    args = ["--duration-s", 2.5, "--supervisor", "offboard", "--supervisor-stop-s", 1.0]
+    got, _, _ = fly(graph, m, args, 2.7, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
     req = commands(got, MAV_CMD_DO_SET_MODE)
     assert req, "hold requested"
     assert all((c.param2, c.param3) == (4.0, 3.0) for _, c in req), "only hold, never offboard"
@@ -361,45 +297,19 @@ def test_a_stale_supervisor_hands_back_to_hold_while_offboard(graph, port):
 
 
 def test_disarm_is_sent_on_land_until_the_autopilot_reports_disarmed(graph, port):
-    start_service, start_feed = graph
     m = autopilot(port)
-    state = {"disarms": 0, "disarmed_at": None}
-
-    def on_msg(t, msg):
-        if msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_COMPONENT_ARM_DISARM:
-            state["disarms"] += 1
-            if state["disarms"] == 2:
-                state["disarmed_at"] = t
-
-    def hb(t):
-        disarmed = state["disarmed_at"] is not None and t > state["disarmed_at"]
-        return (DISARMED if disarmed else ARMED, PX4_OFFBOARD)
-
-    svc = start_service()
-    feed = start_feed("--duration-s", 3, "--supervisor", "offboard", "--land-at-s", 1.0)
-    got = collect(m, 3.2, heartbeat=hb, on_msg=on_msg)
-    feed.finish()
-    stats = svc.stop()
-    dis = commands(got, MAV_CMD_COMPONENT_ARM_DISARM)
-    assert len(dis) >= 2
-    for _, c in dis:
-        assert (c.param1, c.param2) == (0.0, 21196.0)
-        assert (c.target_system, c.target_component) == (1, 1)
-    assert [c.confirmation for _, c in dis] == list(range(len(dis)))
-    assert state["disarmed_at"] is not None
-    assert sum(1 for t, _ in dis if t > state["disarmed_at"] + 0.2) == 0
+    ap = DisarmingAutopilot()
+    args = ["--duration-s", 3, "--supervisor", "offboard", "--land-at-s", 1.0]
+    got, _, stats = fly(graph, m, args, 3.2, heartbeat=ap.heartbeat, on_msg=ap.on_msg)
+    dis = assert_disarm_retried_until_disarmed(got, ap)
     assert stats["bridge"]["disarms_sent"] == len(dis)
 
 
 @pytest.mark.parametrize("supervisor", ["standby", "hold", "none"])
 def test_no_disarm_on_land_unless_the_supervisor_is_flying_the_landing(graph, port, supervisor):
-    start_service, start_feed = graph
     m = autopilot(port)
-    svc = start_service()
-    feed = start_feed("--duration-s", 2, "--supervisor", supervisor, "--land-at-s", 0.3)
-    got = collect(m, 2.2, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
-    feed.finish()
-    svc.stop()
+    args = ["--duration-s", 2, "--supervisor", supervisor, "--land-at-s", 0.3]
+    got, _, _ = fly(graph, m, args, 2.2, heartbeat=lambda t: (ARMED, PX4_OFFBOARD))
     assert setpoints(got), "land commands are still forwarded"
     assert not commands(got, MAV_CMD_COMPONENT_ARM_DISARM)
 
