@@ -90,8 +90,15 @@ fn one_marker_sample_per_frame_and_none_detected_during_a_marker_loss() {
     }
     std::fs::remove_file(&path).ok();
 
-    // THEN one sample per 30 Hz frame (the last one or two still in flight)
-    assert!((57..=60).contains(&got.len()), "{} samples", got.len());
+    // THEN one sample per 30 Hz frame of the host clock the camera runs on (the feed takes a
+    // little longer than its nominal 2 s), the last one or two still in flight
+    let span_s = (sent.last().unwrap().0 - sent[0].0) as f64 * 1e-9;
+    let frames = (span_s * 30.0).floor() as usize + 1;
+    assert!(
+        (frames - 2..=frames).contains(&got.len()),
+        "{} samples for {frames} frames in {span_s:.3} s",
+        got.len()
+    );
     // simulated time of a host stamp: the ground truth sent closest to it
     let sim_time = |stamp: u64| {
         sent.iter()
