@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, echo_binary
+from vision_paths import ROOT, echo_binary
 from remora_vision import _bus
 
 
