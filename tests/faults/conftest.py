@@ -71,6 +71,7 @@ def record():
             "events": flight.report["sitl"].get("events"),
             "wall_s": wall_s,
         }
+        OUT.mkdir(parents=True, exist_ok=True)
         with open(OUT / "results.jsonl", "a") as f:
             f.write(json.dumps(row) + "\n")
 
