@@ -18,12 +18,13 @@ pub enum ModelKind {
     /// Constant acceleration, state [x, v, a] (9): noise `[estimator.ca]`.
     Ca,
     /// Coordinated turn, state [x, v, ω] (7), horizontal turn at rate ω, vertical constant
-    /// velocity; an extended Kalman filter: noise `[estimator.ct]`. The default: the only
-    /// model meeting every circle and line target of the sweep at 30 Hz (docs/estimator-models.md).
-    #[default]
+    /// velocity; an extended Kalman filter: noise `[estimator.ct]`. The best on steady turns
+    /// (docs/estimator-models.md), slow to follow a Carrier that starts from rest.
     Ct,
     /// Interacting multiple models: CV (noise `q_v`, ω carried) and CT (noise
-    /// `[estimator.ct]`) on the state [x, v, ω], mixed by `[estimator.imm]`.
+    /// `[estimator.ct]`) on the state [x, v, ω], mixed by `[estimator.imm]`. The default: near
+    /// CT on circles, CV's response to speed changes (docs/estimator-models.md).
+    #[default]
     Imm,
 }
 
@@ -178,7 +179,7 @@ impl ImmParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EstimatorParams {
-    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"` or `"imm"`. Default `"ct"`, chosen
+    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"` or `"imm"`. Default `"imm"`, chosen
     /// from the sweep in docs/estimator-models.md.
     pub model: ModelKind,
     /// Constant-acceleration model noise (used when `model = "ca"`).
