@@ -116,7 +116,9 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
             }
             // The camera runs on the host clock (frames are taken while the world is frozen
             // before offboard, as a real camera would); faults are on the world clock.
-            let camera_t = (gt.header.stamp_ns - *first_stamp_ns.get_or_insert(gt.header.stamp_ns)) as f64 * 1e-9;
+            let camera_t = (gt.header.stamp_ns - *first_stamp_ns.get_or_insert(gt.header.stamp_ns))
+                as f64
+                * 1e-9;
             let mut truth = sim_truth(&gt);
             truth.time_s = camera_t;
             let delivered = camera.sample(&truth);

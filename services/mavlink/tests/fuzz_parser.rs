@@ -19,7 +19,9 @@
 #![allow(unsafe_code)] // the GlobalAlloc impl; only in this test binary
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, SigningConfig, SigningData};
+use mavlink::{
+    MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, SigningConfig, SigningData,
+};
 use remora_mavlink::datagram::FrameScanner;
 use remora_mavlink::{Decoder, MavlinkParams};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -41,7 +43,10 @@ unsafe impl GlobalAlloc for Counting {
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         ALLOCS.fetch_add(1, Ordering::Relaxed);
-        LIVE_BYTES.fetch_add(new_size as isize - layout.size() as isize, Ordering::Relaxed);
+        LIVE_BYTES.fetch_add(
+            new_size as isize - layout.size() as isize,
+            Ordering::Relaxed,
+        );
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -93,9 +98,11 @@ impl Path {
                 continue;
             }
             self.verified += 1;
-            let Ok(msg) =
-                MavMessage::parse(MavlinkVersion::V2, self.raw.message_id(), self.raw.payload())
-            else {
+            let Ok(msg) = MavMessage::parse(
+                MavlinkVersion::V2,
+                self.raw.message_id(),
+                self.raw.payload(),
+            ) else {
                 continue;
             };
             self.parsed += 1;
@@ -205,7 +212,11 @@ fn the_receive_path_survives_millions_of_inputs_without_panic_or_allocation() {
                     continue;
                 };
                 let header = MavHeader {
-                    system_id: if rng.below(8) == 0 { rng.byte() as u32 } else { 1 },
+                    system_id: if rng.below(8) == 0 {
+                        rng.byte() as u32
+                    } else {
+                        1
+                    },
                     component_id: if rng.below(8) == 0 { rng.byte() } else { 1 },
                     sequence: rng.byte(),
                 };

@@ -102,7 +102,9 @@ mod tests {
         let path = dir.join("notify");
         let _ = std::fs::remove_file(&path);
         let server = UnixDatagram::bind(&path).unwrap();
-        server.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        server
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
         let mut buf = [0u8; 64];
 
         unsafe_env::set("NOTIFY_SOCKET", path.to_str().unwrap());
@@ -128,7 +130,9 @@ mod tests {
         use std::os::linux::net::SocketAddrExt;
         let addr = std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes()).unwrap();
         let abstract_server = UnixDatagram::bind_addr(&addr).unwrap();
-        abstract_server.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+        abstract_server
+            .set_read_timeout(Some(Duration::from_secs(5)))
+            .unwrap();
         unsafe_env::set("NOTIFY_SOCKET", &format!("@{name}"));
         assert!(stopping());
         let n = abstract_server.recv(&mut buf).unwrap();

@@ -48,18 +48,28 @@ impl Checker {
 
     /// A checker whose keys are `prefix.key`.
     pub fn section(&mut self, prefix: &str, f: impl FnOnce(&mut Checker)) {
-        let mut sub = Checker { prefix: self.key(prefix), errors: Vec::new() };
+        let mut sub = Checker {
+            prefix: self.key(prefix),
+            errors: Vec::new(),
+        };
         f(&mut sub);
         self.errors.append(&mut sub.errors);
     }
 
     fn key(&self, key: &str) -> String {
-        if self.prefix.is_empty() { key.to_string() } else { format!("{}.{}", self.prefix, key) }
+        if self.prefix.is_empty() {
+            key.to_string()
+        } else {
+            format!("{}.{}", self.prefix, key)
+        }
     }
 
     /// Records an error at `key`.
     pub fn fail(&mut self, key: &str, message: impl Into<String>) {
-        self.errors.push(InvalidValue { key: self.key(key), message: message.into() });
+        self.errors.push(InvalidValue {
+            key: self.key(key),
+            message: message.into(),
+        });
     }
 
     /// `value` finite and > 0.
@@ -93,7 +103,10 @@ impl Checker {
     /// Every component finite and > 0.
     pub fn all_positive(&mut self, key: &str, values: &[f64]) {
         if let Some(bad) = values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-            self.fail(key, format!("every component must be a finite number > 0 (got {bad})"));
+            self.fail(
+                key,
+                format!("every component must be a finite number > 0 (got {bad})"),
+            );
         }
     }
 
@@ -101,7 +114,10 @@ impl Checker {
     pub fn less_than(&mut self, small_key: &str, small: f64, large_key: &str, large: f64) {
         if !(small < large) {
             let large_key = self.key(large_key);
-            self.fail(small_key, format!("must be < {large_key} = {large} (got {small})"));
+            self.fail(
+                small_key,
+                format!("must be < {large_key} = {large} (got {small})"),
+            );
         }
     }
 
@@ -112,7 +128,11 @@ impl Checker {
 
     /// Ok if nothing was recorded.
     pub fn finish(self) -> Result<(), InvalidValues> {
-        if self.errors.is_empty() { Ok(()) } else { Err(InvalidValues(self.errors)) }
+        if self.errors.is_empty() {
+            Ok(())
+        } else {
+            Err(InvalidValues(self.errors))
+        }
     }
 }
 
@@ -131,9 +151,18 @@ mod tests {
         let err = c.finish().unwrap_err();
         let text = err.to_string();
         assert_eq!(err.0.len(), 3);
-        assert!(text.contains("guidance.k3: must be a finite number > 0 (got -1)"), "{text}");
-        assert!(text.contains("guidance.r_m: must be < guidance.r_t = 0.1 (got 0.2)"), "{text}");
-        assert!(text.contains("guidance.h_a: must be in [0, 1] (got NaN)"), "{text}");
+        assert!(
+            text.contains("guidance.k3: must be a finite number > 0 (got -1)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("guidance.r_m: must be < guidance.r_t = 0.1 (got 0.2)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("guidance.h_a: must be in [0, 1] (got NaN)"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -87,10 +87,16 @@ mod tests {
     #[test]
     fn hand_made_cases() {
         // 1 m east, 2 m north, 3 m up is 2 m north, 1 m east, 3 m up (down = −3).
-        assert_eq!(enu_to_ned(&Vec3::new(1.0, 2.0, 3.0)), Vec3::new(2.0, 1.0, -3.0));
+        assert_eq!(
+            enu_to_ned(&Vec3::new(1.0, 2.0, 3.0)),
+            Vec3::new(2.0, 1.0, -3.0)
+        );
         // A left (FLU +y) rate is a right (FRD −y) rate; a counter-clockwise yaw rate (FLU +z,
         // seen from above) is a negative FRD z rate.
-        assert_eq!(flu_to_frd(&Vec3::new(0.0, 1.0, 1.0)), Vec3::new(0.0, -1.0, -1.0));
+        assert_eq!(
+            flu_to_frd(&Vec3::new(0.0, 1.0, 1.0)),
+            Vec3::new(0.0, -1.0, -1.0)
+        );
     }
 
     #[test]
@@ -134,7 +140,10 @@ mod tests {
         for a in [-10.0, -3.2, 0.0, 3.2, 7.0] {
             let w = wrap_pi(a);
             assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
-            assert!(((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9 || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9);
+            assert!(
+                ((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9
+                    || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9
+            );
         }
     }
 }

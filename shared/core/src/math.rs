@@ -25,7 +25,11 @@ pub fn all_finite(v: &[f64]) -> bool {
 /// Scales `v` down so that its norm does not exceed `max_norm` (direction kept).
 pub fn clamp_norm(v: Vec3, max_norm: f64) -> Vec3 {
     let n = v.norm();
-    if n > max_norm && n > 0.0 { v * (max_norm / n) } else { v }
+    if n > max_norm && n > 0.0 {
+        v * (max_norm / n)
+    } else {
+        v
+    }
 }
 
 #[cfg(test)]

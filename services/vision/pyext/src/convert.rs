@@ -125,7 +125,10 @@ mod tests {
         let m = detection().to_sample().unwrap();
         assert_eq!(m.position_camera_m, [0.1, -0.2, 1.5]);
         assert_eq!((m.marker_id, m.flags, m.detected), (7, 1, 1));
-        assert_eq!((m.header.stamp_ns, m.header.origin_ns, m.header.seq), (10, 10, 0));
+        assert_eq!(
+            (m.header.stamp_ns, m.header.origin_ns, m.header.seq),
+            (10, 10, 0)
+        );
     }
 
     #[test]

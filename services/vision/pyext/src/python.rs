@@ -223,7 +223,10 @@ impl MarkerPublisher {
         flags: u32,
         origin_ns: Option<u64>,
     ) -> PyResult<u64> {
-        let publisher = self.inner.as_mut().ok_or_else(|| closed("marker publisher"))?;
+        let publisher = self
+            .inner
+            .as_mut()
+            .ok_or_else(|| closed("marker publisher"))?;
         let (x, y, z) = position_camera_m;
         let sample = MarkerFields {
             stamp_ns,
@@ -254,7 +257,11 @@ impl MarkerPublisher {
     }
 }
 
-fn marker_dict<'py>(py: Python<'py>, m: &MarkerMeasurement, received_ns: u64) -> PyResult<Bound<'py, PyDict>> {
+fn marker_dict<'py>(
+    py: Python<'py>,
+    m: &MarkerMeasurement,
+    received_ns: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     header_dict(&d, &m.header)?;
     d.set_item("received_ns", received_ns)?;
@@ -277,7 +284,10 @@ struct MarkerSubscriber {
 impl MarkerSubscriber {
     /// The oldest buffered sample as a dict, or None.
     fn receive<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("marker subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("marker subscriber"))?;
         match s.receive().map_err(bus_err)? {
             Some(rx) => Ok(Some(marker_dict(py, &rx.sample, rx.received_ns)?)),
             None => Ok(None),
@@ -286,7 +296,10 @@ impl MarkerSubscriber {
 
     /// Blocks until a publisher notifies or `timeout_s` passes; True if notified.
     fn wait(&self, py: Python<'_>, timeout_s: f64) -> PyResult<bool> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("marker subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("marker subscriber"))?;
         wait_sliced(py, timeout_s, |d| s.wait(d))
     }
 
@@ -295,19 +308,44 @@ impl MarkerSubscriber {
     }
 }
 
-fn ground_truth_dict<'py>(py: Python<'py>, g: &GroundTruth, received_ns: u64) -> PyResult<Bound<'py, PyDict>> {
+fn ground_truth_dict<'py>(
+    py: Python<'py>,
+    g: &GroundTruth,
+    received_ns: u64,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     header_dict(&d, &g.header)?;
     d.set_item("received_ns", received_ns)?;
     d.set_item("sim_time_s", g.sim_time_s)?;
-    d.set_item("follower_position_enu_m", g.follower_position_enu_m.to_vec())?;
-    d.set_item("follower_velocity_enu_m_s", g.follower_velocity_enu_m_s.to_vec())?;
-    d.set_item("follower_attitude_enu_flu", g.follower_attitude_enu_flu.to_vec())?;
-    d.set_item("follower_body_rate_flu_rad_s", g.follower_body_rate_flu_rad_s.to_vec())?;
+    d.set_item(
+        "follower_position_enu_m",
+        g.follower_position_enu_m.to_vec(),
+    )?;
+    d.set_item(
+        "follower_velocity_enu_m_s",
+        g.follower_velocity_enu_m_s.to_vec(),
+    )?;
+    d.set_item(
+        "follower_attitude_enu_flu",
+        g.follower_attitude_enu_flu.to_vec(),
+    )?;
+    d.set_item(
+        "follower_body_rate_flu_rad_s",
+        g.follower_body_rate_flu_rad_s.to_vec(),
+    )?;
     d.set_item("carrier_position_enu_m", g.carrier_position_enu_m.to_vec())?;
-    d.set_item("carrier_velocity_enu_m_s", g.carrier_velocity_enu_m_s.to_vec())?;
-    d.set_item("carrier_acceleration_enu_m_s2", g.carrier_acceleration_enu_m_s2.to_vec())?;
-    d.set_item("carrier_attitude_enu_flu", g.carrier_attitude_enu_flu.to_vec())?;
+    d.set_item(
+        "carrier_velocity_enu_m_s",
+        g.carrier_velocity_enu_m_s.to_vec(),
+    )?;
+    d.set_item(
+        "carrier_acceleration_enu_m_s2",
+        g.carrier_acceleration_enu_m_s2.to_vec(),
+    )?;
+    d.set_item(
+        "carrier_attitude_enu_flu",
+        g.carrier_attitude_enu_flu.to_vec(),
+    )?;
     d.set_item("deck_radius_m", g.deck_radius_m)?;
     d.set_item("armed", g.armed)?;
     d.set_item("contact", g.contact)?;
@@ -324,7 +362,10 @@ struct GroundTruthSubscriber {
 impl GroundTruthSubscriber {
     /// The oldest buffered sample as a dict, or None.
     fn receive<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("ground-truth subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("ground-truth subscriber"))?;
         match s.receive().map_err(bus_err)? {
             Some(rx) => Ok(Some(ground_truth_dict(py, &rx.sample, rx.received_ns)?)),
             None => Ok(None),
@@ -333,7 +374,10 @@ impl GroundTruthSubscriber {
 
     /// Empties the buffer and returns the newest sample, or None.
     fn latest<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("ground-truth subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("ground-truth subscriber"))?;
         match s.latest().map_err(bus_err)? {
             Some(rx) => Ok(Some(ground_truth_dict(py, &rx.sample, rx.received_ns)?)),
             None => Ok(None),
@@ -342,7 +386,10 @@ impl GroundTruthSubscriber {
 
     /// Blocks until a publisher notifies or `timeout_s` passes; True if notified.
     fn wait(&self, py: Python<'_>, timeout_s: f64) -> PyResult<bool> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("ground-truth subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("ground-truth subscriber"))?;
         wait_sliced(py, timeout_s, |d| s.wait(d))
     }
 
@@ -358,8 +405,9 @@ where
     let v = d
         .get_item(key)?
         .ok_or_else(|| PyValueError::new_err(format!("GroundTruth: missing field {key:?}")))?;
-    v.extract::<T>()
-        .map_err(|e| PyValueError::new_err(format!("GroundTruth.{key}: {}", Into::<PyErr>::into(e))))
+    v.extract::<T>().map_err(|e| {
+        PyValueError::new_err(format!("GroundTruth.{key}: {}", Into::<PyErr>::into(e)))
+    })
 }
 
 /// Publishes GroundTruth from dicts with the field names of the Rust struct.
@@ -373,7 +421,10 @@ impl GroundTruthPublisher {
     /// Validates and publishes `sample` (keys: `stamp_ns`, `sim_time_s`, `follower_*`,
     /// `carrier_*`, `deck_radius_m`, optional `armed`, `contact`); ValueError if invalid.
     fn publish(&mut self, sample: &Bound<'_, PyDict>) -> PyResult<u64> {
-        let publisher = self.inner.as_mut().ok_or_else(|| closed("ground-truth publisher"))?;
+        let publisher = self
+            .inner
+            .as_mut()
+            .ok_or_else(|| closed("ground-truth publisher"))?;
         let stamp_ns: u64 = get(sample, "stamp_ns")?;
         let opt_u8 = |key: &str| -> PyResult<u8> {
             match sample.get_item(key)? {
@@ -433,7 +484,10 @@ impl FramePublisher {
         exposure_s: f64,
         gain_db: f64,
     ) -> PyResult<u64> {
-        let publisher = self.inner.as_mut().ok_or_else(|| closed("frame publisher"))?;
+        let publisher = self
+            .inner
+            .as_mut()
+            .ok_or_else(|| closed("frame publisher"))?;
         let format = PixelFormat::try_from(pixel_format)
             .map_err(|e| PyValueError::new_err(format!("frame not published: {e}")))?;
         let mut header = FrameHeader::packed(capture_ns, width, height, format);
@@ -473,19 +527,28 @@ impl FrameSubscriber {
     /// The oldest buffered frame, or None. At most two frames may be alive at once (iceoryx2's
     /// borrowed-sample limit): drop a Frame (and every numpy view of it) when done.
     fn receive(&self) -> PyResult<Option<Frame>> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("frame subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("frame subscriber"))?;
         Ok(s.receive().map_err(bus_err)?.map(Frame::new))
     }
 
     /// Empties the buffer and returns the newest frame (older ones released), or None.
     fn latest(&self) -> PyResult<Option<Frame>> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("frame subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("frame subscriber"))?;
         Ok(s.latest().map_err(bus_err)?.map(Frame::new))
     }
 
     /// Blocks until a publisher notifies or `timeout_s` passes; True if notified.
     fn wait(&self, py: Python<'_>, timeout_s: f64) -> PyResult<bool> {
-        let s = self.inner.as_ref().ok_or_else(|| closed("frame subscriber"))?;
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("frame subscriber"))?;
         wait_sliced(py, timeout_s, |d| s.wait(d))
     }
 
@@ -633,7 +696,10 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PIXEL_FORMAT_GRAY8", PixelFormat::Gray8 as u32)?;
     m.add("PIXEL_FORMAT_RGB8", PixelFormat::Rgb8 as u32)?;
     m.add("PIXEL_FORMAT_BGR8", PixelFormat::Bgr8 as u32)?;
-    m.add("MARKER_TYPE_NAME", <MarkerMeasurement as remora_msgs::Message>::TYPE_NAME)?;
+    m.add(
+        "MARKER_TYPE_NAME",
+        <MarkerMeasurement as remora_msgs::Message>::TYPE_NAME,
+    )?;
     m.add("TOPIC_MARKER", remora_msgs::TOPIC_MARKER)?;
     m.add("TOPIC_CAMERA_FRAME", remora_msgs::TOPIC_CAMERA_FRAME)?;
     m.add("TOPIC_GROUND_TRUTH", remora_msgs::TOPIC_GROUND_TRUTH)?;
