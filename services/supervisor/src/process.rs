@@ -326,6 +326,15 @@ mod tests {
         let mut set = ProcessSet::new(&dir, policy(3)).unwrap();
         let a = set.start(sh("a", "echo started; sleep 30")).unwrap();
         let b = set.start(sh("b", "sleep 30")).unwrap();
+        // Kill it only once it has run (a kill before its first line would leave one line).
+        let watchdog = Instant::now() + Duration::from_secs(20);
+        while !std::fs::read_to_string(set.log_path("a"))
+            .unwrap_or_default()
+            .contains("started")
+        {
+            assert!(Instant::now() < watchdog, "a never started");
+            std::thread::sleep(Duration::from_millis(5));
+        }
         set.signal("a", libc::SIGKILL).unwrap();
         let events = poll_until(&mut set, |e| {
             e.iter().any(|e| matches!(e, Event::Restarted { .. }))
