@@ -213,7 +213,8 @@ fn run(config: Config) -> Result<()> {
     let waitset = WaitSet::new().context("creating the WaitSet")?;
     let mut waiter = waitset.waiter();
     let on_command = waiter.attach(&commands)?;
-    let on_supervisor = waiter.attach(&supervisor)?;
+    // Attached so that a new supervisor command wakes the loop; read on every wake (below).
+    waiter.attach(&supervisor)?;
     let on_carrier = waiter.attach(&carrier)?;
     let on_tick = waiter.every(TICK)?;
 
@@ -298,8 +299,10 @@ fn run(config: Config) -> Result<()> {
             }
         }
 
-        if wake.fired(on_supervisor)
-            && let Some(rx) = supervisor.latest()?
+        // Read the supervisor on every wake, not only when its event fired: after a stall of this
+        // process the first wake may be the tick, and judging the supervisor stale from the
+        // last sample read before the stall would hand back a landing that is going fine.
+        if let Some(rx) = supervisor.latest()?
             && supervisor_gate.admit(&rx, now_ns()).is_ok()
         {
             tracker.on_command(rx.sample);
