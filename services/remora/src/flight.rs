@@ -13,7 +13,7 @@
 //! `inplane-error.png` (Fig. 8), `vertical.png` (Fig. 9), `carrier-velocity.png` (Fig. 5),
 //! `latency.png` (histograms).
 
-use crate::landing::{Contact, LandingObserver};
+use crate::landing::LandingObserver;
 use crate::latency::LatencyReport;
 use crate::report::RunMetrics;
 use anyhow::{Context, bail};
@@ -81,27 +81,8 @@ impl FlightReport {
                 TOPIC_GROUND_TRUTH => {
                     let t: GroundTruth = r.parse()?;
                     let ts = t.sim_time_s;
+                    observer.ground_truth(&t);
                     if ts > 0.0 {
-                        observer.time(ts);
-                        let v_rel = t.follower_velocity_enu_m_s[2] - t.carrier_velocity_enu_m_s[2];
-                        observer.relative_vertical_velocity(ts, v_rel);
-                        match t.contact() {
-                            Some(remora_msgs::Contact::Deck) => {
-                                let dx = t.follower_position_enu_m[0] - t.carrier_position_enu_m[0];
-                                let dy = t.follower_position_enu_m[1] - t.carrier_position_enu_m[1];
-                                observer.contact(
-                                    ts,
-                                    Contact::Deck {
-                                        offset_m: dx.hypot(dy),
-                                        armed: t.armed != 0,
-                                    },
-                                );
-                            }
-                            Some(remora_msgs::Contact::Ground) => {
-                                observer.contact(ts, Contact::Ground)
-                            }
-                            _ => {}
-                        }
                         // 50 Hz is plenty for plots
                         if tt.last().is_none_or(|l: &f64| ts - l >= 0.02) {
                             tt.push(ts);

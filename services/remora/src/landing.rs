@@ -105,6 +105,36 @@ impl LandingObserver {
         }
     }
 
+    /// A GroundTruth sample of the graph (SITL, or a flight log): the flight's clock, the
+    /// vertical velocity relative to the deck, and contact. Samples before the landing start
+    /// (world time 0, frozen until offboard engages) are ignored.
+    pub fn ground_truth(&mut self, t: &remora_msgs::GroundTruth) {
+        let ts = t.sim_time_s;
+        if ts <= 0.0 {
+            return;
+        }
+        self.time(ts);
+        self.relative_vertical_velocity(
+            ts,
+            t.follower_velocity_enu_m_s[2] - t.carrier_velocity_enu_m_s[2],
+        );
+        match t.contact() {
+            Some(remora_msgs::Contact::Deck) => {
+                let dx = t.follower_position_enu_m[0] - t.carrier_position_enu_m[0];
+                let dy = t.follower_position_enu_m[1] - t.carrier_position_enu_m[1];
+                self.contact(
+                    ts,
+                    Contact::Deck {
+                        offset_m: dx.hypot(dy),
+                        armed: t.armed != 0,
+                    },
+                );
+            }
+            Some(remora_msgs::Contact::Ground) => self.contact(ts, Contact::Ground),
+            _ => {}
+        }
+    }
+
     /// The first contact ends the flight.
     pub fn contact(&mut self, t_s: f64, contact: Contact) {
         if self.contact.is_none() {

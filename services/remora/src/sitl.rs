@@ -16,7 +16,7 @@
 //! Start order and readiness follow `remora_config::graph`: a process is ready when its first
 //! output topic carried a sample (the recorder: when its log file exists).
 
-use crate::landing::{Contact, LandingObserver};
+use crate::landing::LandingObserver;
 use crate::report::CampaignReport;
 use anyhow::{Context, bail};
 use remora_bus::{Bus, Subscriber, SubscriberOptions, WaitSet, now_ns};
@@ -234,27 +234,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                     samples_rejected += 1;
                     return;
                 }
-                let ts = t.sim_time_s;
-                if ts > 0.0 {
-                    observer.time(ts);
-                    let v_rel = t.follower_velocity_enu_m_s[2] - t.carrier_velocity_enu_m_s[2];
-                    observer.relative_vertical_velocity(ts, v_rel);
-                    match t.contact() {
-                        Some(remora_msgs::Contact::Deck) => {
-                            let dx = t.follower_position_enu_m[0] - t.carrier_position_enu_m[0];
-                            let dy = t.follower_position_enu_m[1] - t.carrier_position_enu_m[1];
-                            observer.contact(
-                                ts,
-                                Contact::Deck {
-                                    offset_m: dx.hypot(dy),
-                                    armed: t.armed != 0,
-                                },
-                            );
-                        }
-                        Some(remora_msgs::Contact::Ground) => observer.contact(ts, Contact::Ground),
-                        _ => {}
-                    }
-                }
+                observer.ground_truth(&t);
                 truth.set(t, now);
             })?;
             reference_sub.drain(|r| {
