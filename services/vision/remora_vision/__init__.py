@@ -10,4 +10,14 @@ shared-memory ports come from the project's own extension module ``remora_vision
 (PyO3 over remora-bus/remora-msgs; see pyext/).
 """
 
+import os
+
+# One thread for numpy's BLAS: its worker threads spin-wait after every small matrix product, and
+# at 30 frames/s that spinning took a whole core (measured: the render camera at 120 % of one
+# core with the default pool, 19 % with one thread). Set before numpy is first imported; an
+# explicit setting in the environment wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+del _var
+
 __version__ = "0.1.0"
