@@ -16,7 +16,7 @@
 #   /usr/local/bin/remora -> /opt/remora/current/bin/remora
 #   /etc/remora/remora.toml                             config (kept on upgrade; new defaults
 #                                                       beside it as remora.toml.new)
-#   /etc/systemd/system/remora-*.service, remora.target (+ remora-{control,mavlink}.service.d/
+#   /etc/systemd/system/remora-*.service, remora.target (+ remora-<name>.service.d/
 #   50-realtime.conf with --realtime); /etc/sysusers.d/remora.conf; /etc/tmpfiles.d/remora.conf
 #   /var/lib/remora/flights                             flight logs (the recorder's)
 # The vision package gets a virtual environment built from the bundle's wheels only (no network,
@@ -34,7 +34,8 @@ PYTHON=${PYTHON:-/usr/bin/python3}
 unitdir=/etc/systemd/system
 units=(remora-recorder remora-mavlink remora-vision remora-estimator remora-supervisor
        remora-guidance remora-control)
-realtime_units=(remora-control remora-mavlink)
+# the processes with a realtime_priority in the graph (`remora graph --json`; tests/deploy checks)
+realtime_units=(remora-recorder remora-estimator remora-guidance remora-control remora-mavlink)
 
 mode=install realtime=0 enable=1 start=1 purge=0
 for arg in "$@"; do

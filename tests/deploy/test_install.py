@@ -32,8 +32,9 @@ def test_the_install_produces_the_expected_tree(installed, bundle, graph):
     assert (d / "etc/remora/remora.toml").read_bytes() == (DEPLOY / "remora.toml").read_bytes()
     for f in list(UNITS.glob("remora-*.service")) + [UNITS / "remora.target"]:
         assert (d / "etc/systemd/system" / f.name).read_bytes() == f.read_bytes(), f.name
-    for name in ("control", "mavlink"):
-        assert (d / f"etc/systemd/system/remora-{name}.service.d/50-realtime.conf").exists()
+    for conf in UNITS.glob("realtime/*/50-realtime.conf"):
+        staged = d / "etc/systemd/system" / conf.parent.name / conf.name
+        assert staged.read_bytes() == conf.read_bytes(), conf.parent.name
     assert (d / "etc/sysusers.d/remora.conf").exists()
     assert (d / "etc/tmpfiles.d/remora.conf").exists()
     assert (d / "var/lib/remora/flights").is_dir()

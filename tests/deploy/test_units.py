@@ -169,10 +169,19 @@ def test_device_groups_and_flight_logs():
     assert 'directory = "/var/lib/remora/flights"' in config
 
 
-def test_realtime_drop_ins_set_fifo_for_control_and_mavlink():
-    for name in ("control", "mavlink"):
+def test_realtime_drop_ins_match_the_graphs_priorities(graph):
+    wanted = {n: p["realtime_priority"] for n, p in vehicle(graph).items() if p["realtime_priority"]}
+    assert {"mavlink", "control"} <= set(wanted)
+    have = {d.name.removeprefix("remora-").removesuffix(".service.d") for d in (UNITS / "realtime").iterdir()}
+    assert have == set(wanted)
+    for name, prio in wanted.items():
         conf = parse_unit(UNITS / f"realtime/remora-{name}.service.d/50-realtime.conf")
         assert one(conf, "Service", "CPUSchedulingPolicy") == "fifo"
-        assert 1 <= int(one(conf, "Service", "CPUSchedulingPriority")) <= 99
+        assert int(one(conf, "Service", "CPUSchedulingPriority")) == prio, name
+        # a reset on fork would drop the priority of every thread the process starts
+        assert one(conf, "Service", "CPUSchedulingResetOnFork") == "no", name
+    install = (DEPLOY / "install.sh").read_text()
+    line = next(l for l in install.splitlines() if l.startswith("realtime_units="))
+    assert set(line.split("=(")[1].rstrip(")").split()) == {f"remora-{n}" for n in wanted}
     for f in unit_files():  # RestrictRealtime=yes would forbid the drop-ins' policy
         assert one(parse_unit(f), "Service", "RestrictRealtime") in (None, "no"), f.name

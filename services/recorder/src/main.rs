@@ -18,7 +18,9 @@
 //! Exit 1: the bus or the file failed (the message says which); 2: bad arguments or config.
 
 use remora_bus::iceoryx2::port::listener::Listener;
-use remora_bus::{Bus, FrameSubscriber, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns};
+use remora_bus::{
+    Bus, BusError, FrameSubscriber, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns,
+};
 use remora_msgs::{
     AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
     Message, RateThrustCommand, SupervisorCommand, VelocityReference,
@@ -48,7 +50,7 @@ fn main() -> ExitCode {
 
 /// One recorded input: a subscriber and how to move its samples into the log.
 trait Input {
-    fn listener(&self) -> &Listener<Ipc>;
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError>;
     /// Adds this input's channel to the log.
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String>;
     /// Records every buffered sample; returns how many.
@@ -61,7 +63,7 @@ struct SampleInput<T: Message + Recordable> {
 }
 
 impl<T: Message + Recordable> Input for SampleInput<T> {
-    fn listener(&self) -> &Listener<Ipc> {
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
         self.subscriber.listener()
     }
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
@@ -84,7 +86,7 @@ struct FrameInput {
 }
 
 impl Input for FrameInput {
-    fn listener(&self) -> &Listener<Ipc> {
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
         self.subscriber.listener()
     }
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
@@ -183,7 +185,12 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
     let mut waiter = waitset.waiter();
     let mut sources = Vec::with_capacity(inputs.len());
     for input in &inputs {
-        sources.push(waiter.attach(input.listener()).map_err(|e| e.to_string())?);
+        sources.push(
+            input
+                .listener()
+                .and_then(|l| waiter.attach(l))
+                .map_err(|e| e.to_string())?,
+        );
     }
     let tick = waiter.every(FLUSH_INTERVAL).map_err(|e| e.to_string())?;
 

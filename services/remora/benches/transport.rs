@@ -4,7 +4,11 @@
 //! bytes as the datagram). One-way latency = receive time − `header.publish_ns`, both
 //! CLOCK_MONOTONIC; sender and receiver are two threads with their own iceoryx2 nodes (the
 //! transport is the same shared memory as between processes). Prints p50 / p99 / max in µs and
-//! the ratios to UDP. Asserts nothing.
+//! the ratios to UDP. Asserts nothing. Two more event cases: behind 4 other listeners (each
+//! consumer with a listener costs the publisher one more wake-up, paid before the later
+//! ones), and with the PM QoS CPU latency held at 0 (idle CPUs poll instead of halting: on a
+//! VM the halt exit is most of a wake-up's tail), the latter only where
+//! `/dev/cpu_dma_latency` is writable (root).
 //!
 //! Run: `cargo bench -p remora --bench transport` (≈ 20 s). Env: `REMORA_BENCH_N` samples per
 //! case (default 3000), `REMORA_BENCH_HZ` send rate (default 1000).
@@ -56,10 +60,30 @@ enum Wake {
     BusyPoll,
 }
 
-fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, tag: &str) -> Dist {
+/// `ahead`: listeners created on the topic before the measured one (other consumers, woken
+/// first: iceoryx2 notifies in connection order), each blocked on its own thread.
+fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, ahead: usize, tag: &str) -> Dist {
     let ns = format!("bench-{}-{}", std::process::id(), tag.to_lowercase());
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let ns_rx = ns.clone();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut others = Vec::new();
+    for k in 0..ahead {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let (ns_k, stop_k) = (ns.clone(), stop.clone());
+        others.push(std::thread::spawn(move || {
+            let bus = Bus::open(&ns_k, &format!("other{k}")).expect("bus");
+            let sub = bus
+                .subscriber::<T>(SubscriberOptions::lossless(64))
+                .expect("subscriber");
+            tx.send(()).unwrap();
+            while !stop_k.load(std::sync::atomic::Ordering::Relaxed) {
+                let _ = sub.wait(Duration::from_millis(100)).expect("wait");
+                while sub.receive().expect("receive").is_some() {}
+            }
+        }));
+        rx.recv().unwrap();
+    }
     let receiver = std::thread::spawn(move || {
         let bus = Bus::open(&ns_rx, "rx").expect("bus");
         let sub = bus
@@ -88,7 +112,10 @@ fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, tag: &str) -> Di
         *s.header_mut() = Header::stamped(now_ns(), 0);
         publisher.publish(s).expect("publish");
     });
-    Dist::from_us(receiver.join().unwrap())
+    let d = Dist::from_us(receiver.join().unwrap());
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    others.into_iter().for_each(|t| t.join().unwrap());
+    d
 }
 
 fn udp<T: Message>(sample: T, n: u64, hz: u64) -> Dist {
@@ -138,12 +165,39 @@ fn row(name: &str, d: &Dist, udp: &Dist) {
     );
 }
 
+/// Holds the PM QoS CPU latency request at 0 µs while alive (`/dev/cpu_dma_latency`): idle
+/// CPUs then poll instead of entering an idle state, so a wake-up costs no idle exit. `None`
+/// if the device cannot be opened for writing (not root).
+fn hold_no_idle_exit() -> Option<std::fs::File> {
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .ok()?;
+    f.write_all(&0i32.to_ne_bytes()).ok()?;
+    Some(f)
+}
+
 fn case<T: Message>(name: &str, sample: T, n: u64, hz: u64) {
     println!("{name} ({} bytes), {n} samples at {hz} Hz:", size_of::<T>());
     let u = udp(sample, n, hz);
-    let e = iceoryx2(sample, n, hz, Wake::Event, &format!("{name}-event"));
-    let b = iceoryx2(sample, n, hz, Wake::BusyPoll, &format!("{name}-poll"));
+    let e = iceoryx2(sample, n, hz, Wake::Event, 0, &format!("{name}-event"));
+    let f = iceoryx2(sample, n, hz, Wake::Event, 4, &format!("{name}-fanout"));
+    let b = iceoryx2(sample, n, hz, Wake::BusyPoll, 0, &format!("{name}-poll"));
+    let q = hold_no_idle_exit().map(|qos| {
+        let d = iceoryx2(sample, n, hz, Wake::Event, 0, &format!("{name}-qos"));
+        let u = udp(sample, n, hz);
+        drop(qos);
+        (d, u)
+    });
     row("iceoryx2 event wake-up", &e, &u);
+    row("  behind 4 listeners", &f, &u);
+    if let Some((d, uq)) = &q {
+        row("  cpu_dma_latency 0", d, uq);
+        row("  UDP, cpu_dma_latency 0", uq, uq);
+    } else {
+        println!("  (cpu_dma_latency 0: /dev/cpu_dma_latency not writable, not measured)");
+    }
     row("iceoryx2 busy-poll", &b, &u);
     row("UDP loopback", &u, &u);
 }

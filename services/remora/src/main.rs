@@ -285,6 +285,7 @@ fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                     "runtime": format!("{:?}", p.runtime).to_lowercase(),
                     "role": format!("{:?}", p.role), "inputs": p.inputs, "outputs": p.outputs,
                     "after": p.after, "rate_hz": p.rate_hz,
+                    "realtime_priority": p.realtime_priority,
                 })
             })
             .collect()

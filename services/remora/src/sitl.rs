@@ -29,7 +29,9 @@ use remora_msgs::{
 };
 use remora_supervisor::monitor::{Inputs, Latest};
 use remora_supervisor::policy::{Phase, Policy};
-use remora_supervisor::process::{ChildSpec, Event, ProcessSet, RestartPolicy, binary_dir};
+use remora_supervisor::process::{
+    ChildSpec, Event, ProcessSet, RestartPolicy, binary_dir, realtime_priority_of,
+};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -99,7 +101,7 @@ fn flight_logs(dir: &Path) -> Vec<PathBuf> {
     logs
 }
 
-fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String]) -> ChildSpec {
+fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String], realtime: bool) -> ChildSpec {
     let mut args = common.to_vec();
     match p.name {
         "sim" => args.extend(["--state-messages".to_string(), "odometry".to_string()]),
@@ -121,6 +123,7 @@ fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String]) -> ChildSpec {
         program,
         args,
         restart: true,
+        realtime_priority: if realtime { p.realtime_priority } else { 0 },
     }
 }
 
@@ -168,17 +171,17 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let bus = Bus::open(&namespace, "supervisor")?;
     let _ = bus.cleanup_dead_nodes();
     let mut commands = bus.publisher::<SupervisorCommand>()?;
+    // Ground truth (a simulator topic) wakes this loop; every other input is drained on those
+    // wake-ups (200 Hz), polled, so no publisher of the flight graph spends a wake-up on it.
+    let lossless = |n| SubscriberOptions::lossless(n).polled();
+    let latest = SubscriberOptions::latest().polled();
     let truth_sub: Subscriber<GroundTruth> = bus.subscriber(SubscriberOptions::lossless(64))?;
-    let reference_sub: Subscriber<VelocityReference> =
-        bus.subscriber(SubscriberOptions::lossless(64))?;
-    let estimate_sub: Subscriber<CarrierEstimate> =
-        bus.subscriber(SubscriberOptions::lossless(64))?;
-    let state_sub: Subscriber<FollowerState> = bus.subscriber(SubscriberOptions::latest())?;
-    let status_sub: Subscriber<AutopilotStatus> = bus.subscriber(SubscriberOptions::latest())?;
-    let command_sub: Subscriber<RateThrustCommand> =
-        bus.subscriber(SubscriberOptions::lossless(64))?;
-    let marker_sub: Subscriber<MarkerMeasurement> =
-        bus.subscriber(SubscriberOptions::lossless(16))?;
+    let reference_sub: Subscriber<VelocityReference> = bus.subscriber(lossless(64))?;
+    let estimate_sub: Subscriber<CarrierEstimate> = bus.subscriber(lossless(64))?;
+    let state_sub: Subscriber<FollowerState> = bus.subscriber(latest)?;
+    let status_sub: Subscriber<AutopilotStatus> = bus.subscriber(latest)?;
+    let command_sub: Subscriber<RateThrustCommand> = bus.subscriber(lossless(64))?;
+    let marker_sub: Subscriber<MarkerMeasurement> = bus.subscriber(lossless(16))?;
 
     let sp = &config.supervisor;
     let mut procs = ProcessSet::new(
@@ -298,7 +301,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     // Start in dependency order, each ready before the next.
     let started_at = Instant::now();
     for p in &graph {
-        let pid = procs.start(child_spec(p, &bin, &common))?;
+        let pid = procs.start(child_spec(p, &bin, &common, config.sitl.realtime))?;
         eprintln!("remora sitl: starting {:<10} pid {pid}", p.name);
         let deadline = Instant::now() + Duration::from_secs_f64(sp.ready_timeout_s);
         loop {
@@ -353,6 +356,20 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         "remora sitl: graph ready ({} processes), requesting offboard",
         graph.len()
     );
+    // The scheduling each process got (SCHED_FIFO priority or normal), for the report.
+    let mut realtime = serde_json::Map::new();
+    for p in &graph {
+        let got = procs.pid(p.name).and_then(realtime_priority_of);
+        let wanted = config.sitl.realtime && p.realtime_priority > 0;
+        if wanted && got != Some(p.realtime_priority) {
+            eprintln!(
+                "remora sitl: warning: {} runs normally scheduled (SCHED_FIFO {} refused: \
+                 needs root or CAP_SYS_NICE; sitl.realtime = false silences this)",
+                p.name, p.realtime_priority
+            );
+        }
+        realtime.insert(p.name.to_string(), json!(got));
+    }
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -548,6 +565,8 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             "last_command_world_s": last_command_world_s,
             "max_descent_while_held_m": max_descent_while_held_m,
             "interrupted": interrupted,
+            "realtime_requested": config.sitl.realtime,
+            "realtime_priority": realtime,
         }
     });
     crate::latency::add_to_sitl_report(&mut extra, &flight_logs(&run_dir), &procstat, &graph);

@@ -4,11 +4,16 @@
 //! process, the loop jitter; and a deliberately delayed stage (the control process's test hook
 //! `REMORA_CONTROL_TEST_DELAY_US`) must show up in the control stage and not elsewhere.
 //!
-//! Bounds are set where only a defect breaks them on a loaded 2-core machine (medians: a
+//! Bounds are set where only a defect breaks them on this 2-core machine. Medians always (a
 //! consumer that polls instead of waking on events, or a hop that queues, moves a median by
-//! milliseconds; tails are scheduling and are left to the benchmarks). Each test flies in its
-//! own namespace; the flight's own watchdog ends it. Needs the workspace's binaries beside
-//! this one (`cargo test --workspace --release`, as scripts/test runs) and the .venv.
+//! milliseconds). Tails (p99) when the flight chain runs with its SCHED_FIFO priorities
+//! (`sitl.realtime`, granted to root, as CI runs): hop p99 < 1 ms and state_to_wire p99 < 2 ms,
+//! the bounds, ≈ 4–7× what a flight measures here (docs/performance.md); normally
+//! scheduled, the renderer's work delays wake-ups by milliseconds, so there only gross bounds.
+//! As root the priorities must have been granted. The flights run one at a time (two at once
+//! on two cores would measure each other), each in its own namespace; the flight's own watchdog
+//! ends it. Needs the workspace's binaries beside this one (`cargo test --workspace --release`,
+//! as scripts/test runs) and the .venv.
 
 use remora::latency::GRAPH_HOP_TOPICS;
 use serde_json::Value;
@@ -19,7 +24,11 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// One flight at a time (the test harness runs tests in parallel threads).
+static ONE_FLIGHT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn fly(scenario: &str, tag: &str, env: &[(&str, &str)]) -> Value {
+    let _one = ONE_FLIGHT.lock().unwrap_or_else(|e| e.into_inner());
     let bin = PathBuf::from(env!("CARGO_BIN_EXE_remora"));
     assert!(
         bin.with_file_name("remora-mavlink").exists(),
@@ -47,6 +56,26 @@ fn fly(scenario: &str, tag: &str, env: &[(&str, &str)]) -> Value {
     report
 }
 
+/// Whether every process with a graph priority got it; as root it must have.
+fn realtime_granted(r: &Value) -> bool {
+    let got = &r["sitl"]["realtime_priority"];
+    let want = [
+        ("mavlink", 51),
+        ("control", 50),
+        ("guidance", 49),
+        ("estimator", 48),
+    ];
+    let granted = want.iter().all(|(n, prio)| got[*n].as_u64() == Some(*prio));
+    #[allow(unsafe_code)]
+    // SAFETY: geteuid has no side effects
+    let root = unsafe { libc::geteuid() } == 0;
+    assert!(
+        granted || !root,
+        "running as root, yet the SCHED_FIFO priorities were not all granted: {got}"
+    );
+    granted
+}
+
 fn p(v: &Value, q: &str) -> f64 {
     v[q].as_f64()
         .unwrap_or_else(|| panic!("{q} missing in {v}"))
@@ -56,6 +85,12 @@ fn p(v: &Value, q: &str) -> f64 {
 fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     let r = fly("scenarios/paper-circle-025-vision.toml", "full", &[]);
     let l = &r["latency_us"];
+    let realtime = realtime_granted(&r);
+    let (hop_p99_us, s2w_p99_us) = if realtime {
+        (1_000.0, 2_000.0)
+    } else {
+        (50_000.0, 50_000.0)
+    };
     // every graph hop, and the camera's, measured on many samples
     for topic in GRAPH_HOP_TOPICS
         .iter()
@@ -65,7 +100,10 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
         assert!(h["n"].as_u64().unwrap_or(0) >= 10, "hop {topic}: {h}");
         assert!(p(h, "p50") > 0.0 && p(h, "p50") <= p(h, "p99") && p(h, "p99") <= p(h, "max"));
         assert!(p(h, "p50") < 1_000.0, "hop {topic} median ≥ 1 ms: {h}");
-        assert!(p(h, "p99") < 50_000.0, "hop {topic} p99 ≥ 50 ms: {h}");
+        assert!(
+            p(h, "p99") < hop_p99_us,
+            "hop {topic} p99 ≥ {hop_p99_us} µs: {h}"
+        );
     }
     let s2w = &l["state_to_wire"];
     assert!(s2w["n"].as_u64().unwrap() >= 100, "{s2w}");
@@ -73,15 +111,25 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
         p(s2w, "p50") < 2_000.0,
         "state_to_wire median ≥ 2 ms: {s2w}"
     );
-    assert!(p(s2w, "p99") < 50_000.0, "state_to_wire p99 ≥ 50 ms: {s2w}");
+    assert!(
+        p(s2w, "p99") < s2w_p99_us,
+        "state_to_wire p99 ≥ {s2w_p99_us} µs: {s2w}"
+    );
     let c2w = &l["capture_to_wire"];
     assert!(c2w["n"].as_u64().unwrap() >= 10, "{c2w}");
-    // a capture reaches the wire after the detector, the 50 Hz guidance and the next state:
-    // never faster than detection, and within a few frame periods unless something is stuck
+    // a capture reaches the wire after the detector and the next state: never faster than
+    // detection, and within a few frame periods unless something is stuck
     assert!(p(c2w, "p50") > p(&l["stages"]["detection"], "p50"), "{l}");
     assert!(
         p(c2w, "p99") < 500_000.0,
         "capture_to_wire p99 ≥ 0.5 s: {c2w}"
+    );
+    // guidance steps on an estimate carrying a new capture, not on its next 50 Hz tick: its
+    // stage (estimate published → reference published) is a hop and a step, not ≈ 10 ms
+    let guidance = p(&l["stages"]["guidance"], "p50");
+    assert!(
+        guidance < 2_000.0,
+        "guidance stage median {guidance} µs: {l}"
     );
     for stage in [
         "camera",

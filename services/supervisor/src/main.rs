@@ -43,10 +43,12 @@ fn main() -> ExitCode {
 fn run(config: remora_config::Config) -> anyhow::Result<()> {
     let limits = config.inputs.clone();
     let bus = Bus::open(&config.vehicle.namespace, "supervisor")?;
-    let estimates = bus.subscriber::<CarrierEstimate>(SubscriberOptions::latest())?;
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::latest())?;
-    let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest())?;
-    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest())?;
+    // read on the tick: no listener, so publishers spend no wake-up on the supervisor
+    let polled = SubscriberOptions::latest().polled();
+    let estimates = bus.subscriber::<CarrierEstimate>(polled)?;
+    let states = bus.subscriber::<FollowerState>(polled)?;
+    let statuses = bus.subscriber::<AutopilotStatus>(polled)?;
+    let references = bus.subscriber::<VelocityReference>(polled)?;
     let mut commands = bus.publisher::<SupervisorCommand>()?;
     let ns = InputLimits::ns;
     let mut gates = [

@@ -19,6 +19,25 @@ pub struct ChildSpec {
     pub args: Vec<String>,
     /// Restart it when it exits (false for one-shot helpers).
     pub restart: bool,
+    /// SCHED_FIFO priority (1..=99) set in the child before it runs its program, so every
+    /// thread it creates inherits it; 0 = normal scheduling. Without the privilege (root or
+    /// CAP_SYS_NICE) the child runs at normal priority: see [`realtime_priority_of`].
+    pub realtime_priority: u8,
+}
+
+/// The SCHED_FIFO priority a running process has, `None` if it is normally scheduled (or
+/// gone).
+pub fn realtime_priority_of(pid: u32) -> Option<u8> {
+    #[allow(unsafe_code)]
+    // SAFETY: plain syscalls on a pid, writing only into the local `param`.
+    unsafe {
+        let pid = pid as libc::pid_t;
+        if libc::sched_getscheduler(pid) & !libc::SCHED_RESET_ON_FORK != libc::SCHED_FIFO {
+            return None;
+        }
+        let mut param = libc::sched_param { sched_priority: 0 };
+        (libc::sched_getparam(pid, &mut param) == 0).then_some(param.sched_priority as u8)
+    }
 }
 
 /// Restart policy: delay doubling from `backoff` to `backoff_max`, at most `limit` restarts.
@@ -107,11 +126,30 @@ impl ProcessSet {
             .open(self.log_path(&spec.name))
             .with_context(|| format!("opening the log of {}", spec.name))?;
         let err = log.try_clone()?;
-        Command::new(&spec.program)
+        let mut command = Command::new(&spec.program);
+        command
             .args(&spec.args)
             .stdin(Stdio::null())
             .stdout(log)
-            .stderr(err)
+            .stderr(err);
+        if spec.realtime_priority > 0 {
+            use std::os::unix::process::CommandExt;
+            let param = libc::sched_param {
+                sched_priority: i32::from(spec.realtime_priority.min(99)),
+            };
+            #[allow(unsafe_code)]
+            // SAFETY: runs in the forked child before exec and only makes one syscall
+            // (async-signal-safe), reading the `param` copied into the closure. A refusal
+            // (EPERM) is not an error: the child then runs normally scheduled, which the
+            // caller can see with `realtime_priority_of`.
+            unsafe {
+                command.pre_exec(move || {
+                    libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+                    Ok(())
+                });
+            }
+        }
+        command
             .spawn()
             .with_context(|| format!("starting {} ({})", spec.name, spec.program.display()))
     }
@@ -296,6 +334,7 @@ mod tests {
             program: "/bin/sh".into(),
             args: vec!["-c".into(), script.into()],
             restart: true,
+            realtime_priority: 0,
         }
     }
 
@@ -381,6 +420,38 @@ mod tests {
     }
 
     #[test]
+    fn a_realtime_child_runs_with_its_priority_or_normally_without_the_privilege() {
+        let dir = std::env::temp_dir().join(format!("remora-proc-rt-{}", std::process::id()));
+        let mut set = ProcessSet::new(&dir, policy(0)).unwrap();
+        let normal = set.start(sh("normal", "sleep 5")).unwrap();
+        let mut rt = sh("rt", "sleep 5");
+        rt.realtime_priority = 42;
+        let rt = set.start(rt).unwrap();
+        assert_eq!(realtime_priority_of(normal), None);
+        // SAFETY: geteuid has no side effects
+        #[allow(unsafe_code)]
+        let root = unsafe { libc::geteuid() } == 0;
+        let may = root || {
+            // without root: only if this process itself may (CAP_SYS_NICE / RLIMIT_RTPRIO)
+            let param = libc::sched_param { sched_priority: 1 };
+            #[allow(unsafe_code)]
+            // SAFETY: a syscall on this process's own pid with a local param
+            let ok = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+            if ok {
+                let normal = libc::sched_param { sched_priority: 0 };
+                #[allow(unsafe_code)]
+                // SAFETY: as above, back to normal scheduling
+                unsafe {
+                    libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal)
+                };
+            }
+            ok
+        };
+        assert_eq!(realtime_priority_of(rt), may.then_some(42));
+        set.stop_all(Duration::from_secs(1));
+    }
+
+    #[test]
     fn a_missing_binary_is_a_clear_error() {
         let dir = std::env::temp_dir().join(format!("remora-proc-missing-{}", std::process::id()));
         let mut set = ProcessSet::new(&dir, policy(1)).unwrap();
@@ -390,6 +461,7 @@ mod tests {
                 program: "/nonexistent/remora-x".into(),
                 args: vec![],
                 restart: true,
+                realtime_priority: 0,
             })
             .unwrap_err();
         assert!(

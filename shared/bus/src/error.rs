@@ -112,6 +112,9 @@ pub enum BusError {
     /// Something could not be attached to the WaitSet.
     #[error("cannot attach to WaitSet: {0}")]
     WaitSetAttach(WaitSetAttachmentError),
+    /// A subscriber created with [`crate::SubscriberOptions::polled`] has no listener.
+    #[error("{service}: a polled subscriber (no listener) cannot be waited on")]
+    NotWakeable { service: String },
     /// More than [`crate::Waiter::CAPACITY`] attachments.
     #[error("a Waiter holds at most {0} attachments")]
     TooManyAttachments(usize),

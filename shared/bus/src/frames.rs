@@ -188,7 +188,8 @@ impl Frame {
 pub struct FrameSubscriber {
     service: String,
     subscriber: IoxSubscriber<Ipc, [u8], FrameHeader>,
-    listener: Listener<Ipc>,
+    /// `None` for a polled subscriber.
+    listener: Option<Listener<Ipc>>,
 }
 
 impl FrameSubscriber {
@@ -232,7 +233,7 @@ impl FrameSubscriber {
 
     /// Blocks until a publisher notifies or `timeout` passes; see [`crate::Subscriber::wait`].
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        wait(&self.service, &self.listener, timeout)
+        wait(&self.service, self.listener()?, timeout)
     }
 
     /// `remora/<namespace>/camera_frame`.
@@ -240,8 +241,10 @@ impl FrameSubscriber {
         &self.service
     }
 
-    /// The listener of the topic's event service.
-    pub fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
+    /// The listener of the topic's event service; [`BusError::NotWakeable`] if polled.
+    pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
+        self.listener.as_ref().ok_or_else(|| BusError::NotWakeable {
+            service: self.service.clone(),
+        })
     }
 }

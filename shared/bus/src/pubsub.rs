@@ -124,7 +124,8 @@ pub struct Received<T> {
 pub struct Subscriber<T: Message> {
     service: String,
     subscriber: IoxSubscriber<Ipc, T, ()>,
-    listener: Listener<Ipc>,
+    /// `None` for a polled subscriber ([`SubscriberOptions::polled`]).
+    listener: Option<Listener<Ipc>>,
 }
 
 impl<T: Message> Subscriber<T> {
@@ -178,8 +179,9 @@ impl<T: Message> Subscriber<T> {
     /// Blocks until a publisher notifies or `timeout` passes (for a service with a single
     /// input; several inputs: use a [`crate::Waiter`]). Consumes the pending notifications;
     /// returns whether there were any. Drain with [`Subscriber::receive`] afterwards.
+    /// [`BusError::NotWakeable`] for a polled subscriber.
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        wait(&self.service, &self.listener, timeout)
+        wait(&self.service, self.listener()?, timeout)
     }
 
     /// `remora/<namespace>/<topic>`.
@@ -187,18 +189,21 @@ impl<T: Message> Subscriber<T> {
         &self.service
     }
 
-    /// The listener of the topic's event service.
-    pub fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
+    /// The listener of the topic's event service; [`BusError::NotWakeable`] for a polled
+    /// subscriber.
+    pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
+        self.listener.as_ref().ok_or_else(|| BusError::NotWakeable {
+            service: self.service.clone(),
+        })
     }
 }
 
-/// A subscriber and the listener that wakes on its topic.
-pub(crate) type SubscriberPorts<P, H> = (IoxSubscriber<Ipc, P, H>, Listener<Ipc>);
+/// A subscriber and the listener that wakes on its topic (none if polled).
+pub(crate) type SubscriberPorts<P, H> = (IoxSubscriber<Ipc, P, H>, Option<Listener<Ipc>>);
 
-/// The subscriber side of a topic (fixed-size samples or frames): its listener, then its
-/// subscriber. The listener comes first, so a notification sent between the two creations is
-/// not lost.
+/// The subscriber side of a topic (fixed-size samples or frames): its listener (unless
+/// `options.wake` is false), then its subscriber. The listener comes first, so a notification
+/// sent between the two creations is not lost.
 pub(crate) fn create_subscriber<P, H>(
     service: &str,
     pubsub: &publish_subscribe::PortFactory<Ipc, P, H>,
@@ -209,14 +214,19 @@ where
     P: Debug + IceoryxSend + ?Sized + 'static,
     H: Debug + ZeroCopySend,
 {
-    let listener =
-        events
-            .listener_builder()
-            .create()
-            .map_err(|source| BusError::CreateListener {
-                service: service.to_owned(),
-                source,
-            })?;
+    let listener = if options.wake {
+        Some(
+            events
+                .listener_builder()
+                .create()
+                .map_err(|source| BusError::CreateListener {
+                    service: service.to_owned(),
+                    source,
+                })?,
+        )
+    } else {
+        None
+    };
     // history_request must be explicit: iceoryx2's default is the service's history size
     let subscriber = pubsub
         .subscriber_builder()

@@ -52,6 +52,12 @@ pub struct SubscriberOptions {
     /// 0..=`history_size`. iceoryx2 delivers them on the publisher's next send (not on
     /// connection), ahead of the new sample: the buffer must hold `history + 1`.
     pub history: usize,
+    /// Whether the subscriber has a listener, i.e. can wake a [`crate::Waiter`]. Every
+    /// listener costs the publisher one more wake-up per sample (a syscall and, on an idle
+    /// core, an inter-processor interrupt, ≈ 9 µs each on the development VM, `cargo bench -p
+    /// remora --bench transport`), paid before the listeners created after it are woken. An
+    /// input read only when something else wakes the consumer is [`SubscriberOptions::polled`].
+    pub wake: bool,
 }
 
 impl SubscriberOptions {
@@ -62,6 +68,7 @@ impl SubscriberOptions {
         Self {
             buffer_size: 16,
             history: 0,
+            wake: true,
         }
     }
 
@@ -72,6 +79,7 @@ impl SubscriberOptions {
         Self {
             buffer_size: 1,
             history: 0,
+            wake: true,
         }
     }
 
@@ -80,6 +88,7 @@ impl SubscriberOptions {
         Self {
             buffer_size,
             history: 0,
+            wake: true,
         }
     }
 
@@ -88,6 +97,16 @@ impl SubscriberOptions {
         Self {
             buffer_size: 2,
             history: 0,
+            wake: true,
+        }
+    }
+
+    /// The same buffering without a listener: the consumer drains it when another input or
+    /// its own tick wakes it, and publishers do not spend a wake-up on it.
+    pub const fn polled(self) -> Self {
+        Self {
+            wake: false,
+            ..self
         }
     }
 

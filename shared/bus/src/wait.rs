@@ -12,25 +12,25 @@ use std::time::Duration;
 
 /// Anything a [`Waiter`] can wake on: something with a listener.
 pub trait Wakeable {
-    /// The listener notified when new data is available.
-    fn listener(&self) -> &Listener<Ipc>;
+    /// The listener notified when new data is available ([`BusError::NotWakeable`] if none).
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError>;
 }
 
 impl<T: Message> Wakeable for Subscriber<T> {
-    fn listener(&self) -> &Listener<Ipc> {
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
         Subscriber::listener(self)
     }
 }
 
 impl Wakeable for FrameSubscriber {
-    fn listener(&self) -> &Listener<Ipc> {
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
         FrameSubscriber::listener(self)
     }
 }
 
 impl Wakeable for Listener<Ipc> {
-    fn listener(&self) -> &Listener<Ipc> {
-        self
+    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
+        Ok(self)
     }
 }
 
@@ -130,7 +130,7 @@ impl<'w, 'a> Waiter<'w, 'a> {
     /// Wakes when `source` is notified (new samples).
     pub fn attach(&mut self, source: &'a impl Wakeable) -> Result<WakeSource, BusError> {
         self.check_capacity()?;
-        let listener = source.listener();
+        let listener = source.listener()?;
         let guard = self
             .waitset
             .attach_notification(listener)
@@ -146,7 +146,7 @@ impl<'w, 'a> Waiter<'w, 'a> {
         deadline: Duration,
     ) -> Result<WakeSource, BusError> {
         self.check_capacity()?;
-        let listener = source.listener();
+        let listener = source.listener()?;
         let guard = self
             .waitset
             .attach_deadline(listener, deadline)

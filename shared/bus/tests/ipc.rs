@@ -8,8 +8,8 @@
 use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::CallbackProgression;
 use remora_bus::{
-    Bus, FramePublisherOptions, InputGate, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns,
-    remove_dead_nodes,
+    Bus, BusError, FramePublisherOptions, InputGate, Ipc, Subscriber, SubscriberOptions, WaitSet,
+    now_ns, remove_dead_nodes,
 };
 use remora_core::{Quat, Vec3};
 use remora_msgs::{FollowerState, FrameHeader, Header, PixelFormat};
@@ -32,6 +32,10 @@ const HEIGHT: u32 = 240;
 type TestFn = fn(&str);
 
 const TESTS: &[(&str, TestFn)] = &[
+    (
+        "a_polled_subscriber_receives_everything_but_cannot_be_waited_on",
+        a_polled_subscriber_receives_everything_but_cannot_be_waited_on,
+    ),
     (
         "follower_state_crosses_processes_in_order_woken_by_events",
         follower_state_crosses_processes_in_order_woken_by_events,
@@ -306,6 +310,39 @@ fn follower_state_crosses_processes_in_order_woken_by_events(ns: &str) {
     peer.finish();
 }
 
+/// GIVEN a polled subscriber (no listener) beside a woken one WHEN another process publishes N
+/// FollowerStates THEN the polled one holds all N, the same samples in the same order; it cannot
+/// be attached to a Waiter nor waited on (a clear error, not a wait that never ends).
+fn a_polled_subscriber_receives_everything_but_cannot_be_waited_on(ns: &str) {
+    let bus = Bus::open(ns, "test-polled").expect("bus");
+    let woken = bus
+        .subscriber::<FollowerState>(SubscriberOptions::lossless(64))
+        .expect("subscriber");
+    let polled = bus
+        .subscriber::<FollowerState>(SubscriberOptions::lossless(64).polled())
+        .expect("polled subscriber");
+    let waitset = WaitSet::new().expect("waitset");
+    let mut waiter = waitset.waiter();
+    let err = waiter
+        .attach(&polled)
+        .expect_err("a polled subscriber has no listener");
+    assert!(matches!(err, BusError::NotWakeable { .. }), "{err}");
+    assert!(matches!(
+        polled.wait(Duration::from_millis(1)),
+        Err(BusError::NotWakeable { .. })
+    ));
+    let mut peer = Peer::spawn("publish_states", ns);
+    let got = receive_n(&woken, N_STATES as usize);
+    peer.expect_line("ready");
+    let mut polled_got = Vec::new();
+    polled
+        .drain(|rx| polled_got.push(rx.sample))
+        .expect("drain");
+    let samples: Vec<_> = got.iter().map(|rx| rx.sample).collect();
+    assert_eq!(polled_got, samples);
+    peer.finish();
+}
+
 /// GIVEN an InputGate WHEN another process sends good, NaN, stale, replayed and good samples
 /// THEN the two good ones are admitted and each fault is refused and counted under its reason.
 fn input_gate_rejects_nan_out_of_order_and_stale_samples_from_another_process(ns: &str) {
@@ -463,6 +500,7 @@ fn late_subscriber_with_history_gets_the_last_sample(ns: &str) {
         .subscriber::<FollowerState>(SubscriberOptions {
             buffer_size: 4,
             history: 1,
+            wake: true,
         })
         .expect("subscriber");
     let before_next_send = sub.receive().expect("receive");

@@ -225,6 +225,12 @@ pub struct SitlParams {
     pub setpoint_loss_timeout_s: f64,
     /// Normalised thrust that hovers the simulated airframe, (0, 1). Default 0.5.
     pub hover_thrust: f64,
+    /// Run the flight chain and the simulated autopilot with the graph's SCHED_FIFO priorities
+    /// (`graph::ProcessSpec::realtime_priority`, as the optional systemd drop-ins do on the
+    /// vehicle), so the renderer and other normal processes cannot delay a command. Needs root
+    /// or CAP_SYS_NICE; without it the flight runs normally scheduled and the report's
+    /// `realtime` says so. Default true.
+    pub realtime: bool,
 }
 
 impl Default for SitlParams {
@@ -238,6 +244,7 @@ impl Default for SitlParams {
             offboard_min_stream_s: 1.0,
             setpoint_loss_timeout_s: 1.0,
             hover_thrust: 0.5,
+            realtime: true,
         }
     }
 }

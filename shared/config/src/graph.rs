@@ -42,6 +42,12 @@ pub struct ProcessSpec {
     pub after: &'static [&'static str],
     /// Nominal publishing rate of its first output, Hz (0: event-driven, as its inputs).
     pub rate_hz: f64,
+    /// SCHED_FIFO priority when real-time scheduling is asked for (the optional systemd
+    /// drop-ins in deploy/systemd/realtime, `sitl.realtime` in SITL); 0 = normal scheduling.
+    /// Downstream above upstream (bridge > control > guidance > estimator), so a sample, once
+    /// produced, moves on before its producer runs again; the simulated autopilot (a separate
+    /// board on the vehicle) below the chain but above every normal process.
+    pub realtime_priority: u8,
 }
 
 use remora_msgs::{
@@ -61,6 +67,7 @@ pub const SIM: ProcessSpec = ProcessSpec {
     outputs: &[GROUND_TRUTH],
     after: &[],
     rate_hz: 200.0,
+    realtime_priority: 45,
 };
 
 /// The MAVLink bridge to the autopilot.
@@ -73,6 +80,7 @@ pub const MAVLINK: ProcessSpec = ProcessSpec {
     outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS],
     after: &["sim"],
     rate_hz: 200.0,
+    realtime_priority: 51,
 };
 
 /// The camera measurement model (SITL, `[camera] model = "measurement"`).
@@ -85,6 +93,7 @@ pub const CAMERA_MODEL: ProcessSpec = ProcessSpec {
     outputs: &[MARKER],
     after: &["sim"],
     rate_hz: 30.0,
+    realtime_priority: 0,
 };
 
 /// The SITL camera with real pixels (`[camera] model = "render"`).
@@ -97,6 +106,7 @@ pub const CAMERA_RENDER: ProcessSpec = ProcessSpec {
     outputs: &[CAMERA_FRAME],
     after: &["sim"],
     rate_hz: 30.0,
+    realtime_priority: 0,
 };
 
 /// The vision process: camera (or rendered frames) → ArUco → MarkerMeasurement.
@@ -109,6 +119,7 @@ pub const VISION: ProcessSpec = ProcessSpec {
     outputs: &[MARKER],
     after: &[],
     rate_hz: 30.0,
+    realtime_priority: 0,
 };
 
 pub const ESTIMATOR: ProcessSpec = ProcessSpec {
@@ -120,8 +131,10 @@ pub const ESTIMATOR: ProcessSpec = ProcessSpec {
     outputs: &[CARRIER_ESTIMATE],
     after: &["mavlink"],
     rate_hz: 100.0,
+    realtime_priority: 48,
 };
 
+/// Steps on its 50 Hz tick and at once on an estimate carrying a new capture.
 pub const GUIDANCE: ProcessSpec = ProcessSpec {
     name: "guidance",
     binary: "remora-guidance",
@@ -131,6 +144,7 @@ pub const GUIDANCE: ProcessSpec = ProcessSpec {
     outputs: &[VELOCITY_REFERENCE],
     after: &["estimator", "supervisor"],
     rate_hz: 50.0,
+    realtime_priority: 49,
 };
 
 pub const CONTROL: ProcessSpec = ProcessSpec {
@@ -142,6 +156,7 @@ pub const CONTROL: ProcessSpec = ProcessSpec {
     outputs: &[RATE_THRUST],
     after: &["guidance"],
     rate_hz: 0.0,
+    realtime_priority: 50,
 };
 
 pub const RECORDER: ProcessSpec = ProcessSpec {
@@ -163,6 +178,7 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
     outputs: &[],
     after: &[],
     rate_hz: 0.0,
+    realtime_priority: 40,
 };
 
 /// The supervisor (under systemd: monitor and failsafes only).
@@ -181,6 +197,7 @@ pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     outputs: &[SUPERVISOR_COMMAND],
     after: &["mavlink"],
     rate_hz: 20.0,
+    realtime_priority: 0,
 };
 
 /// The processes of a SITL flight in start order, with the measurement-model camera or the

@@ -4,8 +4,8 @@
 //! | dir | topic | type | rate | buffer / gate |
 //! |---|---|---|---|---|
 //! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16); `inputs.follower_state_max_age_s` |
-//! | in | `velocity_reference` | VelocityReference | 50 Hz | latest (1); `inputs.velocity_reference_max_age_s` |
-//! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | latest (1); `inputs.autopilot_status_max_age_s` |
+//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | latest (1), polled; `inputs.velocity_reference_max_age_s` |
+//! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | latest (1), polled; `inputs.autopilot_status_max_age_s` |
 //! | out | `rate_thrust` | RateThrustCommand | one per fresh FollowerState | stamp = state's, origin = reference's, mode copied |
 //!
 //! A command answers every admitted FollowerState while the newest reference is fresh and valid;
@@ -54,8 +54,9 @@ fn run(config: &Config) -> Result<()> {
     let limits = &config.inputs;
     let bus = Bus::open(ns, "control").context("opening the bus")?;
     let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream())?;
-    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest())?;
-    let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest())?;
+    // read when a state wakes the loop: no listeners, so only states wake it
+    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest().polled())?;
+    let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest().polled())?;
     let mut commands = bus.publisher::<RateThrustCommand>()?;
 
     let ref_age = InputLimits::ns(limits.velocity_reference_max_age_s);
@@ -80,9 +81,7 @@ fn run(config: &Config) -> Result<()> {
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
-    let on_state = waiter.attach(&states)?;
-    waiter.attach(&references)?;
-    waiter.attach(&statuses)?;
+    waiter.attach(&states)?;
     eprintln!(
         "{NAME}: ready (namespace {ns}, {:?} velocity law, publishing {})",
         law.controller().kind(),
@@ -110,9 +109,6 @@ fn run(config: &Config) -> Result<()> {
             && status_gate.admit(&rx, now).is_ok()
         {
             status = Some(rx.sample);
-        }
-        if !wake.fired(on_state) {
-            continue;
         }
         while let Some(rx) = states.receive()? {
             let now = now_ns();

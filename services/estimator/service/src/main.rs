@@ -3,7 +3,7 @@
 //!
 //! | dir | topic | type | rate | buffer / gate |
 //! |---|---|---|---|---|
-//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16); `inputs.follower_state_max_age_s` |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16), polled: drained on each wake-up; `inputs.follower_state_max_age_s` |
 //! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | stream (16); `inputs.marker_max_age_s` (capture → arrival) |
 //! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
 //!
@@ -50,7 +50,8 @@ fn run(config: &Config) -> Result<()> {
     let mut law = EstimatorService::new(config.estimator.clone())
         .map_err(|e| anyhow!("invalid estimator parameters:\n{e}"))?;
     let bus = Bus::open(ns, "estimator").context("opening the bus")?;
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream())?;
+    // drained on every wake-up (marker or tick): no listener, no wake-up per state
+    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream().polled())?;
     let markers = bus.subscriber::<MarkerMeasurement>(SubscriberOptions::stream())?;
     let mut estimates = bus.publisher::<CarrierEstimate>()?;
 
@@ -62,7 +63,6 @@ fn run(config: &Config) -> Result<()> {
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
-    waiter.attach(&states)?;
     let on_marker = waiter.attach(&markers)?;
     let tick = waiter.every(Duration::from_secs_f64(1.0 / config.estimator.rate_hz))?;
     eprintln!(

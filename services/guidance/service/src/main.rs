@@ -3,10 +3,15 @@
 //!
 //! | dir | topic | type | rate | buffer / gate |
 //! |---|---|---|---|---|
-//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | latest (1); `inputs.carrier_estimate_max_age_s` |
-//! | in | `follower_state` | FollowerState | ≈200 Hz | latest (1); `inputs.follower_state_max_age_s` |
-//! | in | `supervisor_command` | SupervisorCommand | 20 Hz | latest (1); `inputs.supervisor_command_max_age_s` |
-//! | out | `velocity_reference` | VelocityReference | `guidance.rate_hz` ticks (50 Hz) | stamp = Follower state's, origin = estimate's |
+//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | latest (1), wakes the loop; `inputs.carrier_estimate_max_age_s` |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | latest (1), polled; `inputs.follower_state_max_age_s` |
+//! | in | `supervisor_command` | SupervisorCommand | 20 Hz | latest (1), polled; `inputs.supervisor_command_max_age_s` |
+//! | out | `velocity_reference` | VelocityReference | `guidance.rate_hz` ticks (50 Hz) + one per new capture | stamp = Follower state's, origin = estimate's |
+//!
+//! A step runs on every tick and, at once, on an estimate carrying a capture not yet used (the
+//! estimator publishes right after each fusion): a new camera measurement reaches the
+//! reference without waiting up to one tick (20 ms at 50 Hz). The law takes no dt, so the extra
+//! steps change nothing but the age of the information behind the reference.
 //!
 //! Publishes only while the supervisor command is fresh and says Standby/Offboard/Hold/Abort and
 //! the Follower state is fresh; outside an abort also only on a fresh tracking or coasting
@@ -50,8 +55,9 @@ fn run(config: &Config) -> Result<()> {
     let limits = &config.inputs;
     let bus = Bus::open(ns, "guidance").context("opening the bus")?;
     let estimates = bus.subscriber::<CarrierEstimate>(SubscriberOptions::latest())?;
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::latest())?;
-    let commands = bus.subscriber::<SupervisorCommand>(SubscriberOptions::latest())?;
+    // read when an estimate or the tick wakes the loop: no listeners, no wake-ups of their own
+    let states = bus.subscriber::<FollowerState>(SubscriberOptions::latest().polled())?;
+    let commands = bus.subscriber::<SupervisorCommand>(SubscriberOptions::latest().polled())?;
     let mut references = bus.publisher::<VelocityReference>()?;
 
     let est_age = InputLimits::ns(limits.carrier_estimate_max_age_s);
@@ -70,8 +76,6 @@ fn run(config: &Config) -> Result<()> {
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
     waiter.attach(&estimates)?;
-    waiter.attach(&states)?;
-    waiter.attach(&commands)?;
     let tick = waiter.every(Duration::from_secs_f64(1.0 / config.guidance.rate_hz))?;
     eprintln!(
         "{NAME}: ready (namespace {ns}, {} Hz, publishing {})",
@@ -87,6 +91,8 @@ fn run(config: &Config) -> Result<()> {
     let mut last_mode = law.guidance().mode();
     let mut last_report_ns = now_ns();
     let mut reported_rejections = 0;
+    // capture (origin_ns) of the newest estimate a step has used
+    let mut last_origin_ns = 0;
     loop {
         watchdog.kick();
         let wake = waiter.wait()?;
@@ -94,9 +100,12 @@ fn run(config: &Config) -> Result<()> {
             break;
         }
         let now = now_ns();
+        let mut new_capture = false;
         if let Some(rx) = estimates.latest()?
             && gates[0].admit(&rx, now).is_ok()
         {
+            let origin = rx.sample.header.origin_ns;
+            new_capture = origin != 0 && origin != last_origin_ns;
             estimate.set(rx.sample, rx.sample.header.stamp_ns);
         }
         if let Some(rx) = states.latest()?
@@ -109,12 +118,15 @@ fn run(config: &Config) -> Result<()> {
         {
             command.set(rx.sample, rx.sample.header.stamp_ns);
         }
-        if !wake.fired(tick) {
+        if !wake.fired(tick) && !new_capture {
             continue;
         }
         let now = now_ns();
-        let (decision, reference) =
-            law.step(command.fresh(now), state.fresh(now), estimate.fresh(now));
+        let fresh_estimate = estimate.fresh(now);
+        if let Some(e) = fresh_estimate {
+            last_origin_ns = e.header.origin_ns;
+        }
+        let (decision, reference) = law.step(command.fresh(now), state.fresh(now), fresh_estimate);
         if let Some(reference) = reference {
             let seq = references.publish(reference)?;
             if seq == 1 {

@@ -6,7 +6,7 @@
 //! | `rate_thrust` RateThrustCommand (stream, buffer 16; gate max age = `mavlink.setpoint_timeout_s`) | SET_ATTITUDE_TARGET on the link, sent the moment a fresh valid command arrives (the "bytes on the socket" point of latency profiling) |
 //! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
 //! | `supervisor_command` SupervisorCommand (latest; gate max age = `inputs.supervisor_command_max_age_s`) | COMMAND_LONG DO_SET_MODE (offboard / hold), COMPONENT_ARM_DISARM (disarm on land) |
-//! | `carrier_estimate` CarrierEstimate (latest; gate max age = `inputs.carrier_estimate_max_age_s`) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
+//! | `carrier_estimate` CarrierEstimate (latest, polled on every wake-up; gate max age = `inputs.carrier_estimate_max_age_s`) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
 //! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz); HEARTBEAT (1 Hz) on the link |
 //!
 //! ```text
@@ -167,8 +167,10 @@ fn run(config: Config) -> Result<()> {
     let supervisor = bus
         .subscriber::<SupervisorCommand>(SubscriberOptions::latest())
         .context("supervisor_command subscriber")?;
+    // read on every wake-up (≥ 200 Hz with commands flowing, 100 Hz ticks otherwise): polled,
+    // so the estimator spends no wake-up on the bridge
     let carrier = bus
-        .subscriber::<CarrierEstimate>(SubscriberOptions::latest())
+        .subscriber::<CarrierEstimate>(SubscriberOptions::latest().polled())
         .context("carrier_estimate subscriber")?;
     let mut status_pub = bus
         .publisher::<remora_msgs::AutopilotStatus>()
@@ -215,7 +217,6 @@ fn run(config: Config) -> Result<()> {
     let on_command = waiter.attach(&commands)?;
     // Attached so that a new supervisor command wakes the loop; read on every wake (below).
     waiter.attach(&supervisor)?;
-    let on_carrier = waiter.attach(&carrier)?;
     let on_tick = waiter.every(TICK)?;
 
     // true if the bytes were handed to the socket
@@ -330,8 +331,7 @@ fn run(config: Config) -> Result<()> {
             }
         }
 
-        if wake.fired(on_carrier)
-            && let Some(rx) = carrier.latest()?
+        if let Some(rx) = carrier.latest()?
             && carrier_gate.admit(&rx, now_ns()).is_ok()
             && let Some(p) = follower_position
             && let Some(c) = carrier_in(&rx.sample, &p)

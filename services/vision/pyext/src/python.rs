@@ -152,11 +152,10 @@ impl Bus {
     /// Camera-frame subscriber on `camera_frame` (`buffer_size` ≤ 4 frames, newest kept).
     #[pyo3(signature = (buffer_size = 2))]
     fn frame_subscriber(&self, buffer_size: usize) -> PyResult<FrameSubscriber> {
-        let options = SubscriberOptions {
-            buffer_size,
-            history: 0,
-        };
-        let inner = self.bus()?.frame_subscriber(options).map_err(bus_err)?;
+        let inner = self
+            .bus()?
+            .frame_subscriber(buffer(buffer_size))
+            .map_err(bus_err)?;
         Ok(FrameSubscriber { inner: Some(inner) })
     }
 
