@@ -38,16 +38,7 @@ fn main() -> ExitCode {
         eprintln!("{NAME}: error: --scenario FILE is required (the camera, seed and faults)");
         return ExitCode::from(2);
     };
-    match run(&setup.config, scenario) {
-        Ok(()) => {
-            eprintln!("{NAME}: stopped");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("{NAME}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    service::finish(NAME, run(&setup.config, scenario))
 }
 
 fn run(config: &Config, scenario: &Scenario) -> Result<()> {

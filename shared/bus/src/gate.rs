@@ -212,6 +212,42 @@ impl InputGate {
     }
 }
 
+/// Rate-limited summary of a service's input rejections for its stderr: a line when the total
+/// changed, at most once per `period_ns`.
+#[derive(Debug, Clone)]
+pub struct RejectionLog {
+    period_ns: u64,
+    last_line_ns: u64,
+    reported: u64,
+}
+
+impl RejectionLog {
+    /// Starting at `now_ns` (the first line comes `period_ns` later at the earliest).
+    pub fn new(period_ns: u64, now_ns: u64) -> Self {
+        Self {
+            period_ns,
+            last_line_ns: now_ns,
+            reported: 0,
+        }
+    }
+
+    /// `inputs rejected: <topic> <counters>; …` if the gates' total of rejections changed
+    /// since the last line and the period has passed.
+    pub fn line(&mut self, gates: &[&InputGate], now_ns: u64) -> Option<String> {
+        let total: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
+        if total == self.reported || now_ns.saturating_sub(self.last_line_ns) < self.period_ns {
+            return None;
+        }
+        self.reported = total;
+        self.last_line_ns = now_ns;
+        let parts: Vec<String> = gates
+            .iter()
+            .map(|g| format!("{} {:?}", g.topic(), g.counters()))
+            .collect();
+        Some(format!("inputs rejected: {}", parts.join("; ")))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -234,6 +270,40 @@ mod tests {
             publisher: PublisherId(publisher),
             received_ns: stamp_ns,
         }
+    }
+
+    #[test]
+    fn the_rejection_log_speaks_only_of_changes_and_at_most_once_per_period() {
+        let mut log = RejectionLog::new(5_000 * MS, 0);
+        let mut gate = InputGate::new("follower_state", 20 * MS);
+        let other = InputGate::new("marker", 20 * MS);
+        gate.admit(&rx(1, 100 * MS, 1), 100 * MS).unwrap();
+        assert_eq!(
+            log.line(&[&gate, &other], 6_000 * MS),
+            None,
+            "nothing rejected"
+        );
+        assert!(gate.admit(&rx(1, 100 * MS, 1), 6_000 * MS).is_err()); // stale replay
+        let line = log
+            .line(&[&gate, &other], 6_000 * MS)
+            .expect("a change, period passed");
+        assert!(
+            line.starts_with("inputs rejected: follower_state "),
+            "{line}"
+        );
+        assert!(line.contains("; marker "), "{line}");
+        assert!(gate.admit(&rx(1, 100 * MS, 1), 7_000 * MS).is_err());
+        assert_eq!(
+            log.line(&[&gate, &other], 7_000 * MS),
+            None,
+            "within the period"
+        );
+        assert!(log.line(&[&gate, &other], 11_000 * MS).is_some());
+        assert_eq!(
+            log.line(&[&gate, &other], 20_000 * MS),
+            None,
+            "no change since"
+        );
     }
 
     #[test]

@@ -72,7 +72,7 @@ pub use bus::{Bus, BusOptions, CleanupReport, remove_dead_nodes};
 pub use clock::now_ns;
 pub use error::BusError;
 pub use frames::{Frame, FramePublisher, FramePublisherOptions, FrameSubscriber};
-pub use gate::{GateCounters, InputGate, Rejection};
+pub use gate::{GateCounters, InputGate, Rejection, RejectionLog};
 pub use names::{SERVICE_PREFIX, service_name, validate_name};
 pub use pubsub::{Publisher, PublisherId, Received, Subscriber};
 pub use qos::{FRAME_QOS, SAMPLE_QOS, ServiceQos, SubscriberOptions};

@@ -8,7 +8,9 @@
 //! `--namespace` overrides `vehicle.namespace`. `--check-config` validates and exits.
 
 use crate::{Config, Scenario};
+use std::fmt::Display;
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 /// Parsed service arguments.
 #[derive(Debug, Clone, Default)]
@@ -127,6 +129,31 @@ pub fn start(name: &str, extra_keys: &[&str]) -> Option<(ServiceArgs, ServiceSet
         return None;
     }
     Some((args, setup))
+}
+
+/// The standard end of a service `main`: `<name>: stopped` and status 0 after a clean stop
+/// (SIGINT/SIGTERM), `<name>: error: …` with the whole cause chain (`{:#}`) and status 1 on an
+/// error of the running service.
+pub fn finish<E: Display>(name: &str, result: Result<(), E>) -> ExitCode {
+    match result {
+        Ok(()) => {
+            eprintln!("{name}: stopped");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{name}: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// [`start`], then `run` with the configuration, then [`finish`]: the whole `main` of a
+/// service that needs nothing but its configuration.
+pub fn main<E: Display>(name: &str, run: impl FnOnce(&Config) -> Result<(), E>) -> ExitCode {
+    let Some((_args, setup)) = start(name, &[]) else {
+        return ExitCode::SUCCESS;
+    };
+    finish(name, run(&setup.config))
 }
 
 #[cfg(test)]

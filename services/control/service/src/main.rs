@@ -24,7 +24,7 @@
 //! error, 2 on bad arguments or configuration.
 
 use anyhow::{Context, Result};
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_bus::{Bus, InputGate, RejectionLog, SubscriberOptions, WaitSet, now_ns};
 use remora_config::{Config, InputLimits, service};
 use remora_control_service::{ControlService, StepOutcome, fresh};
 use remora_msgs::{AutopilotStatus, FollowerState, RateThrustCommand, VelocityReference};
@@ -34,19 +34,7 @@ const NAME: &str = "remora-control";
 const REPORT_EVERY_NS: u64 = 5_000_000_000;
 
 fn main() -> ExitCode {
-    let Some((_args, setup)) = service::start(NAME, &[]) else {
-        return ExitCode::SUCCESS;
-    };
-    match run(&setup.config) {
-        Ok(()) => {
-            eprintln!("{NAME}: stopped");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("{NAME}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    service::main(NAME, run)
 }
 
 fn run(config: &Config) -> Result<()> {
@@ -92,8 +80,7 @@ fn run(config: &Config) -> Result<()> {
 
     let mut was_commanding: Option<bool> = None;
     let mut was_adapting = false;
-    let mut last_report_ns = now_ns();
-    let mut reported_rejections = 0;
+    let mut rejection_log = RejectionLog::new(REPORT_EVERY_NS, now_ns());
     loop {
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
@@ -154,16 +141,8 @@ fn run(config: &Config) -> Result<()> {
                 was_commanding = Some(commanding);
             }
         }
-        let gates = [&state_gate, &ref_gate, &status_gate];
-        let rejections: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
-        if rejections != reported_rejections && now - last_report_ns >= REPORT_EVERY_NS {
-            let summary: Vec<String> = gates
-                .iter()
-                .map(|g| format!("{} {:?}", g.topic(), g.counters()))
-                .collect();
-            eprintln!("{NAME}: inputs rejected: {}", summary.join("; "));
-            reported_rejections = rejections;
-            last_report_ns = now;
+        if let Some(line) = rejection_log.line(&[&state_gate, &ref_gate, &status_gate], now) {
+            eprintln!("{NAME}: {line}");
         }
     }
     Ok(())

@@ -29,19 +29,7 @@ const NAME: &str = "remora-estimator";
 const REPORT_EVERY_NS: u64 = 5_000_000_000;
 
 fn main() -> ExitCode {
-    let Some((_args, setup)) = service::start(NAME, &[]) else {
-        return ExitCode::SUCCESS;
-    };
-    match run(&setup.config) {
-        Ok(()) => {
-            eprintln!("{NAME}: stopped");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("{NAME}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    service::main(NAME, run)
 }
 
 fn run(config: &Config) -> Result<()> {

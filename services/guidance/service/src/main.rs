@@ -24,7 +24,7 @@
 //! error, 2 on bad arguments or configuration.
 
 use anyhow::{Context, Result};
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_bus::{Bus, InputGate, RejectionLog, SubscriberOptions, WaitSet, now_ns};
 use remora_config::{Config, InputLimits, service};
 use remora_guidance_service::{Decision, GuidanceService, Latest};
 use remora_msgs::{CarrierEstimate, FollowerState, SupervisorCommand, VelocityReference};
@@ -35,19 +35,7 @@ const NAME: &str = "remora-guidance";
 const REPORT_EVERY_NS: u64 = 5_000_000_000;
 
 fn main() -> ExitCode {
-    let Some((_args, setup)) = service::start(NAME, &[]) else {
-        return ExitCode::SUCCESS;
-    };
-    match run(&setup.config) {
-        Ok(()) => {
-            eprintln!("{NAME}: stopped");
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("{NAME}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    service::main(NAME, run)
 }
 
 fn run(config: &Config) -> Result<()> {
@@ -89,8 +77,7 @@ fn run(config: &Config) -> Result<()> {
 
     let mut last_decision: Option<Decision> = None;
     let mut last_mode = law.guidance().mode();
-    let mut last_report_ns = now_ns();
-    let mut reported_rejections = 0;
+    let mut rejection_log = RejectionLog::new(REPORT_EVERY_NS, now_ns());
     // capture (origin_ns) of the newest estimate a step has used
     let mut last_origin_ns = 0;
     loop {
@@ -146,15 +133,8 @@ fn run(config: &Config) -> Result<()> {
             );
             last_mode = mode;
         }
-        let rejections: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
-        if rejections != reported_rejections && now - last_report_ns >= REPORT_EVERY_NS {
-            let summary: Vec<String> = gates
-                .iter()
-                .map(|g| format!("{} {:?}", g.topic(), g.counters()))
-                .collect();
-            eprintln!("{NAME}: inputs rejected: {}", summary.join("; "));
-            reported_rejections = rejections;
-            last_report_ns = now;
+        if let Some(line) = rejection_log.line(&[&gates[0], &gates[1], &gates[2]], now) {
+            eprintln!("{NAME}: {line}");
         }
     }
     Ok(())

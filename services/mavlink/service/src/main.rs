@@ -66,13 +66,7 @@ fn main() -> ExitCode {
     let Some((_args, setup)) = service::start(NAME, &[]) else {
         return ExitCode::SUCCESS;
     };
-    match run(setup.config) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("{NAME}: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    service::finish(NAME, run(setup.config))
 }
 
 /// What the receive thread shares with the main thread.
@@ -391,8 +385,5 @@ fn run(config: Config) -> Result<()> {
     drop(waiter);
     drop((commands, supervisor, carrier, status_pub, sent_pub));
     drop(bus);
-    if result.is_ok() {
-        eprintln!("{NAME}: stopped");
-    }
     result
 }
