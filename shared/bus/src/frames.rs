@@ -1,7 +1,7 @@
 //! Camera frames: `[u8]` slices with a [`FrameHeader`] user header, zero-copy on the receiving
 //! side.
 
-use crate::pubsub::{PublisherId, create_notifier, create_subscriber, notify, wait};
+use crate::pubsub::{PublisherId, create_notifier, create_subscriber, listener_of, notify, wait};
 use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
 use iceoryx2::port::listener::Listener;
@@ -243,8 +243,6 @@ impl FrameSubscriber {
 
     /// The listener of the topic's event service; [`BusError::NotWakeable`] if polled.
     pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        self.listener.as_ref().ok_or_else(|| BusError::NotWakeable {
-            service: self.service.clone(),
-        })
+        listener_of(&self.service, &self.listener)
     }
 }

@@ -192,10 +192,18 @@ impl<T: Message> Subscriber<T> {
     /// The listener of the topic's event service; [`BusError::NotWakeable`] for a polled
     /// subscriber.
     pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        self.listener.as_ref().ok_or_else(|| BusError::NotWakeable {
-            service: self.service.clone(),
-        })
+        listener_of(&self.service, &self.listener)
     }
+}
+
+/// The listener of a subscriber of `service`, [`BusError::NotWakeable`] if it is polled.
+pub(crate) fn listener_of<'a>(
+    service: &str,
+    listener: &'a Option<Listener<Ipc>>,
+) -> Result<&'a Listener<Ipc>, BusError> {
+    listener.as_ref().ok_or_else(|| BusError::NotWakeable {
+        service: service.to_owned(),
+    })
 }
 
 /// A subscriber and the listener that wakes on its topic (none if polled).
