@@ -56,7 +56,11 @@ fn pace(n: u64, hz: u64, mut send: impl FnMut()) {
 
 #[derive(Clone, Copy, PartialEq)]
 enum Wake {
+    /// `Subscriber::wait` (the listener's own blocking wait).
     Event,
+    /// remora-bus's `Waiter` (iceoryx2 WaitSet), with a 10 ms tick attached as the services
+    /// have.
+    WaitSet,
     BusyPoll,
 }
 
@@ -89,12 +93,24 @@ fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, ahead: usize, ta
         let sub = bus
             .subscriber::<T>(SubscriberOptions::lossless(64))
             .expect("subscriber");
+        let waitset = remora_bus::WaitSet::new().expect("waitset");
+        let mut waiter = waitset.waiter();
+        if wake == Wake::WaitSet {
+            waiter.attach(&sub).expect("attach");
+            waiter.every(Duration::from_millis(10)).expect("tick");
+        }
         ready_tx.send(()).unwrap();
         let mut lat = Vec::with_capacity(n as usize);
         let deadline = Instant::now() + Duration::from_secs(60);
         while (lat.len() as u64) < n && Instant::now() < deadline {
-            if wake == Wake::Event {
-                let _ = sub.wait(Duration::from_millis(100)).expect("wait");
+            match wake {
+                Wake::Event => {
+                    let _ = sub.wait(Duration::from_millis(100)).expect("wait");
+                }
+                Wake::WaitSet => {
+                    let _ = waiter.wait().expect("wait");
+                }
+                Wake::BusyPoll => {}
             }
             while let Some(rx) = sub.receive().expect("receive") {
                 let now = now_ns();
@@ -182,6 +198,7 @@ fn case<T: Message>(name: &str, sample: T, n: u64, hz: u64) {
     println!("{name} ({} bytes), {n} samples at {hz} Hz:", size_of::<T>());
     let u = udp(sample, n, hz);
     let e = iceoryx2(sample, n, hz, Wake::Event, 0, &format!("{name}-event"));
+    let w = iceoryx2(sample, n, hz, Wake::WaitSet, 0, &format!("{name}-waitset"));
     let f = iceoryx2(sample, n, hz, Wake::Event, 4, &format!("{name}-fanout"));
     let b = iceoryx2(sample, n, hz, Wake::BusyPoll, 0, &format!("{name}-poll"));
     let q = hold_no_idle_exit().map(|qos| {
@@ -191,6 +208,7 @@ fn case<T: Message>(name: &str, sample: T, n: u64, hz: u64) {
         (d, u)
     });
     row("iceoryx2 event wake-up", &e, &u);
+    row("  via Waiter + 10 ms tick", &w, &u);
     row("  behind 4 listeners", &f, &u);
     if let Some((d, uq)) = &q {
         row("  cpu_dma_latency 0", d, uq);
