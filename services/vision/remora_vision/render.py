@@ -30,6 +30,7 @@ import argparse
 import math
 import signal
 import sys
+import time
 from collections import deque
 from dataclasses import dataclass
 
@@ -278,7 +279,9 @@ def main(argv=None) -> int:
     bus = truth_sub = frames = None
     try:
         bus = _bus.Bus(s.namespace, "camera")
-        truth_sub = bus.ground_truth_subscriber(16)
+        # drained on the camera's own clock (30 Hz ticks and frame releases): polled, so the
+        # 200 Hz ground truth wakes nothing here (the simulator's load stays off the graph)
+        truth_sub = bus.ground_truth_subscriber(16, polled=True)
         frames = bus.frame_publisher(params.width_px * params.height_px)
         return _loop(s, renderer, truth_sub, frames, _bus.now_ns)
     except _Shutdown:
@@ -307,7 +310,7 @@ def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
         now = now_ns()
         wake = min(next_tick, pending[0][0] if pending else next_tick)
         if wake > now:
-            truth_sub.wait(min(0.05, (wake - now) / 1e9))
+            time.sleep(min(0.05, (wake - now) / 1e9))
         while (t := truth_sub.receive()) is not None:
             truth = t
         now = now_ns()

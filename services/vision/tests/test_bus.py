@@ -120,6 +120,26 @@ def ground_truth(t_s, stamp_ns, x=0.05, y=-0.03, height=1.2):
     )
 
 
+def test_a_polled_ground_truth_subscriber_receives_all_and_refuses_to_wait(namespace):
+    with _bus.Bus(namespace, "pytest") as bus:
+        gt = bus.ground_truth_publisher()
+        polled = bus.ground_truth_subscriber(16, polled=True)
+        try:
+            with pytest.raises(_bus.BusError, match="polled"):
+                polled.wait(0.01)
+            now = _bus.now_ns()
+            for k in range(5):
+                gt.publish(ground_truth(k * 0.01, now + k))
+            got = []
+            while (t := polled.receive()) is not None:
+                got.append(t)
+            assert [t["stamp_ns"] for t in got] == [now + k for k in range(5)]
+            assert got[-1]["sim_time_s"] == pytest.approx(0.04)
+        finally:
+            gt.close()
+            polled.close()
+
+
 def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
     """GroundTruth (this test) -> python -m remora_vision.render -> frames -> python -m
     remora_vision -> MarkerMeasurement (this test): the SITL chain with real pixels."""

@@ -124,12 +124,22 @@ impl Bus {
         Ok(MarkerSubscriber { inner: Some(inner) })
     }
 
-    /// Subscriber of GroundTruth on `ground_truth`.
-    #[pyo3(signature = (buffer_size = 16))]
-    fn ground_truth_subscriber(&self, buffer_size: usize) -> PyResult<GroundTruthSubscriber> {
+    /// Subscriber of GroundTruth on `ground_truth`. `polled`: no listener (publishers spend no
+    /// wake-up on it; `wait()` then raises BusError): for a reader that drains on its own clock.
+    #[pyo3(signature = (buffer_size = 16, polled = false))]
+    fn ground_truth_subscriber(
+        &self,
+        buffer_size: usize,
+        polled: bool,
+    ) -> PyResult<GroundTruthSubscriber> {
+        let options = if polled {
+            buffer(buffer_size).polled()
+        } else {
+            buffer(buffer_size)
+        };
         let inner = self
             .bus()?
-            .subscriber::<GroundTruth>(buffer(buffer_size))
+            .subscriber::<GroundTruth>(options)
             .map_err(bus_err)?;
         Ok(GroundTruthSubscriber { inner: Some(inner) })
     }
