@@ -57,6 +57,10 @@ class DetectorStats:
     full_frame_searches: int = 0
 
 
+# Shortest candidate perimeter, as a fraction of the frame's larger side (OpenCV's default: 0.03).
+MIN_PERIMETER_RATE = 0.02
+
+
 @dataclass
 class Detector:
     calibration: Calibration
@@ -71,7 +75,7 @@ class Detector:
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         params.cornerRefinementWinSize = 3
         # small markers far away in QQVGA: allow short perimeters (default 0.03 of the image)
-        params.minMarkerPerimeterRate = 0.02
+        params.minMarkerPerimeterRate = MIN_PERIMETER_RATE
         self._params = params
         self._aruco = cv2.aruco.ArucoDetector(self.layout.aruco_dictionary(), params)
         self._roi = None  # (x0, y0, x1, y1)
@@ -88,7 +92,16 @@ class Detector:
             corners, ids, _ = self._aruco.detectMarkers(gray)
             return corners, ids
         x0, y0, x1, y1 = roi
+        # ArUco's perimeter limits are fractions of the searched image's larger side: in a small
+        # crop the same fraction admits far smaller candidates (noise contours), each then
+        # checked, which made ROI searches slower than full-frame ones (QVGA p99 2.6 vs 0.9
+        # ms). Keep the smallest candidate as many pixels as in the full frame.
+        full = max(gray.shape[:2])
+        self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE * full / max(x1 - x0, y1 - y0)
+        self._aruco.setDetectorParameters(self._params)
         corners, ids, _ = self._aruco.detectMarkers(gray[y0:y1, x0:x1])
+        self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE
+        self._aruco.setDetectorParameters(self._params)
         if ids is not None:
             off = np.array([x0, y0], np.float32)
             corners = tuple(c + off for c in corners)

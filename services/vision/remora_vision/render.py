@@ -302,7 +302,7 @@ def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
     latency_ns = int(s.latency_s * 1e9)
     next_tick = now_ns()
     truth = None
-    pending: deque = deque()  # (release_ns, frame, capture_ns, exposure_s)
+    pending: deque = deque()  # (release_ns, frame bytes, capture_ns, exposure_s)
     stale_ns = 500_000_000
     warned = False
     w, h = renderer.p.width_px, renderer.p.height_px
@@ -311,12 +311,13 @@ def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
         wake = min(next_tick, pending[0][0] if pending else next_tick)
         if wake > now:
             time.sleep(min(0.05, (wake - now) / 1e9))
-        while (t := truth_sub.receive()) is not None:
-            truth = t
+        # frames due first: draining the ground truth (dicts) would delay their release
         now = now_ns()
         while pending and pending[0][0] <= now:
-            _, img, capture_ns, exposure = pending.popleft()
-            frames.publish(img.tobytes(), width=w, height=h, capture_ns=capture_ns, pixel_format=0, exposure_s=exposure)
+            _, pixels, capture_ns, exposure = pending.popleft()
+            frames.publish(pixels, width=w, height=h, capture_ns=capture_ns, pixel_format=0, exposure_s=exposure)
+        while (t := truth_sub.receive()) is not None:
+            truth = t
         if now < next_tick:
             continue
         next_tick += period_ns
@@ -330,7 +331,8 @@ def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
         warned = False
         hidden = any(a <= truth["sim_time_s"] < a + d for a, d in s.marker_loss)
         img, exposure = render_truth(renderer, truth, s.mount, hidden)
-        pending.append((truth["stamp_ns"] + latency_ns, img, truth["stamp_ns"], exposure))
+        # bytes now, so that the release itself is one copy into shared memory
+        pending.append((truth["stamp_ns"] + latency_ns, img.tobytes(), truth["stamp_ns"], exposure))
 
 
 if __name__ == "__main__":
