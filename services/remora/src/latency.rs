@@ -4,7 +4,7 @@
 //! | measure | from | to | joined on |
 //! |---|---|---|---|
 //! | `hops[topic]` | `header.publish_ns` | the recorder's receive (`log_time`) | the sample itself |
-//! | `state_to_wire` | FollowerState stamp (bridge's receipt of the autopilot's message) | `setpoint_sent.publish_ns` (bytes handed to the socket) | every setpoint sent |
+//! | `state_to_wire` | FollowerState stamp (bridge's receipt of the autopilot's message) | `setpoint_sent.publish_ns` (bytes handed to the socket) | the setpoint answering each state (same stamp; control's re-answers on a new capture, stamped 1 ns later, are not answers) |
 //! | `capture_to_wire` | camera capture (`origin_ns`) | `setpoint_sent.publish_ns` | the first setpoint carrying a new capture |
 //! | `frame_to_wire` | camera frame in shared memory (`camera_frame.publish_ns`) | `setpoint_sent.publish_ns` | the first setpoint carrying that frame's capture (the graph's part, without the camera's own) |
 //! | `information_age` | camera capture | `setpoint_sent.publish_ns` | every setpoint with a capture (age of the vision information behind each command) |
@@ -221,11 +221,6 @@ impl LatencyReport {
         let mut sent = log.logged::<RateThrustCommand>(TOPIC_SETPOINT_SENT)?;
         sent.sort_by_key(|s| s.sample.header.publish_ns);
 
-        let state_to_wire = Dist::from_ns_pairs(
-            sent.iter()
-                .map(|s| (s.sample.header.publish_ns, s.sample.header.stamp_ns))
-                .collect::<Vec<_>>(),
-        );
         let with_origin = || sent.iter().filter(|s| s.sample.header.origin_ns != 0);
         let information_age = Dist::from_ns_pairs(
             with_origin()
@@ -276,6 +271,7 @@ impl LatencyReport {
                 .map(|s| (s.sample.header.stamp_ns, s.sample.header.publish_ns)),
         );
         let state_stamp: HashMap<u64, u64> = state_pub.keys().map(|s| (*s, *s)).collect();
+        let state_to_wire = stage(&wire_by_stamp, &state_stamp);
 
         let mut stages = BTreeMap::new();
         stages.insert("vision", stage(&marker_first, &captures));

@@ -117,8 +117,7 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     );
     let c2w = &l["capture_to_wire"];
     assert!(c2w["n"].as_u64().unwrap() >= 10, "{c2w}");
-    // a capture reaches the wire after the detector and the next state: never faster than
-    // detection, and within a few frame periods unless something is stuck
+    // a capture reaches the wire after the detector: never faster than detection, and within a few frame periods unless something is stuck
     assert!(p(c2w, "p50") > p(&l["stages"]["detection"], "p50"), "{l}");
     assert!(
         p(c2w, "p99") < 500_000.0,
@@ -131,6 +130,10 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
         guidance < 2_000.0,
         "guidance stage median {guidance} µs: {l}"
     );
+    // … and control answers a reference with a new capture at once with the last state, not at
+    // the next state (≈ 2.5 ms later on average at 200 Hz)
+    let control = p(&l["stages"]["control"], "p50");
+    assert!(control < 1_000.0, "control stage median {control} µs: {l}");
     for stage in [
         "camera",
         "detection",

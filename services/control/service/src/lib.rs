@@ -67,6 +67,8 @@ pub struct ControlService {
     controller: Controller,
     heading_enu_rad: f64,
     previous_stamp_ns: Option<u64>,
+    /// The state the last command answered and the capture (`origin_ns`) that command carried.
+    answered: Option<(FollowerState, u64)>,
 }
 
 impl ControlService {
@@ -76,6 +78,7 @@ impl ControlService {
             controller: Controller::new(params),
             heading_enu_rad,
             previous_stamp_ns: None,
+            answered: None,
         }
     }
 
@@ -101,12 +104,59 @@ impl ControlService {
         let Some((reference, law_ref)) = law_ref else {
             self.controller.reset();
             self.previous_stamp_ns = None;
+            self.answered = None;
             return StepOutcome::NoReference;
         };
+        self.previous_stamp_ns = Some(stamp_ns);
+        self.answered = Some((*state, reference.header.origin_ns));
+        let command = self.command(state, reference, law_ref, offboard, dt, stamp_ns);
+        StepOutcome::Command {
+            command,
+            adapting: offboard,
+        }
+    }
+
+    /// Answers the last answered state once more, at once, with a reference that carries a
+    /// capture the last command did not: a new camera measurement then reaches the autopilot
+    /// without waiting up to one state period (5 ms) for the next state. The law steps with
+    /// dt = 0, so its state does not advance (only the output is re-evaluated) and the next
+    /// state's dt is still measured from the state answered. Stamped 1 ns after that state:
+    /// the stream's stamps stay strictly increasing (the bridge sends only newer commands),
+    /// and latency profiling, which joins commands to states by stamp, does not count a
+    /// re-evaluation as an answer. `None` if no state was answered since the last reset, if
+    /// that state is older than `max_state_age_ns` at `now_ns`, or if the reference is invalid
+    /// or carries no new capture.
+    pub fn on_new_capture(
+        &mut self,
+        reference: &VelocityReference,
+        offboard: bool,
+        now_ns: u64,
+        max_state_age_ns: u64,
+    ) -> Option<RateThrustCommand> {
+        let (state, origin) = self.answered?;
+        let capture = reference.header.origin_ns;
+        let stamp_ns = state.header.stamp_ns;
+        if capture == 0 || capture == origin || now_ns.saturating_sub(stamp_ns) > max_state_age_ns {
+            return None;
+        }
+        let law_ref = law_reference(reference)?;
+        self.answered = Some((state, capture));
+        Some(self.command(&state, reference, law_ref, offboard, 0.0, stamp_ns + 1))
+    }
+
+    /// One step of the law on `state` and the command it gives, stamped `stamp_ns`.
+    fn command(
+        &mut self,
+        state: &FollowerState,
+        reference: &VelocityReference,
+        law_ref: remora_control::VelocityReference,
+        offboard: bool,
+        dt: f64,
+        stamp_ns: u64,
+    ) -> RateThrustCommand {
         if !offboard {
             self.controller.reset();
         }
-        self.previous_stamp_ns = Some(stamp_ns);
         let out = self.controller.step(
             &ControllerInputs {
                 follower_velocity_enu: state.velocity(),
@@ -117,16 +167,12 @@ impl ControlService {
             dt,
         );
         let mode = reference.mode().unwrap_or(GuidanceMode::Synchronize);
-        let command = RateThrustCommand::new(
+        RateThrustCommand::new(
             Header::stamped(stamp_ns, reference.header.origin_ns),
             mode,
             &out.body_rate_flu_rad_s,
             out.thrust_specific_m_s2,
-        );
-        StepOutcome::Command {
-            command,
-            adapting: offboard,
-        }
+        )
     }
 }
 
@@ -195,6 +241,69 @@ mod tests {
         assert_eq!(command.mode(), Some(GuidanceMode::Approach));
         assert!(command.body_rate().norm() <= params.max_body_rate_rad_s + 1e-9);
         assert!(command.thrust_specific_m_s2 > 0.0);
+    }
+
+    #[test]
+    fn a_new_capture_is_answered_at_once_without_advancing_the_law() {
+        let params = ControlParams::default();
+        let r1 = reference(Vec3::new(0.3, 0.0, 0.0), GuidanceMode::Synchronize); // capture 60 ms
+        let mut r2 = reference(Vec3::new(-0.2, 0.1, -0.1), GuidanceMode::Approach);
+        r2.header.origin_ns = 70 * MS;
+        let mut a = ControlService::new(params.clone(), 0.0);
+        let mut b = ControlService::new(params.clone(), 0.0);
+        // nothing answered yet: nothing to re-answer
+        assert_eq!(a.on_new_capture(&r2, true, 100 * MS, 50 * MS), None);
+        for s in [&mut a, &mut b] {
+            for k in 0..20 {
+                s.on_state(
+                    &state(5 * MS * k, Vec3::new(0.1, 0.0, 0.0)),
+                    Some(&r1),
+                    true,
+                );
+            }
+        }
+        let last = 5 * MS * 19;
+        // GIVEN A re-answers the last state with the new capture
+        let c = a
+            .on_new_capture(&r2, true, last + MS, 50 * MS)
+            .expect("a new capture is answered");
+        assert_eq!(
+            c.header.stamp_ns,
+            last + 1,
+            "1 ns after the state it re-answers"
+        );
+        assert_eq!(c.header.origin_ns, 70 * MS);
+        assert_eq!(c.mode(), Some(GuidanceMode::Approach));
+        assert!(c.validate().is_ok());
+        assert!(c.body_rate().norm() <= params.max_body_rate_rad_s + 1e-9);
+        // once per capture, an origin-less reference never
+        assert_eq!(a.on_new_capture(&r2, true, last + MS, 50 * MS), None);
+        let mut r0 = r2;
+        r0.header.origin_ns = 0;
+        assert_eq!(b.on_new_capture(&r0, true, last + MS, 50 * MS), None);
+        // WHEN both step on the next state with the new reference THEN they agree: the
+        // re-evaluation (dt = 0) advanced nothing, and the next dt is still one state period
+        let next = state(last + 5 * MS, Vec3::new(0.1, 0.0, 0.0));
+        let ca = a.on_state(&next, Some(&r2), true);
+        let cb = b.on_state(&next, Some(&r2), true);
+        assert_eq!(ca, cb);
+        assert_eq!(
+            a.controller().last().disturbance_estimate_enu,
+            b.controller().last().disturbance_estimate_enu
+        );
+        // a state older than the limit is not re-answered
+        let mut r3 = r2;
+        r3.header.origin_ns = 80 * MS;
+        assert_eq!(
+            a.on_new_capture(&r3, true, last + 5 * MS + 51 * MS, 50 * MS),
+            None
+        );
+        // and after a reset (no reference) neither
+        assert_eq!(
+            a.on_state(&state(last + 10 * MS, Vec3::zeros()), None, true),
+            StepOutcome::NoReference
+        );
+        assert_eq!(a.on_new_capture(&r3, true, last + 10 * MS, 50 * MS), None);
     }
 
     #[test]

@@ -4,12 +4,15 @@
 //! | dir | topic | type | rate | buffer / gate |
 //! |---|---|---|---|---|
 //! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16); `inputs.follower_state_max_age_s` |
-//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | latest (1), polled; `inputs.velocity_reference_max_age_s` |
+//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | latest (1), wakes the loop; `inputs.velocity_reference_max_age_s` |
 //! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | latest (1), polled; `inputs.autopilot_status_max_age_s` |
-//! | out | `rate_thrust` | RateThrustCommand | one per fresh FollowerState | stamp = state's, origin = reference's, mode copied |
+//! | out | `rate_thrust` | RateThrustCommand | one per fresh FollowerState + one per new capture | stamp = state's (+1 ns for a re-answer), origin = reference's, mode copied |
 //!
 //! A command answers every admitted FollowerState while the newest reference is fresh and valid;
-//! otherwise nothing is published and the controller is reset (no wind-up across a gap). dt =
+//! otherwise nothing is published and the controller is reset (no wind-up across a gap). A
+//! reference carrying a capture the last command did not, arriving between two states, is
+//! answered at once with the last state (`ControlService::on_new_capture`: dt = 0, the law does
+//! not advance), so a camera measurement does not wait up to 5 ms for the next state. dt =
 //! difference of consecutive state stamps, in (0, 0.05] s. While the autopilot is not in
 //! offboard (or its status is stale) the controller is reset before each step: commands still
 //! flow (PX4 wants the stream before it engages offboard), adaptation starts only in offboard.
@@ -42,17 +45,15 @@ fn run(config: &Config) -> Result<()> {
     let limits = &config.inputs;
     let bus = Bus::open(ns, "control").context("opening the bus")?;
     let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream())?;
-    // read when a state wakes the loop: no listeners, so only states wake it
-    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest().polled())?;
+    // the autopilot status is read when something else wakes the loop: no listener
+    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest())?;
     let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest().polled())?;
     let mut commands = bus.publisher::<RateThrustCommand>()?;
 
     let ref_age = InputLimits::ns(limits.velocity_reference_max_age_s);
     let status_age = InputLimits::ns(limits.autopilot_status_max_age_s);
-    let mut state_gate = InputGate::new(
-        "follower_state",
-        InputLimits::ns(limits.follower_state_max_age_s),
-    );
+    let state_age = InputLimits::ns(limits.follower_state_max_age_s);
+    let mut state_gate = InputGate::new("follower_state", state_age);
     let mut ref_gate = InputGate::new("velocity_reference", ref_age);
     let mut status_gate = InputGate::new("autopilot_status", status_age);
     let mut reference: Option<VelocityReference> = None;
@@ -70,6 +71,7 @@ fn run(config: &Config) -> Result<()> {
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
     waiter.attach(&states)?;
+    let on_reference = waiter.attach(&references)?;
     eprintln!(
         "{NAME}: ready (namespace {ns}, {:?} velocity law, publishing {})",
         law.controller().kind(),
@@ -110,16 +112,7 @@ fn run(config: &Config) -> Result<()> {
             );
             let commanding = match outcome {
                 StepOutcome::Command { command, adapting } => {
-                    command
-                        .validate()
-                        .context("the controller produced an invalid command")?;
-                    if let Some(d) = test_delay {
-                        std::thread::sleep(d); // test hook, see REMORA_CONTROL_TEST_DELAY_US
-                    }
-                    let seq = commands.publish(command)?;
-                    if seq == 1 {
-                        eprintln!("{NAME}: first rate/thrust command published");
-                    }
+                    publish(&mut commands, command, test_delay)?;
                     if adapting != was_adapting {
                         eprintln!(
                             "{NAME}: autopilot {} offboard: adaptation {}",
@@ -141,9 +134,37 @@ fn run(config: &Config) -> Result<()> {
                 was_commanding = Some(commanding);
             }
         }
+        // a reference with a new capture between two states: answered now, not at the next state
+        if wake.fired(on_reference) {
+            let now = now_ns();
+            let offboard = fresh(status.as_ref(), now, status_age).is_some_and(|s| s.is_offboard());
+            if let Some(r) = fresh(reference.as_ref(), now, ref_age)
+                && let Some(command) = law.on_new_capture(r, offboard, now, state_age)
+            {
+                publish(&mut commands, command, test_delay)?;
+            }
+        }
         if let Some(line) = rejection_log.line(&[&state_gate, &ref_gate, &status_gate], now) {
             eprintln!("{NAME}: {line}");
         }
+    }
+    Ok(())
+}
+
+/// Validates and publishes one command (after the test hook's delay, if set).
+fn publish(
+    commands: &mut remora_bus::Publisher<RateThrustCommand>,
+    command: RateThrustCommand,
+    test_delay: Option<std::time::Duration>,
+) -> Result<()> {
+    command
+        .validate()
+        .context("the controller produced an invalid command")?;
+    if let Some(d) = test_delay {
+        std::thread::sleep(d); // test hook, see REMORA_CONTROL_TEST_DELAY_US
+    }
+    if commands.publish(command)? == 1 {
+        eprintln!("{NAME}: first rate/thrust command published");
     }
     Ok(())
 }
