@@ -19,11 +19,11 @@
 //!
 //! Vision chain stages: `camera` capture → frame published (exposure-to-memory, in SITL the
 //! renderer's time); `detection` frame published → MarkerMeasurement published (frame hop +
-//! ArUco + pose); `vision` capture → MarkerMeasurement published (the two); `estimator` marker → first CarrierEstimate carrying that capture; `guidance`
-//! → first VelocityReference carrying it (guidance steps at once on an estimate with a new
-//! capture); `control` → first
-//! RateThrustCommand carrying it (waits for the next FollowerState, ≈200 Hz); `bridge` → its
-//! setpoint on the wire. State chain stages: `bridge_rx` autopilot message received →
+//! ArUco + pose); `vision` capture → MarkerMeasurement published (the two); `estimator`
+//! marker → first CarrierEstimate carrying that capture; `guidance` → first VelocityReference
+//! carrying it (guidance steps at once on an estimate with a new capture); `control` → first
+//! RateThrustCommand carrying it (control re-answers the last state at once on a new
+//! capture); `bridge` → its setpoint on the wire. State chain stages: `bridge_rx` autopilot message received →
 //! FollowerState published; `control_step` FollowerState → RateThrustCommand answering it;
 //! `bridge_tx` RateThrustCommand published → on the wire.
 //!
