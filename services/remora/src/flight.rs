@@ -95,36 +95,25 @@ impl FlightReport {
                 }
                 TOPIC_VELOCITY_REFERENCE => {
                     let v: VelocityReference = r.parse()?;
-                    if let (Some(t), Some(mode)) = (truth, v.mode())
-                        && t.sim_time_s > 0.0
+                    if let Some(t) = truth
+                        && let Some((ts, mode, rel)) = observer.velocity_reference(&v, &t)
                     {
-                        let rel = Vec3::from(t.follower_position_enu_m)
-                            - Vec3::from(t.carrier_position_enu_m);
-                        let mode = remora_guidance::Mode::from_u8(mode as u8)
-                            .unwrap_or(remora_guidance::Mode::Synchronize);
-                        observer.guidance(t.sim_time_s, mode, rel);
-                        gt.push(t.sim_time_s);
+                        gt.push(ts);
                         gmode.push(mode as u8);
                         gerr.push(rel.x.hypot(rel.y));
                     }
                 }
                 TOPIC_CARRIER_ESTIMATE => {
                     let e: CarrierEstimate = r.parse()?;
-                    if let Some(t) = truth.filter(|t| t.sim_time_s > 0.0) {
-                        let tracking = e.status() == Some(CarrierStatus::Tracking);
-                        observer.estimate(
-                            tracking.then(|| {
-                                (Vec3::from(e.position_enu_m), Vec3::from(e.velocity_enu_m_s))
-                            }),
-                            Vec3::from(t.carrier_position_enu_m),
-                            Vec3::from(t.carrier_velocity_enu_m_s),
-                        );
-                        if et.last().is_none_or(|l: &f64| t.sim_time_s - l >= 0.02) {
-                            et.push(t.sim_time_s);
-                            push3(&mut ep, &e.position_enu_m);
-                            push3(&mut ev, &e.velocity_enu_m_s);
-                            etrack.push(tracking);
-                        }
+                    // 50 Hz is plenty for plots
+                    if let Some(t) = truth
+                        && observer.carrier_estimate(&e, &t)
+                        && et.last().is_none_or(|l: &f64| t.sim_time_s - l >= 0.02)
+                    {
+                        et.push(t.sim_time_s);
+                        push3(&mut ep, &e.position_enu_m);
+                        push3(&mut ev, &e.velocity_enu_m_s);
+                        etrack.push(e.status() == Some(CarrierStatus::Tracking));
                     }
                 }
                 TOPIC_RATE_THRUST => {

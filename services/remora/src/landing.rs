@@ -135,6 +135,44 @@ impl LandingObserver {
         }
     }
 
+    /// A VelocityReference of the graph with the newest GroundTruth before it: the guidance step
+    /// in its mode at the true relative position. Returns what was recorded, `(t_s, mode, e_p)`,
+    /// `None` before the landing start or for a reference without a valid mode.
+    pub fn velocity_reference(
+        &mut self,
+        v: &remora_msgs::VelocityReference,
+        t: &remora_msgs::GroundTruth,
+    ) -> Option<(f64, Mode, Vec3)> {
+        let mode = v.mode()?;
+        if t.sim_time_s <= 0.0 {
+            return None;
+        }
+        let rel = Vec3::from(t.follower_position_enu_m) - Vec3::from(t.carrier_position_enu_m);
+        let mode = Mode::from_u8(mode as u8).unwrap_or(Mode::Synchronize);
+        self.guidance(t.sim_time_s, mode, rel);
+        Some((t.sim_time_s, mode, rel))
+    }
+
+    /// A CarrierEstimate of the graph with the newest GroundTruth before it (estimator error and
+    /// velocity lag; a non-tracking estimate breaks the series). Ignored before the landing
+    /// start; returns whether it was used.
+    pub fn carrier_estimate(
+        &mut self,
+        e: &remora_msgs::CarrierEstimate,
+        t: &remora_msgs::GroundTruth,
+    ) -> bool {
+        if t.sim_time_s <= 0.0 {
+            return false;
+        }
+        let tracking = e.status() == Some(remora_msgs::CarrierStatus::Tracking);
+        self.estimate(
+            tracking.then(|| (Vec3::from(e.position_enu_m), Vec3::from(e.velocity_enu_m_s))),
+            Vec3::from(t.carrier_position_enu_m),
+            Vec3::from(t.carrier_velocity_enu_m_s),
+        );
+        true
+    }
+
     /// The first contact ends the flight.
     pub fn contact(&mut self, t_s: f64, contact: Contact) {
         if self.contact.is_none() {

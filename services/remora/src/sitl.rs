@@ -24,8 +24,8 @@ use remora_config::graph::{self, ProcessSpec, Runtime};
 use remora_config::{CameraKind, Config, FaultKind, Scenario};
 use remora_core::Vec3;
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierStatus, FollowerState, GroundTruth, Header,
-    MarkerMeasurement, RateThrustCommand, SupervisorCommand, VelocityReference,
+    AutopilotStatus, CarrierEstimate, FollowerState, GroundTruth, MarkerMeasurement,
+    RateThrustCommand, SupervisorCommand, VelocityReference,
 };
 use remora_supervisor::monitor::{Inputs, Latest};
 use remora_supervisor::policy::{Phase, Policy};
@@ -205,25 +205,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let mut setpoint_gap_max_s: f64 = 0.0;
     let mut samples_rejected: u64 = 0;
     let mut events_log: Vec<String> = Vec::new();
-    let decision_header = || Header {
-        seq: 0,
-        stamp_ns: now_ns(),
-        origin_ns: 0,
-        publish_ns: 0,
-    };
-
     let publish_decision = |commands: &mut remora_bus::Publisher<SupervisorCommand>,
                             policy: &Policy|
      -> anyhow::Result<()> {
-        let d = policy.decision();
-        commands.publish(SupervisorCommand::new(
-            decision_header(),
-            d.state,
-            d.request_offboard,
-            d.hold_descent,
-            d.abort,
-            d.safe_height_m,
-        ))?;
+        commands.publish(policy.decision().command(now_ns()))?;
         Ok(())
     };
 
@@ -246,14 +231,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                     samples_rejected += 1;
                     return;
                 }
-                if let (Some(t), Some(mode)) = (truth.value, v.mode()) {
-                    if t.sim_time_s > 0.0 && policy.phase() != Phase::Engaging {
-                        let rel = Vec3::from(t.follower_position_enu_m)
-                            - Vec3::from(t.carrier_position_enu_m);
-                        let mode = remora_guidance::Mode::from_u8(mode as u8)
-                            .unwrap_or(remora_guidance::Mode::Synchronize);
-                        observer.guidance(t.sim_time_s, mode, rel);
-                    }
+                if let Some(t) = truth.value
+                    && policy.phase() != Phase::Engaging
+                {
+                    observer.velocity_reference(&v, &t);
                 }
                 inputs.reference.set(v, now);
             })?;
@@ -263,15 +244,8 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                     samples_rejected += 1;
                     return;
                 }
-                if let Some(t) = truth.value.filter(|t| t.sim_time_s > 0.0) {
-                    let tracking = e.status() == Some(CarrierStatus::Tracking);
-                    observer.estimate(
-                        tracking.then(|| {
-                            (Vec3::from(e.position_enu_m), Vec3::from(e.velocity_enu_m_s))
-                        }),
-                        Vec3::from(t.carrier_position_enu_m),
-                        Vec3::from(t.carrier_velocity_enu_m_s),
-                    );
+                if let Some(t) = truth.value {
+                    observer.carrier_estimate(&e, &t);
                 }
                 inputs.estimate.set(e, now);
             })?;

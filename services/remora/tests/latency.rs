@@ -59,13 +59,11 @@ fn fly(scenario: &str, tag: &str, env: &[(&str, &str)]) -> Value {
 /// Whether every process with a graph priority got it; as root it must have.
 fn realtime_granted(r: &Value) -> bool {
     let got = &r["sitl"]["realtime_priority"];
-    let want = [
-        ("mavlink", 51),
-        ("control", 50),
-        ("guidance", 49),
-        ("estimator", 48),
-    ];
-    let granted = want.iter().all(|(n, prio)| got[*n].as_u64() == Some(*prio));
+    // every process the graph gives a priority (shared/config/src/graph.rs)
+    let granted = remora_config::graph::sitl_processes(true)
+        .iter()
+        .filter(|p| p.realtime_priority > 0)
+        .all(|p| got[p.name].as_u64() == Some(u64::from(p.realtime_priority)));
     #[allow(unsafe_code)]
     // SAFETY: geteuid has no side effects
     let root = unsafe { libc::geteuid() } == 0;

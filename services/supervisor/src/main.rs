@@ -15,12 +15,12 @@
 //! After a landing or a hand back the flight is over: the process keeps commanding that final
 //! state until it is restarted (the next flight).
 
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_bus::{Bus, InputGate, Subscriber, SubscriberOptions, WaitSet, now_ns};
 use remora_config::InputLimits;
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, FollowerState, Header, SupervisorCommand, VelocityReference,
+    AutopilotStatus, CarrierEstimate, FollowerState, SupervisorCommand, VelocityReference,
 };
-use remora_supervisor::monitor::Inputs;
+use remora_supervisor::monitor::{Inputs, Latest};
 use remora_supervisor::policy::Policy;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -79,26 +79,10 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
             continue;
         }
         let now = now_ns();
-        if let Some(r) = estimates.latest()? {
-            if gates[0].admit(&r, now).is_ok() {
-                inputs.estimate.set(r.sample, now);
-            }
-        }
-        if let Some(r) = states.latest()? {
-            if gates[1].admit(&r, now).is_ok() {
-                inputs.state.set(r.sample, now);
-            }
-        }
-        if let Some(r) = statuses.latest()? {
-            if gates[2].admit(&r, now).is_ok() {
-                inputs.status.set(r.sample, now);
-            }
-        }
-        if let Some(r) = references.latest()? {
-            if gates[3].admit(&r, now).is_ok() {
-                inputs.reference.set(r.sample, now);
-            }
-        }
+        take(&estimates, &mut gates[0], &mut inputs.estimate, now)?;
+        take(&states, &mut gates[1], &mut inputs.state, now)?;
+        take(&statuses, &mut gates[2], &mut inputs.status, now)?;
+        take(&references, &mut gates[3], &mut inputs.reference, now)?;
         let ready = inputs.estimate.count > 0
             && inputs.state.count > 0
             && inputs.status.count > 0
@@ -113,31 +97,31 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
             );
             last_phase = policy.phase();
         }
-        let d = policy.decision();
-        commands.publish(SupervisorCommand::new(
-            Header::stamped(now, 0),
-            d.state,
-            d.request_offboard,
-            d.hold_descent,
-            d.abort,
-            d.safe_height_m,
-        ))?;
+        commands.publish(policy.decision().command(now))?;
     }
     // Stopped while in control: hand back for a moment, so the bridge asks for position hold.
     policy.shut_down(now_ns() as f64 * 1e-9);
     let d = policy.decision();
     for _ in 0..10 {
-        commands.publish(SupervisorCommand::new(
-            Header::stamped(now_ns(), 0),
-            d.state,
-            d.request_offboard,
-            d.hold_descent,
-            d.abort,
-            d.safe_height_m,
-        ))?;
+        commands.publish(d.command(now_ns()))?;
         std::thread::sleep(Duration::from_millis(50));
     }
     let rejected: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
     eprintln!("{NAME}: stopped ({rejected} input samples rejected)");
+    Ok(())
+}
+
+/// The newest sample of `sub`, if its gate admits it, into `into`.
+fn take<T: remora_msgs::Message>(
+    sub: &Subscriber<T>,
+    gate: &mut InputGate,
+    into: &mut Latest<T>,
+    now: u64,
+) -> anyhow::Result<()> {
+    if let Some(r) = sub.latest()?
+        && gate.admit(&r, now).is_ok()
+    {
+        into.set(r.sample, now);
+    }
     Ok(())
 }

@@ -2,7 +2,7 @@
 //! Pure: time and observations in, a decision out.
 
 use remora_config::SupervisorParams;
-use remora_msgs::SupervisorState;
+use remora_msgs::{Header, SupervisorCommand, SupervisorState};
 
 /// The Carrier estimator's status as the policy needs it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,6 +91,20 @@ pub struct Decision {
     pub abort: bool,
     /// m above the deck.
     pub safe_height_m: f64,
+}
+
+impl Decision {
+    /// The SupervisorCommand sample that carries this decision, stamped `stamp_ns`.
+    pub fn command(&self, stamp_ns: u64) -> SupervisorCommand {
+        SupervisorCommand::new(
+            Header::stamped(stamp_ns, 0),
+            self.state,
+            self.request_offboard,
+            self.hold_descent,
+            self.abort,
+            self.safe_height_m,
+        )
+    }
 }
 
 /// How long offboard may take to engage once requested, s.

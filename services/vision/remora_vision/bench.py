@@ -1,6 +1,6 @@
 """Detection cost per frame and CPU share at 30 Hz, three resolutions, with and without the ROI.
 
-    .venv/bin/python -m remora_vision.bench [--frames N]
+    .venv/bin/python -m remora_vision.bench [--frames N] [--layout single|nested]
 
 Frames: rendered beforehand (not timed) along a slow descent from 2 m to 0.5 m with the deck
 drifting across the image, as in a landing; the marker is in view in every frame. Timed: the
@@ -23,8 +23,11 @@ from .layout import Layout
 from .sources import Captured, Status
 
 
-def frames_for(w, h, n, seed=1):
-    layout = Layout.single(0.15)
+LAYOUTS = {"single": lambda: Layout.single(0.15), "nested": lambda: Layout.nested(0.15)}
+
+
+def frames_for(w, h, n, seed=1, layout_name="single"):
+    layout = LAYOUTS[layout_name]()
     r = evaluate.Renderer(evaluate.render_params(w, h, seed), layout)
     out = []
     for i in range(n):
@@ -60,16 +63,17 @@ def measure(calib, layout, frames, use_roi):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m remora_vision.bench")
     ap.add_argument("--frames", type=int, default=600)
+    ap.add_argument("--layout", choices=sorted(LAYOUTS), default="single", help="the deck's markers (SITL flies nested)")
     args = ap.parse_args(argv)
     import cv2
     import os
 
     cv2.setNumThreads(1)  # as the service: one thread, no pool wake-ups per call
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}")
+    print(f"layout {args.layout}; machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}")
     print("| resolution | ROI | detection rate | p50 [ms] | p99 [ms] | max [ms] | CPU at 30 Hz [% of one core] |")
     print("|---|---|---:|---:|---:|---:|---:|")
     for w, h in evaluate.RESOLUTIONS:
-        calib, layout, frames = frames_for(w, h, args.frames)
+        calib, layout, frames = frames_for(w, h, args.frames, layout_name=args.layout)
         for roi in (True, False):
             measure(calib, layout, frames[:30], roi)  # warm-up
             m = measure(calib, layout, frames, roi)
