@@ -273,7 +273,7 @@ mod tests {
     #[test]
     fn synchronize_tracks_h_s_and_enters_approach_inside_r_m() {
         // GIVEN the paper's parameters, Follower 1 m beside and 2.5 m above the deck.
-        let mut g = Guidance::new(GuidanceParams::default());
+        let mut g = Guidance::new(GuidanceParams::paper());
         let out = at(&mut g, Vec3::new(1.0, 0.0, 2.5));
         assert_eq!(out.mode, Mode::Synchronize);
         // THEN it is pushed towards the deck axis and down to h_s, speeds bounded by v_s.
@@ -299,7 +299,7 @@ mod tests {
 
     #[test]
     fn fall_back_resets_h_s_to_height_with_floor() {
-        let mut g = Guidance::new(GuidanceParams::default());
+        let mut g = Guidance::new(GuidanceParams::paper());
         at(&mut g, Vec3::new(0.0, 0.0, 1.5));
         assert_eq!(g.mode(), Mode::Approach);
         // Leaves the approach cylinder at 0.8 m: synchronize at h_s = 0.8 m.
@@ -325,7 +325,7 @@ mod tests {
 
     #[test]
     fn land_inside_r_t_below_h_a_is_terminal() {
-        let mut g = Guidance::new(GuidanceParams::default());
+        let mut g = Guidance::new(GuidanceParams::paper());
         at(&mut g, Vec3::new(0.0, 0.0, 1.0));
         // Below h_a but outside r_t: fall back, not land.
         assert_eq!(
@@ -350,7 +350,7 @@ mod tests {
         let p = GuidanceParams {
             r_t: 10.0,
             r_m: 5.0,
-            ..GuidanceParams::default()
+            ..GuidanceParams::paper()
         };
         for h0 in [1.5, 30.0] {
             let mut g = Guidance::new(p.clone());
@@ -384,7 +384,7 @@ mod tests {
 
     #[test]
     fn jacobian_matches_finite_differences_in_both_modes() {
-        let p = GuidanceParams::default();
+        let p = GuidanceParams::paper();
         for mode in [Mode::Synchronize, Mode::Approach] {
             for e in [
                 Vec3::new(0.0, 0.0, 0.0),
@@ -410,7 +410,7 @@ mod tests {
 
     #[test]
     fn hold_stops_descent_and_inhibits_approach_until_release() {
-        let mut g = Guidance::new(GuidanceParams::default());
+        let mut g = Guidance::new(GuidanceParams::paper());
         at(&mut g, Vec3::new(0.0, 0.0, 1.5));
         at(&mut g, Vec3::new(0.0, 0.0, 0.9));
         assert_eq!(g.mode(), Mode::Approach);
@@ -431,7 +431,7 @@ mod tests {
 
     #[test]
     fn non_finite_inputs_give_a_neutral_output_and_keep_the_state() {
-        let mut g = Guidance::new(GuidanceParams::default());
+        let mut g = Guidance::new(GuidanceParams::paper());
         at(&mut g, Vec3::new(0.0, 0.0, 1.0));
         let (xt, vt) = deck();
         for (xf, xt, vt) in [

@@ -1,5 +1,7 @@
-//! Parameters of the position layer. Defaults are the paper's (section III-B, V) where it gives
-//! them; the others are chosen and justified on each field.
+//! Parameters of the position layer. Defaults are what lands with vision and one marker (issue 12's
+//! envelope campaigns, README "Landing envelope"); [`GuidanceParams::paper`] is the paper's preset
+//! (section III-B, V), which the `paper-*` mocap scenarios pin. Fields the paper does not give are
+//! chosen and justified on each field.
 
 use remora_core::check::Checker;
 use serde::{Deserialize, Serialize};
@@ -10,7 +12,10 @@ use serde::{Deserialize, Serialize};
 pub struct GuidanceParams {
     /// k⊥: planar position gain, 1/s, > 0. Paper: 1.4.
     pub k_perp: f64,
-    /// k3: vertical position gain, 1/s, > 0. Paper: 1.0.
+    /// k3: vertical position gain, 1/s, > 0. Paper: 1.0. Default 2.0: the approach's descent
+    /// speed σ(k3 e_p3) slows as k3·h near the deck, and with one marker the last ≈ 0.1 m
+    /// above h_a are flown blind (Remark 9); k3 = 2 halves that blind time (the blind budget
+    /// is ≈ 0.6–0.8 s). Hover wind 1.8 m/s² (30 runs): 0.46 landed at k3 = 1, 0.67 at 2.
     pub k3: f64,
     /// v_a: bound of the descent speed relative to the deck in approach, m/s, 0 < v_a < v_s.
     /// Paper: 0.3.
@@ -23,10 +28,13 @@ pub struct GuidanceParams {
     /// h_a: height above the deck below which approach switches to land, m,
     /// 0 < h_a < h_s_floor. Paper: 0.15.
     pub h_a: f64,
-    /// r_m: radius of ‖e⊥‖ under which synchronize switches to approach, m, 0 < r_m < r_t.
-    /// Paper: 0.01 (circle); vision needs more (DESIGN.md §8), scenarios override it.
+    /// r_m: radius of the estimated ‖e⊥‖ under which synchronize switches to approach, m,
+    /// 0 < r_m < r_t. Paper: 0.01 (circle). Default 0.05: with vision the estimated ‖e⊥‖
+    /// while synchronised is a few centimetres (Table I bias and noise), and the paper's radii
+    /// chatter (README "Landing radii with vision": TTL 15 s, 51 switches at p95).
     pub r_m: f64,
-    /// r_t: radius of ‖e⊥‖ from which approach falls back to synchronize, m. Paper: 0.015.
+    /// r_t: radius of the estimated ‖e⊥‖ from which approach falls back to synchronize, m.
+    /// Paper: 0.015. Default 0.08 (see r_m).
     pub r_t: f64,
     /// Lowest synchronisation height that a fall-back from approach (Remark 2's reset) or a
     /// supervisor hold may set, m, h_a < h_s_floor ≤ h_s0. Not in the paper.
@@ -47,6 +55,19 @@ pub struct GuidanceParams {
 impl Default for GuidanceParams {
     fn default() -> Self {
         Self {
+            k3: 2.0,
+            r_m: 0.05,
+            r_t: 0.08,
+            ..Self::paper()
+        }
+    }
+}
+
+impl GuidanceParams {
+    /// The paper's values (k3 = 1, r_m / r_t = 0.01 / 0.015 m), the preset the `paper-*`
+    /// motion-capture scenarios pin in their `[config]`; the rest as the defaults.
+    pub fn paper() -> Self {
+        Self {
             k_perp: 1.4,
             k3: 1.0,
             v_a: 0.3,
@@ -60,9 +81,7 @@ impl Default for GuidanceParams {
             rate_hz: 50.0,
         }
     }
-}
 
-impl GuidanceParams {
     /// Records every invalid value in `c`, keyed by field name (the caller wraps the keys in a
     /// section, e.g. `c.section("guidance", |g| p.validate(g))`).
     pub fn validate(&self, c: &mut Checker) {
@@ -98,13 +117,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn defaults_are_valid_and_the_papers() {
-        let p = GuidanceParams::default();
-        let mut c = Checker::new();
-        p.validate(&mut c);
-        assert!(c.finish().is_ok());
+    fn defaults_and_the_paper_preset_are_valid() {
+        for p in [GuidanceParams::default(), GuidanceParams::paper()] {
+            let mut c = Checker::new();
+            p.validate(&mut c);
+            assert!(c.finish().is_ok());
+        }
+        let p = GuidanceParams::paper();
         assert_eq!((p.k_perp, p.k3, p.v_a, p.v_s), (1.4, 1.0, 0.3, 1.0));
         assert_eq!((p.h_s0, p.h_a, p.r_m, p.r_t), (1.5, 0.15, 0.01, 0.015));
+        let d = GuidanceParams::default();
+        assert_eq!((d.k3, d.r_m, d.r_t), (2.0, 0.05, 0.08));
+        assert_eq!((d.k_perp, d.v_a, d.h_a), (p.k_perp, p.v_a, p.h_a));
     }
 
     #[test]

@@ -117,6 +117,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                         status: track_of(e.status),
                         measurement_age_s: e.age_s,
                         deck_height_m: e.position_enu_m.z,
+                        horizontal_std_m: e.position_std_m.x.max(e.position_std_m.y),
                     });
                     usable.then_some((e.position_enu_m, e.velocity_enu_m_s))
                 }
@@ -133,6 +134,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                         status: Track::Tracking,
                         measurement_age_s: 0.0,
                         deck_height_m: truth.carrier_position_m.z,
+                        horizontal_std_m: 0.0,
                     }),
                     StateSource::Vision => estimate_view,
                 },

@@ -81,6 +81,7 @@ impl Inputs {
                     measurement_age_s: e.last_measurement_age_s
                         + now_ns.saturating_sub(e.header.stamp_ns) as f64 * 1e-9,
                     deck_height_m: e.position_enu_m[2],
+                    horizontal_std_m: e.position_std_m[0].max(e.position_std_m[1]),
                 }),
             // The Follower's height is only used to end an abort climb or to forbid blind
             // descent: a few state periods of staleness are tolerated.

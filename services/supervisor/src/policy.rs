@@ -21,6 +21,18 @@ pub struct EstimateView {
     pub measurement_age_s: f64,
     /// m, ENU: the estimated deck height.
     pub deck_height_m: f64,
+    /// m: the larger of the two horizontal standard deviations of the estimated deck position
+    /// (predicted to the estimate's time, so it grows while the marker is unseen); infinite if
+    /// unknown.
+    pub horizontal_std_m: f64,
+}
+
+impl EstimateView {
+    /// Whether the estimate still grants a blind descent: 3σ of the predicted horizontal deck
+    /// position within `limit_m` (`supervisor.blind_error_limit_m`).
+    pub fn grants_blind_descent(&self, limit_m: f64) -> bool {
+        3.0 * self.horizontal_std_m <= limit_m
+    }
 }
 
 /// A fresh autopilot status.
@@ -253,9 +265,12 @@ impl Policy {
                     // failsafe. Abort at once (guidance's abort climb needs no estimate).
                     self.abort(Reason::MarkerLost, now);
                 } else {
-                    let coasting = !matches!(o.estimate.map(|e| e.status), Some(Track::Tracking));
-                    let low = height_above_deck.is_some_and(|h| h < p.blind_descent_floor_m);
-                    let hold = marker_age > p.marker_hold_s || (coasting && low);
+                    // Unseen past marker_hold_s: descend on the prediction while its uncertainty
+                    // grants it (Remark 9's blind descent), else hold.
+                    let budget = o
+                        .estimate
+                        .is_some_and(|e| e.grants_blind_descent(p.blind_error_limit_m));
+                    let hold = marker_age > p.marker_hold_s && !budget;
                     let next = if hold {
                         Phase::Holding
                     } else {
@@ -332,6 +347,7 @@ mod tests {
                 status: Track::Tracking,
                 measurement_age_s: 0.03,
                 deck_height_m: 1.0,
+                horizontal_std_m: 0.03,
             }),
             follower_height_m: Some(2.5),
             autopilot: Some(autopilot(true)),
@@ -361,10 +377,14 @@ mod tests {
         p
     }
 
+    /// The marker unseen since `since_s`; the predicted deck position's σ grows as with the
+    /// default estimator (0.03 m + 0.1 m/s · age), so the blind budget (3σ ≤ 0.25 m) runs out
+    /// at an age of ≈ 0.53 s, just after the hold time.
     fn lose_marker(o: &mut Observations, since_s: f64) {
         let e = o.estimate.as_mut().unwrap();
         e.status = Track::Coasting;
         e.measurement_age_s = o.now_s - since_s;
+        e.horizontal_std_m = 0.03 + 0.1 * e.measurement_age_s;
     }
 
     /// THEN with the marker unseen since `unseen_since_s`: a hold just after `marker_hold_s`,
@@ -487,18 +507,54 @@ mod tests {
     }
 
     #[test]
-    fn never_descends_blind_low_over_the_deck() {
+    fn blind_descent_goes_on_while_the_estimate_grants_it() {
+        // GIVEN the marker unseen for 0.8 s (past the hold time), low over the deck
         let mut p = in_control();
-        // GIVEN 0.3 m above the deck, below the blind floor, estimator coasting for 0.1 s only
         let mut o = obs(3.0);
-        o.follower_height_m = Some(1.3);
-        lose_marker(&mut o, 2.9);
-        // THEN hold at once, long before the hold time
+        o.follower_height_m = Some(1.2);
+        lose_marker(&mut o, 2.2);
+        // WHEN the predicted deck position is still known to 3σ = 0.24 m ≤ 0.25 m
+        o.estimate.as_mut().unwrap().horizontal_std_m = 0.08;
+        // THEN the descent goes on, on the prediction (Remark 9)
+        let d = p.step(&o);
+        assert!(!d.hold_descent && d.state == SupervisorState::Offboard);
+        // WHEN the uncertainty grows past the limit (the budget ran out above touchdown)
+        o.now_s = 3.1;
+        o.estimate.as_mut().unwrap().horizontal_std_m = 0.09;
+        // THEN hold
         assert!(p.step(&o).hold_descent);
-        // and high above the deck the same short loss does not hold
+        // and a tighter limit refuses the first case too
+        let mut p = Policy::new(SupervisorParams {
+            blind_error_limit_m: 0.2,
+            ..params()
+        });
+        p.step(&obs(0.0));
+        p.step(&obs(1.0));
+        o.now_s = 3.0;
+        o.estimate.as_mut().unwrap().horizontal_std_m = 0.08;
+        assert!(p.step(&o).hold_descent);
+        // Before the hold time a short loss never holds, whatever the uncertainty.
         let mut p = in_control();
-        o.follower_height_m = Some(2.5);
+        let mut o = obs(3.0);
+        lose_marker(&mut o, 2.8);
+        o.estimate.as_mut().unwrap().horizontal_std_m = 1.0;
         assert!(!p.step(&o).hold_descent);
+    }
+
+    #[test]
+    fn the_blind_budget_shrinks_with_the_covariance() {
+        let view = |std| EstimateView {
+            status: Track::Coasting,
+            measurement_age_s: 1.0,
+            deck_height_m: 1.0,
+            horizontal_std_m: std,
+        };
+        let limit = SupervisorParams::default().blind_error_limit_m;
+        assert!(view(0.05).grants_blind_descent(limit));
+        assert!(view(limit / 3.0).grants_blind_descent(limit));
+        assert!(!view(limit / 3.0 + 1e-6).grants_blind_descent(limit));
+        assert!(!view(f64::INFINITY).grants_blind_descent(limit));
+        assert!(!view(f64::NAN).grants_blind_descent(limit));
     }
 
     #[test]
@@ -541,6 +597,7 @@ mod slow_camera_tests {
                 status: Track::Initializing,
                 measurement_age_s: age,
                 deck_height_m: 1.0,
+                horizontal_std_m: 0.1,
             });
             let d = p.step(&o);
             assert!(!d.abort, "t {t}: {:?} {:?}", p.phase(), p.reason());

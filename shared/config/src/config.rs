@@ -63,11 +63,15 @@ pub struct SupervisorParams {
     pub marker_abort_s: f64,
     /// Height above the deck that hold and abort climb to, m, > 0. Default 1.5 (= h_s(0)).
     pub safe_height_m: f64,
-    /// Below this height above the deck an unseen marker means no descent at all, whatever the
-    /// hold time (the last metres are flown only on fresh measurements), m, ≥ 0. Default 0.4:
-    /// above the 0.17 m where the default camera loses the marker (Remark 9), below which the
-    /// approach is allowed to finish on the prediction.
-    pub blind_descent_floor_m: f64,
+    /// Blind descent budget (the paper's Remark 9): with the marker unseen for longer than
+    /// `marker_hold_s`, the descent goes on on the estimator's prediction as long as three
+    /// times the larger horizontal standard deviation of the predicted deck position stays
+    /// below this, m, > 0; once it grows past it (the budget has run out above touchdown) the
+    /// supervisor holds. Default 0.25 = the paper's deck radius: the Follower keeps descending
+    /// blind only while the deck is still under it at 3σ. The budget is a time only through
+    /// the estimate: the predicted σ grows with the velocity uncertainty (≈ 0.1 m/s per axis
+    /// with the default estimator and camera, ≈ 0.6–0.8 s of blind descent).
+    pub blind_error_limit_m: f64,
     /// A process not ready (first sample out) this long after its start fails the startup, s.
     /// Default 15.
     pub ready_timeout_s: f64,
@@ -89,7 +93,7 @@ impl Default for SupervisorParams {
             marker_hold_s: 0.5,
             marker_abort_s: 3.0,
             safe_height_m: 1.5,
-            blind_descent_floor_m: 0.4,
+            blind_error_limit_m: 0.25,
             ready_timeout_s: 15.0,
             liveness_timeout_s: 0.5,
             restart_backoff_s: 0.2,
@@ -110,7 +114,7 @@ impl SupervisorParams {
             self.marker_abort_s,
         );
         c.positive("safe_height_m", self.safe_height_m);
-        c.non_negative("blind_descent_floor_m", self.blind_descent_floor_m);
+        c.positive("blind_error_limit_m", self.blind_error_limit_m);
         c.positive("ready_timeout_s", self.ready_timeout_s);
         c.positive("liveness_timeout_s", self.liveness_timeout_s);
         c.positive("restart_backoff_s", self.restart_backoff_s);
