@@ -29,6 +29,7 @@ pub struct LandingObserver {
     max_descent: f64,
     contact: Option<(f64, Contact)>,
     aborted: bool,
+    abort_reason: Option<String>,
     end_time_s: f64,
     estimator: EstimatorMetrics,
     estimator_used: bool,
@@ -48,6 +49,7 @@ impl LandingObserver {
             max_descent: 0.0,
             contact: None,
             aborted: false,
+            abort_reason: None,
             end_time_s: 0.0,
             estimator: EstimatorMetrics::new(estimator_period_s, duration_s),
             estimator_used: false,
@@ -181,10 +183,17 @@ impl LandingObserver {
         }
     }
 
-    /// The supervisor aborted the landing (and handed back).
+    /// The supervisor aborted the landing (and handed back), reason unknown ("aborted").
     pub fn aborted(&mut self, t_s: f64) {
         self.aborted = true;
         self.end_time_s = self.end_time_s.max(t_s);
+    }
+
+    /// The supervisor aborted the landing for `reason` (a `remora_supervisor::policy::Reason`;
+    /// reported by [`crate::report::reason_name`]).
+    pub fn aborted_because(&mut self, t_s: f64, reason: &impl std::fmt::Debug) {
+        self.abort_reason = Some(crate::report::reason_name(reason));
+        self.aborted(t_s);
     }
 
     /// The time the flight was observed to, s.
@@ -204,25 +213,30 @@ impl LandingObserver {
     /// on the deck; crashed = any other contact; aborted = handed back without contact;
     /// timeout = none of these.
     pub fn finish(&self, seed: u64) -> RunMetrics {
-        let (outcome, touchdown_offset_m) = match self.contact {
+        let (outcome, reason, touchdown_offset_m) = match self.contact {
             Some((_, Contact::Deck { offset_m, armed })) => {
-                let landed = !armed && self.land_time_s.is_some_and(|t| t <= self.duration_s);
-                (
-                    if landed {
-                        Outcome::Landed
-                    } else {
-                        Outcome::Crashed
-                    },
-                    Some(offset_m),
-                )
+                let in_time = self.land_time_s.is_some_and(|t| t <= self.duration_s);
+                let (outcome, reason) = match (armed, in_time) {
+                    (false, true) => (Outcome::Landed, "landed"),
+                    (true, _) => (Outcome::Crashed, "armed_touchdown"),
+                    (false, false) => (Outcome::Crashed, "late_touchdown"),
+                };
+                (outcome, reason.to_string(), Some(offset_m))
             }
-            Some((_, Contact::Ground)) => (Outcome::Crashed, None),
-            None if self.aborted => (Outcome::Aborted, None),
-            None => (Outcome::Timeout, None),
+            Some((_, Contact::Ground)) => (Outcome::Crashed, "ground".to_string(), None),
+            None if self.aborted => (
+                Outcome::Aborted,
+                self.abort_reason
+                    .clone()
+                    .unwrap_or_else(|| "aborted".to_string()),
+                None,
+            ),
+            None => (Outcome::Timeout, "timeout".to_string(), None),
         };
         RunMetrics {
             seed,
             outcome,
+            reason,
             success: outcome == Outcome::Landed,
             ttl_s: self.land_time_s,
             final_inplane_error_m: self.final_inplane_m,
@@ -302,9 +316,47 @@ mod tests {
         let mut o = LandingObserver::new(40.0, 0.01);
         o.aborted(12.0);
         assert_eq!(o.finish(1).outcome, Outcome::Aborted);
+        assert_eq!(o.finish(1).reason, "aborted");
+        let t = LandingObserver::new(40.0, 0.01).finish(1);
+        assert_eq!((t.outcome, t.reason.as_str()), (Outcome::Timeout, "timeout"));
+    }
+
+    #[test]
+    fn outcomes_are_counted_by_reason() {
+        #[derive(Debug)]
+        enum Reason {
+            MarkerLost,
+            NotAcquired,
+        }
+        let mut runs = Vec::new();
+        for reason in [Reason::MarkerLost, Reason::NotAcquired, Reason::MarkerLost] {
+            let mut o = LandingObserver::new(40.0, 0.01);
+            o.aborted_because(3.0, &reason);
+            runs.push(o.finish(1));
+        }
+        let mut o = LandingObserver::new(40.0, 0.01);
+        o.guidance(6.0, Mode::Land, Vec3::zeros());
+        o.contact(
+            6.2,
+            Contact::Deck {
+                offset_m: 0.0,
+                armed: false,
+            },
+        );
+        runs.push(o.finish(2));
+        let mut o = LandingObserver::new(40.0, 0.01);
+        o.contact(3.0, Contact::Ground);
+        runs.push(o.finish(3));
+        let counts = crate::report::outcome_reasons(&runs);
+        let got: Vec<(&str, usize)> = counts.iter().map(|(k, v)| (k.as_str(), *v)).collect();
         assert_eq!(
-            LandingObserver::new(40.0, 0.01).finish(1).outcome,
-            Outcome::Timeout
+            got,
+            [
+                ("ground", 1),
+                ("landed", 1),
+                ("marker_lost", 2),
+                ("not_acquired", 1)
+            ]
         );
     }
 }

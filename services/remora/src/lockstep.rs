@@ -148,7 +148,10 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 process_lost: false,
             });
             if decision.abort {
-                observer.aborted(t);
+                match policy.reason() {
+                    Some(reason) => observer.aborted_because(t, &reason),
+                    None => observer.aborted(t),
+                }
                 break;
             }
             if decision.hold_descent {

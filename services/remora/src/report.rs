@@ -4,6 +4,7 @@
 
 use crate::estimator_metrics::EstimatorRunMetrics;
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -24,6 +25,10 @@ pub enum Outcome {
 pub struct RunMetrics {
     pub seed: u64,
     pub outcome: Outcome,
+    /// Why it ended so, snake_case: "landed"; for an abort the supervisor's reason
+    /// ([`reason_name`] of `remora_supervisor::policy::Reason`, e.g. "marker_lost"); for a
+    /// crash "ground", "armed_touchdown" or "late_touchdown"; "timeout".
+    pub reason: String,
     pub success: bool,
     /// s: start of the landing algorithm → land mode (None if land mode was never reached).
     pub ttl_s: Option<f64>,
@@ -45,6 +50,35 @@ pub struct RunMetrics {
     pub max_descent_speed_m_s: f64,
     /// s: simulated time at the end of the run.
     pub end_time_s: f64,
+}
+
+/// The name of a reason in reports: its `Debug` name in snake_case (`MarkerLost` →
+/// "marker_lost"), so the supervisor's reasons need no second list here.
+pub fn reason_name(reason: &impl std::fmt::Debug) -> String {
+    let mut out = String::new();
+    for (i, c) in format!("{reason:?}").chars().enumerate() {
+        if c.is_ascii_uppercase() {
+            if i > 0 {
+                out.push('_');
+            }
+            out.push(c.to_ascii_lowercase());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Runs counted by the reason they ended (`outcome_reasons` of the lockstep and SITL reports),
+/// e.g. `{"landed": 97, "marker_lost": 2, "not_acquired": 1}`.
+pub fn outcome_reasons<'a>(
+    runs: impl IntoIterator<Item = &'a RunMetrics>,
+) -> BTreeMap<String, usize> {
+    let mut counts = BTreeMap::new();
+    for r in runs {
+        *counts.entry(r.reason.clone()).or_insert(0) += 1;
+    }
+    counts
 }
 
 /// Median, 95th percentile (nearest rank) and maximum over the runs where a metric exists.
@@ -115,6 +149,8 @@ pub struct CampaignReport {
     pub seed: u64,
     pub success_rate: f64,
     pub outcomes: OutcomeCounts,
+    /// Runs by the reason they ended ([`outcome_reasons`]).
+    pub outcome_reasons: BTreeMap<String, usize>,
     pub ttl_s: Option<Summary>,
     pub final_inplane_error_m: Option<Summary>,
     pub inplane_error_mean_m: Option<Summary>,
@@ -176,6 +212,7 @@ impl CampaignReport {
                 successes as f64 / runs.len() as f64
             },
             outcomes,
+            outcome_reasons: outcome_reasons(runs),
             ttl_s: Summary::of(runs.iter().filter_map(|r| r.ttl_s)),
             final_inplane_error_m: Summary::of(runs.iter().filter_map(|r| r.final_inplane_error_m)),
             inplane_error_mean_m: Summary::of(runs.iter().map(|r| r.inplane_error_mean_m)),
@@ -207,6 +244,12 @@ impl CampaignReport {
             self.outcomes.crashed,
             self.outcomes.timeout
         ));
+        let reasons: Vec<String> = self
+            .outcome_reasons
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        out.push_str(&format!("by reason: {}\n", reasons.join(", ")));
         out.push_str(&format!(
             "{:<32} {:>10} {:>10} {:>10}\n",
             "metric", "median", "p95", "max"
