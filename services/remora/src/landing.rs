@@ -318,7 +318,10 @@ mod tests {
         assert_eq!(o.finish(1).outcome, Outcome::Aborted);
         assert_eq!(o.finish(1).reason, "aborted");
         let t = LandingObserver::new(40.0, 0.01).finish(1);
-        assert_eq!((t.outcome, t.reason.as_str()), (Outcome::Timeout, "timeout"));
+        assert_eq!(
+            (t.outcome, t.reason.as_str()),
+            (Outcome::Timeout, "timeout")
+        );
     }
 
     #[test]

@@ -147,6 +147,25 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 landing: observer.land_time_s().is_some(),
                 process_lost: false,
             });
+            if std::env::var_os("REMORA_TRACE").is_some() {
+                let e = estimator.estimate_at(t);
+                let rel = truth.relative_position_m();
+                eprintln!(
+                    "t {t:.2} ph {:?} hold {} h {:.3} rel {:.3} {:.3} st {:?} age {:.2} sd {:.3} mode {:?} acc {} gated {} init {}",
+                    policy.phase(),
+                    decision.hold_descent,
+                    rel.z,
+                    rel.x,
+                    rel.y,
+                    e.status,
+                    e.age_s,
+                    e.position_std_m.x,
+                    guidance.mode(),
+                    e.accepted,
+                    e.rejected_by.gated,
+                    e.initialisations
+                );
+            }
             if decision.abort {
                 match policy.reason() {
                     Some(reason) => observer.aborted_because(t, &reason),

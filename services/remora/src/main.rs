@@ -2,6 +2,8 @@
 //!
 //! ```text
 //! remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+//! remora envelope --scenario FILE [--runs N] [--out DIR] [--speeds LIST] [--turn-rates LIST]
+//!                 [--winds LIST] [--seed S] [--config FILE] [--threads T]
 //! remora report LOG [--scenario FILE] [--json] [--plots DIR]
 //! remora check-config FILE
 //! ```
@@ -23,6 +25,13 @@ const USAGE: &str = "usage:
       this process; ends with the landing report of one run. Exit 0 if it landed.
       --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
       127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
+  remora envelope --scenario FILE [--runs N] [--out DIR] [--speeds LIST] [--turn-rates LIST]
+                  [--winds LIST] [--seed S] [--config FILE] [--threads T]
+      The landing envelope around a scenario: lockstep campaigns of N runs (default 20) per
+      cell of Carrier speed (m/s, default 0,0.25,...,1.5) x turn rate (rad/s, default
+      0,0.2,...,0.8: 0 = straight, else a circle of radius speed/turn rate) x mean wind (m/s^2,
+      default the scenario's); LIST = comma-separated values. Writes DIR/envelope.json and the
+      heat map DIR/envelope.png (default DIR: envelope-<scenario name>).
   remora report LOG [--scenario FILE] [--json] [--plots DIR]
       One flight from its flight log (MCAP): landing metrics (within the scenario's duration if
       given), the latency chain (per hop and end to end), loop jitter; --plots DIR draws the
@@ -61,6 +70,7 @@ fn run() -> anyhow::Result<ExitCode> {
     };
     match command.as_str() {
         "sim" => sim(parser),
+        "envelope" => envelope(parser),
         "sitl" => sitl(parser),
         "graph" => graph(parser),
         "report" => report(parser),
@@ -123,6 +133,81 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", report.to_table());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Comma-separated numbers of option `name`.
+fn number_list(name: &str, text: &str) -> anyhow::Result<Vec<f64>> {
+    text.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .with_context(|| format!("{name}: {v:?} is not a number (comma-separated list)"))
+        })
+        .collect()
+}
+
+fn envelope(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut scenario_path: Option<PathBuf> = None;
+    let mut config_path: Option<PathBuf> = None;
+    let mut out: Option<PathBuf> = None;
+    let mut runs: usize = 20;
+    let mut seed: Option<u64> = None;
+    let (mut speeds, mut turns, mut winds) = (None, None, None);
+    let mut threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Long("scenario") => scenario_path = Some(parser.value()?.into()),
+            Long("config") => config_path = Some(parser.value()?.into()),
+            Long("out") => out = Some(parser.value()?.into()),
+            Long("runs") => runs = parser.value()?.parse().context("--runs")?,
+            Long("seed") => seed = Some(parser.value()?.parse().context("--seed")?),
+            Long("threads") => threads = parser.value()?.parse().context("--threads")?,
+            Long("speeds") => speeds = Some(number_list("--speeds", &parser.value()?.string()?)?),
+            Long("turn-rates") => {
+                turns = Some(number_list("--turn-rates", &parser.value()?.string()?)?)
+            }
+            Long("winds") => winds = Some(number_list("--winds", &parser.value()?.string()?)?),
+            other => bail!("{}\n{USAGE}", other.unexpected()),
+        }
+    }
+    let Some(scenario_path) = scenario_path else {
+        bail!("envelope needs --scenario FILE\n{USAGE}")
+    };
+    if runs == 0 {
+        bail!("--runs must be at least 1");
+    }
+    let scenario = Scenario::load(&scenario_path)?;
+    let base = match &config_path {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let mut axes = remora::envelope::Axes::around(&scenario);
+    axes.speed_m_s = speeds.unwrap_or(axes.speed_m_s);
+    axes.turn_rate_rad_s = turns.unwrap_or(axes.turn_rate_rad_s);
+    axes.wind_m_s2 = winds.unwrap_or(axes.wind_m_s2);
+    let seed = seed.unwrap_or(scenario.seed);
+    let dir = out.unwrap_or_else(|| PathBuf::from(format!("envelope-{}", scenario.name)));
+    let origin = scenario_path.display().to_string();
+    let map = remora::envelope::sweep(&scenario, &base, &origin, &axes, seed, runs, threads)?;
+    for c in &map.cells {
+        println!(
+            "speed {:>5} m/s  turn {:>5} rad/s  wind {:>5} m/s^2  success {:.2}  ttl {}  touchdown p95 {}",
+            c.speed_m_s,
+            c.turn_rate_rad_s,
+            c.wind_m_s2,
+            c.success_rate,
+            c.ttl_s_median.map_or("-".into(), |t| format!("{t:.2} s")),
+            c.touchdown_p95_m
+                .map_or("-".into(), |d| format!("{:.3} m", d)),
+        );
+    }
+    for p in remora::envelope::write(&map, &dir, &remora::flight::venv_python())? {
+        println!("wrote {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
 }
