@@ -166,6 +166,29 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                     e.initialisations
                 );
             }
+            if std::env::var_os("REMORA_TRACE").is_some() {
+                let e = estimator.estimate_at(t);
+                let rel = truth.relative_position_m();
+                eprintln!(
+                    "t {t:.2} ph {:?} hold {} h {:.3} rel {:.3} {:.3} st {:?} age {:.2} sd {:.3} mode {:?} acc {} gated {} init {} vest {:.2} {:.2} vtrue {:.2} {:.2}",
+                    policy.phase(),
+                    decision.hold_descent,
+                    rel.z,
+                    rel.x,
+                    rel.y,
+                    e.status,
+                    e.age_s,
+                    e.position_std_m.x,
+                    guidance.mode(),
+                    e.accepted,
+                    e.rejected_by.gated,
+                    e.initialisations,
+                    e.velocity_enu_m_s.x,
+                    e.velocity_enu_m_s.y,
+                    truth.carrier_velocity_m_s.x,
+                    truth.carrier_velocity_m_s.y
+                );
+            }
             if decision.abort {
                 match policy.reason() {
                     Some(reason) => observer.aborted_because(t, &reason),

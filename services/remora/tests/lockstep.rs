@@ -175,3 +175,38 @@ fn cli_names_the_bad_key_and_exits_non_zero() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("control.k_v"));
 }
+
+#[test]
+fn envelope_and_held_out_scenarios_parse_and_fly_the_defaults() {
+    // GIVEN every file of scenarios/envelope and scenarios/heldout
+    let mut seen = 0;
+    for dir in ["envelope", "heldout"] {
+        let folder = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../scenarios")
+            .join(dir);
+        for entry in std::fs::read_dir(&folder).unwrap() {
+            let path = entry.unwrap().path();
+            // THEN each parses, flies the defaults (no [config] table) and one 15 cm marker
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(s.config.is_empty(), "{}: has [config]", path.display());
+            let camera = s.camera_params(&Config::default().estimator);
+            assert_eq!(camera.marker_size_m, 0.15, "{}", path.display());
+            assert_eq!(camera.inner_marker_size_m, 0.0, "{}", path.display());
+            seen += 1;
+        }
+    }
+    assert!(seen >= 20, "{seen} scenario files");
+}
+
+#[test]
+fn an_envelope_class_lands_at_the_defaults_with_one_marker() {
+    // GIVEN the defaults and one 15 cm marker, the ω = 0.6 rad/s circle from phase 0 (the
+    // Carrier starts 1.25 m away) WHEN 12 runs with the scenario's seeds
+    let r = campaign("envelope/circle-060-phase0", 12);
+    // THEN at least 11 land (the 100-run campaign: README "Landing envelope"), none crashes,
+    // and every touchdown is well inside the 0.25 m deck
+    assert!(r.success_rate >= 11.0 / 12.0, "{r:?}");
+    assert_eq!(r.outcomes.crashed, 0, "{r:?}");
+    assert!(r.touchdown_offset_m.unwrap().max < 0.15, "{r:?}");
+    assert_eq!(r.outcome_reasons.values().sum::<usize>(), 12);
+}
