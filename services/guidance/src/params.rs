@@ -39,10 +39,12 @@ pub struct GuidanceParams {
     /// Lowest synchronisation height that a fall-back from approach (Remark 2's reset) or a
     /// supervisor hold may set, m, h_a < h_s_floor ≤ h_s0. Not in the paper.
     ///
-    /// Chosen 0.3 m = 2·h_a: the reset turns chattering into a staircase down to this floor
-    /// (DESIGN.md §8), so it must leave a real margin above the land threshold — 0.15 m above
-    /// h_a is more than three times the 4.5 cm vertical camera bias of Table I, and gives the
-    /// planar loop ≥ 0.5 s of approach at v_a before land can fire.
+    /// Default 0.5 m: a hold or fall-back low over the deck climbs back to where the 15 cm
+    /// marker is in the QVGA image again with the Follower tilted or a few centimetres off the
+    /// axis (it leaves the image below 0.17 m centred and level, ≈ 0.3 m off-centre or tilted),
+    /// so the landing resumes instead of coasting to `Lost`. 4 Hz camera class (50 runs):
+    /// 0.62 landed with 0.3 m, 0.96 with 0.5 m. The paper preset keeps 0.3 m = 2·h_a (the
+    /// staircase of DESIGN.md §8 with the nested marker).
     pub h_s_floor: f64,
     /// Constant heading set-point h_d, rad, ENU yaw (0 = body x towards east, counter-clockwise
     /// positive); passed through to the attitude layer. Finite.
@@ -58,13 +60,14 @@ impl Default for GuidanceParams {
             k3: 2.0,
             r_m: 0.05,
             r_t: 0.08,
+            h_s_floor: 0.5,
             ..Self::paper()
         }
     }
 }
 
 impl GuidanceParams {
-    /// The paper's values (k3 = 1, r_m / r_t = 0.01 / 0.015 m), the preset the `paper-*`
+    /// The paper's values (k3 = 1, r_m / r_t = 0.01 / 0.015 m; h_s_floor 0.3 m), the preset the `paper-*`
     /// motion-capture scenarios pin in their `[config]`; the rest as the defaults.
     pub fn paper() -> Self {
         Self {
@@ -127,7 +130,7 @@ mod tests {
         assert_eq!((p.k_perp, p.k3, p.v_a, p.v_s), (1.4, 1.0, 0.3, 1.0));
         assert_eq!((p.h_s0, p.h_a, p.r_m, p.r_t), (1.5, 0.15, 0.01, 0.015));
         let d = GuidanceParams::default();
-        assert_eq!((d.k3, d.r_m, d.r_t), (2.0, 0.05, 0.08));
+        assert_eq!((d.k3, d.r_m, d.r_t, d.h_s_floor), (2.0, 0.05, 0.08, 0.5));
         assert_eq!((d.k_perp, d.v_a, d.h_a), (p.k_perp, p.v_a, p.h_a));
     }
 
