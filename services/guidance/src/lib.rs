@@ -158,13 +158,32 @@ impl Guidance {
         self.held
     }
 
-    /// One step: transitions of the automaton on the current e_p (at most one per step), then
-    /// the law of the resulting mode. Positions in m, velocity in m/s, all ENU.
+    /// One step with an exactly known deck position (motion capture): see
+    /// [`Guidance::update_with_uncertainty`] with σ = 0.
     pub fn update(
         &mut self,
         follower_position_enu: Vec3,
         carrier_position_enu: Vec3,
         carrier_velocity_enu: Vec3,
+    ) -> GuidanceOutput {
+        self.update_with_uncertainty(
+            follower_position_enu,
+            carrier_position_enu,
+            carrier_velocity_enu,
+            0.0,
+        )
+    }
+
+    /// One step: transitions of the automaton on the current e_p (at most one per step), then
+    /// the law of the resulting mode. Positions in m, velocity in m/s, all ENU;
+    /// `deck_horizontal_std_m`: the larger horizontal standard deviation of the estimated deck
+    /// position, m (the land commit, [`GuidanceParams::commit_radius_m`]; NaN refuses it).
+    pub fn update_with_uncertainty(
+        &mut self,
+        follower_position_enu: Vec3,
+        carrier_position_enu: Vec3,
+        carrier_velocity_enu: Vec3,
+        deck_horizontal_std_m: f64,
     ) -> GuidanceOutput {
         let e_p = follower_position_enu - carrier_position_enu;
         let finite = e_p
@@ -174,7 +193,7 @@ impl Guidance {
         if !finite {
             return self.neutral_output();
         }
-        self.transition(&e_p);
+        self.transition(&e_p, deck_horizontal_std_m);
         self.last_height_m = Some(e_p.z);
         let (g, j) = gamma(&self.params, self.mode, self.sync_height_m, &e_p);
         GuidanceOutput {
@@ -192,7 +211,13 @@ impl Guidance {
         }
     }
 
-    fn transition(&mut self, e_p: &Vec3) {
+    /// Whether the land decision may commit at in-plane error `r_m` (estimated) with the deck
+    /// position known to `std_m`: r + 3σ within the commit radius.
+    pub fn commits(&self, r_m: f64, std_m: f64) -> bool {
+        r_m + 3.0 * std_m <= self.params.commit_radius_m
+    }
+
+    fn transition(&mut self, e_p: &Vec3, std_m: f64) {
         let p = &self.params;
         let r = e_p.x.hypot(e_p.y);
         let height = e_p.z;
@@ -204,13 +229,14 @@ impl Guidance {
                 }
             }
             Mode::Approach => {
-                if r >= p.r_t {
+                let below = height <= p.h_a;
+                if r >= p.r_t || (below && !self.commits(r, std_m)) {
                     // Remark 2 (as in the experiments): hold the height reached, within
                     // [floor, h_s0] — never lower than the floor, never higher than the start.
                     self.sync_height_m = height.clamp(p.h_s_floor, p.h_s0);
                     self.mode = Mode::Synchronize;
                     self.mode_switches += 1;
-                } else if height <= p.h_a {
+                } else if below {
                     self.mode = Mode::Land;
                 }
             }
@@ -341,6 +367,28 @@ mod tests {
         assert_eq!(at(&mut g, Vec3::new(1.0, 1.0, 2.0)).mode, Mode::Land);
         g.hold();
         assert_eq!(at(&mut g, Vec3::new(1.0, 1.0, 2.0)).mode, Mode::Land);
+    }
+
+    #[test]
+    fn land_commits_only_while_the_deck_position_is_known() {
+        let p = GuidanceParams::default();
+        let (xt, vt) = deck();
+        let mut g = Guidance::new(p.clone());
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03);
+        assert_eq!(g.mode(), Mode::Approach);
+        // GIVEN below h_a, 2 cm off the axis: r + 3σ = 0.02 + 0.36 > 0.35 m
+        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12);
+        // THEN no disarm: back to synchronize, climbing to the floor
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert_eq!(out.sync_height_m, p.h_s_floor);
+        assert!(out.velocity_cmd_enu.z > 0.0);
+        // WHEN the marker is seen again (σ = 0.03 m: 0.02 + 0.09 ≤ 0.35) THEN it lands
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03);
+        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03);
+        assert_eq!(out.mode, Mode::Land);
+        // An unknown uncertainty never commits.
+        assert!(!g.commits(0.0, f64::NAN) && !g.commits(0.0, f64::INFINITY));
+        assert!(g.commits(0.04, 0.1) && !g.commits(0.06, 0.1));
     }
 
     #[test]

@@ -46,6 +46,17 @@ pub struct GuidanceParams {
     /// 0.62 landed with 0.3 m, 0.96 with 0.5 m. The paper preset keeps 0.3 m = 2·h_a (the
     /// staircase of DESIGN.md §8 with the nested marker).
     pub h_s_floor: f64,
+    /// Commit radius of the land decision, m, > 0 (not in the paper): below h_a, land mode
+    /// (disarm) is entered only if the estimated ‖e⊥‖ plus 3σ of the estimated horizontal
+    /// deck position stays within it; otherwise approach falls back to synchronize (climb to
+    /// h_s_floor, where the marker is seen again) and retries. Default 0.35 m (the paper
+    /// preset too; with σ = 0, motion capture, it never binds): it refuses a disarm after a
+    /// blind stretch whose prediction has grown uncertain. At the 0.25 m deck radius itself
+    /// the estimator's σ (r_meas = 0.01 m², pessimistic for the Table I camera) refuses too
+    /// much: 4 Hz camera class, 50 runs, 0.58 landed at 0.25 m, 0.92 at 0.3 m, 0.96 without
+    /// the check; the crashes of the envelope campaigns (touchdowns beside the deck after a
+    /// confidently wrong estimate) are the same with and without it.
+    pub commit_radius_m: f64,
     /// Constant heading set-point h_d, rad, ENU yaw (0 = body x towards east, counter-clockwise
     /// positive); passed through to the attitude layer. Finite.
     pub heading_enu_rad: f64,
@@ -80,6 +91,7 @@ impl GuidanceParams {
             r_m: 0.01,
             r_t: 0.015,
             h_s_floor: 0.3,
+            commit_radius_m: 0.35,
             heading_enu_rad: 0.0,
             rate_hz: 50.0,
         }
@@ -97,6 +109,7 @@ impl GuidanceParams {
         c.positive("r_m", self.r_m);
         c.positive("r_t", self.r_t);
         c.positive("h_s_floor", self.h_s_floor);
+        c.positive("commit_radius_m", self.commit_radius_m);
         c.finite("heading_enu_rad", &[self.heading_enu_rad]);
         c.positive("rate_hz", self.rate_hz);
         c.less_than("r_m", self.r_m, "r_t", self.r_t);

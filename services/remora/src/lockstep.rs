@@ -75,6 +75,8 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let mut command =
         RateThrustCommand::from_specific_thrust(Vec3::zeros(), remora_core::GRAVITY_M_S2, mass);
     let mut carrier_estimate: Option<(Vec3, Vec3)> = None;
+    // The larger horizontal σ of the estimated deck position, m (0 with motion capture).
+    let mut deck_std_m = 0.0;
     let mut estimate_view: Option<EstimateView> = None;
     let mut armed = true;
     let mut observer = LandingObserver::new(scenario.duration_s, estimator_div as f64 * dt);
@@ -113,6 +115,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                         truth.carrier_position_m,
                         truth.carrier_velocity_m_s,
                     );
+                    deck_std_m = e.position_std_m.x.max(e.position_std_m.y);
                     estimate_view = usable.then(|| EstimateView {
                         status: track_of(e.status),
                         measurement_age_s: e.age_s,
@@ -189,6 +192,29 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                     truth.carrier_velocity_m_s.y
                 );
             }
+            if std::env::var_os("REMORA_TRACE").is_some() {
+                let e = estimator.estimate_at(t);
+                let rel = truth.relative_position_m();
+                eprintln!(
+                    "t {t:.2} ph {:?} hold {} h {:.3} rel {:.3} {:.3} st {:?} age {:.2} sd {:.3} mode {:?} acc {} gated {} init {} vest {:.2} {:.2} vtrue {:.2} {:.2}",
+                    policy.phase(),
+                    decision.hold_descent,
+                    rel.z,
+                    rel.x,
+                    rel.y,
+                    e.status,
+                    e.age_s,
+                    e.position_std_m.x,
+                    guidance.mode(),
+                    e.accepted,
+                    e.rejected_by.gated,
+                    e.initialisations,
+                    e.velocity_enu_m_s.x,
+                    e.velocity_enu_m_s.y,
+                    truth.carrier_velocity_m_s.x,
+                    truth.carrier_velocity_m_s.y
+                );
+            }
             if decision.abort {
                 match policy.reason() {
                     Some(reason) => observer.aborted_because(t, &reason),
@@ -204,7 +230,12 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
         }
         if step % guidance_div == 0 && armed {
             if let Some((x_t, v_t)) = carrier_estimate {
-                let out = guidance.update(truth.follower_position_m, x_t, v_t);
+                let out = guidance.update_with_uncertainty(
+                    truth.follower_position_m,
+                    x_t,
+                    v_t,
+                    deck_std_m,
+                );
                 reference = VelocityReference::from(&out);
                 observer.guidance(t, out.mode, truth.relative_position_m());
                 if out.mode == Mode::Land {

@@ -235,7 +235,10 @@ impl GuidanceService {
                 }
                 self.aborting = false;
                 let x_t = carrier_position_at(e, f.header.stamp_ns);
-                let out = self.guidance.update(f.position(), x_t, e.velocity());
+                let std = e.position_std_m[0].max(e.position_std_m[1]);
+                let out =
+                    self.guidance
+                        .update_with_uncertainty(f.position(), x_t, e.velocity(), std);
                 // A non-finite input gives the law's neutral output: publish nothing then.
                 out.valid
                     .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
