@@ -1,22 +1,58 @@
-//! The lockstep simulator: every layer of remora as library calls in one thread, on simulated
-//! time, deterministic for a seed. The same code as the services, without the processes.
+//! The lockstep simulator: the flight graph's own service code in one thread, on simulated
+//! time, deterministic for a seed.
 //!
-//! Rates (all derived from the 500 Hz physics step): camera as the scenario says, Follower state
-//! and control 250 Hz, estimator `estimator.rate_hz`, guidance `guidance.rate_hz`. The Follower
-//! state given to the laws is the true one (the autopilot's estimate, paper Assumption 1.3).
+//! The estimator, guidance, control and supervisor are the `*Service` structs and the
+//! [`Supervisor`] the processes run; this module plays the bus between them. Each sample is
+//! built as its producer's process builds it (remora_msgs types, stamps in ns of simulated
+//! time + [`CLOCK_OFFSET_NS`], so that no stamp is 0, which means "none" for an origin) and
+//! handed to its consumers at the instant it is published, with their reactions:
+//!
+//! - FollowerState (the bridge, [`CONTROL_RATE_HZ`], the true state: the autopilot's estimate,
+//!   paper Assumption 1.3) → estimator history, guidance and supervisor (latest), control
+//!   (answers it at once with its newest fresh reference);
+//! - MarkerMeasurement (the camera model at its capture time, delivered after its latency) →
+//!   estimator: an accepted fusion publishes a CarrierEstimate at once;
+//! - CarrierEstimate (also on the estimator's tick when nothing was published in that step)
+//!   → guidance: a new capture makes guidance step at once; supervisor (latest);
+//! - VelocityReference (guidance's tick and new-capture steps) → control (latest; a new
+//!   capture is answered at once with the last state, `ControlService::on_new_capture`);
+//!   supervisor;
+//! - SupervisorCommand (the supervisor's tick) → guidance (latest);
+//! - AutopilotStatus (with each state) → control and supervisor: armed; in offboard while the
+//!   supervisor requests it (the lockstep's t = 0 is the landing start, the instant SITL's
+//!   world clock starts, so the autopilot engages at once).
+//!
+//! Events of one physics step run in this order: state (and control's answer), markers,
+//! estimator tick, supervisor tick, guidance tick. The rate/thrust command acts on the physics
+//! until the next one. The readiness the supervisor waits for is that of the bridge,
+//! estimator, guidance and control (the camera model is not a process here).
+//!
+//! Rates (all derived from the 500 Hz physics step): camera as the scenario says, Follower
+//! state 250 Hz, estimator `estimator.rate_hz`, guidance `guidance.rate_hz`, supervisor
+//! `supervisor.rate_hz`. A run ends at contact, at the end of the scenario, or when the
+//! supervisor aborts or hands back (the lockstep has no autopilot to hand back to).
 
 use crate::landing::{Contact, LandingObserver};
 use crate::report::RunMetrics;
+use remora_config::graph;
 use remora_config::{Config, FaultKind, Scenario, StateSource};
-use remora_control::{Controller, ControllerInputs, VelocityReference};
+use remora_control_service::{ControlService, StepOutcome, fresh};
 use remora_core::{Quat, Vec3};
-use remora_estimator::{CarrierFilter, EstimatorStatus, FollowerSample, MarkerObservation};
-use remora_guidance::{Guidance, Mode};
+use remora_estimator_service::{EstimatorService, MarkerOutcome};
+use remora_guidance_service::{GuidanceService, Latest};
+use remora_msgs::{
+    AutopilotStatus, CarrierEstimate, CarrierStatus, GuidanceMode, Header, LandedState,
+    MarkerMeasurement, SupervisorCommand, VelocityReference,
+};
 use remora_sim::{CameraModel, ContactEvent, FollowerState, RateThrustCommand, World};
-use remora_supervisor::policy::{AutopilotView, EstimateView, Observations, Policy, Track};
+use remora_supervisor::policy::Phase;
+use remora_supervisor::supervisor::{Sample, Supervisor};
 
-/// Rate of the Follower state stream and of the control law, Hz.
+/// Rate of the Follower state stream, Hz (control answers every state).
 pub const CONTROL_RATE_HZ: f64 = 250.0;
+
+/// Added to every stamp: simulated time t s is stamped `CLOCK_OFFSET_NS + t · 1e9` ns.
+pub const CLOCK_OFFSET_NS: u64 = 1_000_000_000;
 
 /// Everything a run needs, checked once for a campaign.
 #[derive(Debug, Clone)]
@@ -45,8 +81,238 @@ fn divider(physics_hz: f64, rate_hz: f64) -> u64 {
     ((physics_hz / rate_hz).round() as u64).max(1)
 }
 
+/// The stamp of simulated time `t_s` (≥ 0), ns.
+pub fn stamp_ns(t_s: f64) -> u64 {
+    CLOCK_OFFSET_NS + (t_s.max(0.0) * 1e9).round() as u64
+}
+
+/// The processes whose readiness the lockstep's supervisor waits for.
+fn lockstep_graph() -> [graph::ProcessSpec; 4] {
+    [
+        graph::MAVLINK,
+        graph::ESTIMATOR,
+        graph::GUIDANCE,
+        graph::CONTROL,
+    ]
+}
+
+/// The graph of one run: the services and what each subscriber holds, plus the observer.
+struct Graph<'a> {
+    setup: &'a Setup,
+    estimator: EstimatorService,
+    guidance: GuidanceService,
+    control: ControlService,
+    supervisor: Supervisor,
+    // guidance's subscriptions
+    g_estimate: Latest<CarrierEstimate>,
+    g_state: Latest<remora_msgs::FollowerState>,
+    g_command: Latest<SupervisorCommand>,
+    g_last_origin_ns: u64,
+    // control's subscriptions
+    c_reference: Option<VelocityReference>,
+    c_status: Option<AutopilotStatus>,
+    /// The command acting on the physics, and whether the Follower is armed.
+    command: RateThrustCommand,
+    armed: bool,
+    observer: LandingObserver,
+    /// The truth of this step (what the observer compares with) and its time, s.
+    truth: remora_sim::GroundTruth,
+    t_s: f64,
+    counts: SampleCounts,
+}
+
+/// Samples published on the lockstep's bus in one run (what a test of the glue counts).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SampleCounts {
+    pub follower_state: u64,
+    pub marker: u64,
+    pub carrier_estimate: u64,
+    pub velocity_reference: u64,
+    pub rate_thrust: u64,
+    pub supervisor_command: u64,
+    /// Guidance steps on an estimate with a new capture (between its ticks or on them).
+    pub guidance_new_capture_steps: u64,
+    /// Commands re-answering the last state with a new capture (`on_new_capture`).
+    pub control_reanswers: u64,
+}
+
+impl Graph<'_> {
+    fn ns_limit(s: f64) -> u64 {
+        remora_config::InputLimits::ns(s)
+    }
+
+    /// The bridge publishes the Follower state (and the autopilot status) at `now`.
+    fn publish_state(&mut self, now: u64) {
+        let t = &self.truth;
+        let s = remora_msgs::FollowerState::new(
+            Header::stamped(now, 0),
+            &t.follower_position_m,
+            &t.follower_velocity_m_s,
+            &t.follower_attitude,
+            &t.follower_body_rate_flu_rad_s,
+        );
+        self.counts.follower_state += 1;
+        let offboard = self.supervisor.command(now).requests_offboard();
+        let status = AutopilotStatus {
+            header: Header::stamped(now, 0),
+            last_heartbeat_ns: now,
+            custom_mode: 0,
+            armed: self.armed.into(),
+            base_mode: 0,
+            offboard_active: offboard.into(),
+            link_alive: 1,
+            landed: LandedState::InAir as u8,
+            reserved: [0; 7],
+        };
+        self.c_status = Some(status);
+        self.supervisor
+            .receive(Sample::AutopilotStatus(status), now);
+        self.supervisor.receive(Sample::FollowerState(s), now);
+        if self.setup.scenario.state_source == StateSource::Vision {
+            self.estimator.on_follower_state(&s);
+        }
+        self.g_state.set(s, now);
+        // control answers every state at once
+        let limits = &self.setup.config.inputs;
+        let offboard = fresh(
+            self.c_status.as_ref(),
+            now,
+            Self::ns_limit(limits.autopilot_status_max_age_s),
+        )
+        .is_some_and(|s| s.is_offboard());
+        let reference = fresh(
+            self.c_reference.as_ref(),
+            now,
+            Self::ns_limit(limits.velocity_reference_max_age_s),
+        );
+        if let StepOutcome::Command { command, .. } = self.control.on_state(&s, reference, offboard)
+        {
+            self.publish_command(&command, now);
+        }
+    }
+
+    /// Control's command reaches the bridge (and the supervisor).
+    fn publish_command(&mut self, c: &remora_msgs::RateThrustCommand, now: u64) {
+        if c.validate().is_err() {
+            return; // the control process refuses to publish it (never expected)
+        }
+        self.counts.rate_thrust += 1;
+        self.supervisor.receive(Sample::RateThrust(*c), now);
+        self.observer.body_rate_command(c.body_rate().norm());
+        self.command = RateThrustCommand::from_specific_thrust(
+            c.body_rate(),
+            c.thrust_specific_m_s2,
+            self.setup.world.follower.mass_kg,
+        );
+    }
+
+    /// A processed frame reaches the estimator at `now`.
+    fn publish_marker(&mut self, m: MarkerMeasurement, now: u64) -> bool {
+        self.counts.marker += 1;
+        self.supervisor.receive(Sample::Marker(m), now);
+        if let MarkerOutcome::Accepted(_) = self.estimator.on_marker(&m)
+            && let Some(e) = self.estimator.estimate(now, 0)
+        {
+            self.publish_estimate(e, now);
+            return true;
+        }
+        false
+    }
+
+    fn publish_estimate(&mut self, e: CarrierEstimate, now: u64) {
+        self.counts.carrier_estimate += 1;
+        let t = &self.truth;
+        let tracking = e.status() == Some(CarrierStatus::Tracking);
+        self.observer.estimate(
+            tracking.then(|| (e.position(), e.velocity())),
+            t.carrier_position_m,
+            t.carrier_velocity_m_s,
+        );
+        self.supervisor.receive(Sample::CarrierEstimate(e), now);
+        let origin = e.header.origin_ns;
+        let new_capture = origin != 0 && origin != self.g_last_origin_ns;
+        self.g_estimate.set(e, e.header.stamp_ns);
+        if new_capture {
+            self.counts.guidance_new_capture_steps += 1;
+            self.guidance_step(now);
+        }
+    }
+
+    /// One guidance step on its fresh inputs (tick or new capture).
+    fn guidance_step(&mut self, now: u64) {
+        let fresh_estimate = self.g_estimate.fresh(now).copied();
+        if let Some(e) = &fresh_estimate {
+            self.g_last_origin_ns = e.header.origin_ns;
+        }
+        let (_, reference) = self.guidance.step(
+            self.g_command.fresh(now),
+            self.g_state.fresh(now),
+            fresh_estimate.as_ref(),
+        );
+        if let Some(r) = reference {
+            self.publish_reference(r, now);
+        }
+    }
+
+    fn publish_reference(&mut self, r: VelocityReference, now: u64) {
+        self.counts.velocity_reference += 1;
+        self.supervisor.receive(Sample::VelocityReference(r), now);
+        if let Some(mode) = r.mode() {
+            let mode = match mode {
+                GuidanceMode::Synchronize => remora_guidance::Mode::Synchronize,
+                GuidanceMode::Approach => remora_guidance::Mode::Approach,
+                GuidanceMode::Land => remora_guidance::Mode::Land,
+            };
+            self.observer
+                .guidance(self.t_s, mode, self.truth.relative_position_m());
+            if mode == remora_guidance::Mode::Land {
+                // the autopilot's land mode: disarmed at once, the deck takes the Follower
+                self.armed = false;
+            }
+        }
+        self.c_reference = Some(r);
+        let limits = &self.setup.config.inputs;
+        let offboard = fresh(
+            self.c_status.as_ref(),
+            now,
+            Self::ns_limit(limits.autopilot_status_max_age_s),
+        )
+        .is_some_and(|s| s.is_offboard());
+        if let Some(c) = self.control.on_new_capture(
+            &r,
+            offboard,
+            now,
+            Self::ns_limit(limits.follower_state_max_age_s),
+        ) {
+            self.counts.control_reanswers += 1;
+            self.publish_command(&c, now);
+        }
+    }
+
+    /// Motion capture instead of the estimator: the true Carrier, tracking.
+    fn mocap_estimate(&self, now: u64) -> CarrierEstimate {
+        let t = &self.truth;
+        CarrierEstimate::new(
+            Header::stamped(now, 0),
+            CarrierStatus::Tracking,
+            &t.carrier_position_m,
+            &t.carrier_velocity_m_s,
+            &Vec3::zeros(),
+            &Vec3::zeros(),
+            0.0,
+            0,
+            0,
+        )
+    }
+}
+
 /// One run with `seed`; returns its metrics.
 pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
+    run_counted(setup, seed).map(|(m, _)| m)
+}
+
+/// One run with `seed`; its metrics and the samples its bus carried.
+pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, SampleCounts)> {
     let scenario = &setup.scenario;
     let config = &setup.config;
     let physics_hz = setup.world.physics_rate_hz;
@@ -54,7 +320,6 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let control_div = divider(physics_hz, CONTROL_RATE_HZ);
     let estimator_div = divider(physics_hz, config.estimator.rate_hz);
     let guidance_div = divider(physics_hz, config.guidance.rate_hz);
-    let control_dt = control_div as f64 * dt;
     let supervisor_div = divider(physics_hz, config.supervisor.rate_hz);
 
     let mut start = FollowerState::hovering(
@@ -65,131 +330,95 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
     let mut world =
         World::new(&setup.world, start, seed).map_err(|e| anyhow::anyhow!("world model: {e}"))?;
     let mut camera = CameraModel::new(&setup.camera, seed);
-    let mut estimator = CarrierFilter::new(config.estimator.clone())
-        .map_err(|e| anyhow::anyhow!("estimator: {e}"))?;
-    let mut guidance = Guidance::new(config.guidance.clone());
-    let mut controller = Controller::new(config.control.clone());
-    let mass = setup.world.follower.mass_kg;
-
-    let mut reference = VelocityReference::hover();
-    let mut command =
-        RateThrustCommand::from_specific_thrust(Vec3::zeros(), remora_core::GRAVITY_M_S2, mass);
-    let mut carrier_estimate: Option<(Vec3, Vec3)> = None;
-    let mut estimate_view: Option<EstimateView> = None;
-    let mut armed = true;
-    let mut observer = LandingObserver::new(scenario.duration_s, estimator_div as f64 * dt);
-    let mut policy = Policy::new(config.supervisor.clone());
+    let limits = &config.inputs;
+    let ns = remora_config::InputLimits::ns;
+    let mut g = Graph {
+        setup,
+        estimator: EstimatorService::new(config.estimator.clone())
+            .map_err(|e| anyhow::anyhow!("estimator: {e}"))?,
+        guidance: GuidanceService::new(config.guidance.clone()),
+        control: ControlService::new(config.control.clone(), config.guidance.heading_enu_rad),
+        supervisor: Supervisor::new(
+            config.supervisor.clone(),
+            config.inputs.clone(),
+            &lockstep_graph(),
+        ),
+        g_estimate: Latest::new(ns(limits.carrier_estimate_max_age_s)),
+        g_state: Latest::new(ns(limits.follower_state_max_age_s)),
+        g_command: Latest::new(ns(limits.supervisor_command_max_age_s)),
+        g_last_origin_ns: 0,
+        c_reference: None,
+        c_status: None,
+        command: RateThrustCommand::from_specific_thrust(
+            Vec3::zeros(),
+            remora_core::GRAVITY_M_S2,
+            setup.world.follower.mass_kg,
+        ),
+        armed: true,
+        observer: LandingObserver::new(scenario.duration_s, estimator_div as f64 * dt),
+        truth: world.truth(),
+        t_s: 0.0,
+        counts: SampleCounts::default(),
+    };
+    let vision = scenario.state_source == StateSource::Vision;
     let steps = (scenario.duration_s * physics_hz).ceil() as u64;
     for step in 0..steps {
         let t = step as f64 * dt;
-        let truth = world.truth();
-
-        if step % control_div == 0 {
-            let sample = FollowerSample {
-                t_s: t,
-                position_enu_m: truth.follower_position_m,
-                velocity_enu_m_s: truth.follower_velocity_m_s,
-                attitude: truth.follower_attitude,
-            };
-            // A rejected sample (never expected here) only costs the estimator a pose.
-            let _ = estimator.push_follower(sample);
-        }
-        let measurement = camera.sample(&truth);
-        if let Some(m) = measurement.filter(|m| !marker_lost(scenario, m.capture_t_s)) {
-            let _ = estimator.fuse(&MarkerObservation {
-                capture_s: m.capture_t_s,
-                position_camera_m: m.marker_camera_m,
-            });
-        }
-        if step % estimator_div == 0 {
-            carrier_estimate = match scenario.state_source {
-                StateSource::Mocap => Some((truth.carrier_position_m, truth.carrier_velocity_m_s)),
-                StateSource::Vision => {
-                    let e = estimator.estimate_at(t);
-                    let usable = e.position_enu_m.iter().all(|x| x.is_finite());
-                    let tracking = usable && e.status == EstimatorStatus::Tracking;
-                    observer.estimate(
-                        tracking.then_some((e.position_enu_m, e.velocity_enu_m_s)),
-                        truth.carrier_position_m,
-                        truth.carrier_velocity_m_s,
-                    );
-                    estimate_view = usable.then(|| EstimateView {
-                        status: track_of(e.status),
-                        measurement_age_s: e.age_s,
-                        deck_height_m: e.position_enu_m.z,
-                    });
-                    usable.then_some((e.position_enu_m, e.velocity_enu_m_s))
-                }
-            };
-        }
-        if step % supervisor_div == 0 && armed {
-            // The supervisor's marker-loss policy, as in the graph; the lockstep has no autopilot
-            // to hand back to, so an abort ends the run.
-            let decision = policy.step(&Observations {
-                now_s: t,
-                graph_ready: true,
-                estimate: match scenario.state_source {
-                    StateSource::Mocap => Some(EstimateView {
-                        status: Track::Tracking,
-                        measurement_age_s: 0.0,
-                        deck_height_m: truth.carrier_position_m.z,
-                    }),
-                    StateSource::Vision => estimate_view,
-                },
-                follower_height_m: Some(truth.follower_position_m.z),
-                autopilot: Some(AutopilotView {
-                    offboard_active: true,
-                    armed,
-                    landed: false,
-                }),
-                landing: observer.land_time_s().is_some(),
-                process_lost: false,
-            });
-            if decision.abort {
-                observer.aborted(t);
-                break;
+        let now = stamp_ns(t);
+        g.truth = world.truth();
+        g.t_s = t;
+        if g.armed {
+            if step % control_div == 0 {
+                g.publish_state(now);
             }
-            if decision.hold_descent {
-                guidance.hold();
-            } else {
-                guidance.release();
+            let mut published = false;
+            if let Some(m) = camera.sample(&g.truth)
+                && vision
+            {
+                let capture = stamp_ns(m.capture_t_s);
+                let header = Header::stamped(capture, capture);
+                let frame = if marker_lost(scenario, m.capture_t_s) {
+                    MarkerMeasurement::no_detection(header)
+                } else {
+                    MarkerMeasurement::detection(header, 0, &m.marker_camera_m, 0.0, 0.0, 0)
+                };
+                published = g.publish_marker(frame, now);
             }
-        }
-        if step % guidance_div == 0 && armed {
-            if let Some((x_t, v_t)) = carrier_estimate {
-                let out = guidance.update(truth.follower_position_m, x_t, v_t);
-                reference = VelocityReference::from(&out);
-                observer.guidance(t, out.mode, truth.relative_position_m());
-                if out.mode == Mode::Land {
-                    armed = false;
+            if step % estimator_div == 0 && !published {
+                let e = if vision {
+                    g.estimator.estimate(now, 0)
+                } else {
+                    Some(g.mocap_estimate(now))
+                };
+                if let Some(e) = e {
+                    g.publish_estimate(e, now);
                 }
             }
+            if step % supervisor_div == 0 {
+                g.supervisor.step(now, false);
+                if matches!(
+                    g.supervisor.policy().phase(),
+                    Phase::Aborting | Phase::HandedBack
+                ) {
+                    g.observer.aborted(t);
+                    break;
+                }
+                let c = g.supervisor.command(now);
+                g.counts.supervisor_command += 1;
+                g.g_command.set(c, now);
+            }
+            if step % guidance_div == 0 {
+                g.guidance_step(now);
+            }
         }
-        if armed {
-            observer.relative_vertical_velocity(
+        if g.armed {
+            g.observer.relative_vertical_velocity(
                 t,
-                truth.follower_velocity_m_s.z - truth.carrier_velocity_m_s.z,
+                g.truth.follower_velocity_m_s.z - g.truth.carrier_velocity_m_s.z,
             );
         }
-        if step % control_div == 0 && armed {
-            let rt = controller.step(
-                &ControllerInputs {
-                    follower_velocity_enu: truth.follower_velocity_m_s,
-                    follower_attitude: truth.follower_attitude,
-                    reference,
-                    heading_enu_rad: config.guidance.heading_enu_rad,
-                },
-                control_dt,
-            );
-            observer.body_rate_command(rt.body_rate_flu_rad_s.norm());
-            command = RateThrustCommand::from_specific_thrust(
-                rt.body_rate_flu_rad_s,
-                rt.thrust_specific_m_s2,
-                mass,
-            );
-        }
-        observer.time(t);
-        if let Some(event) = world.step(dt, &command, armed) {
+        g.observer.time(t);
+        if let Some(event) = world.step(dt, &g.command, g.armed) {
             let contact = match event {
                 ContactEvent::Touchdown(td) => Contact::Deck {
                     offset_m: td.offset_m,
@@ -197,11 +426,11 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 },
                 ContactEvent::GroundContact(_) => Contact::Ground,
             };
-            observer.contact(t + dt, contact);
+            g.observer.contact(t + dt, contact);
             break;
         }
     }
-    Ok(observer.finish(seed))
+    Ok((g.observer.finish(seed), g.counts))
 }
 
 /// True while a `marker_loss` fault of the scenario hides the marker at capture time `t_s`.
@@ -210,15 +439,6 @@ fn marker_lost(scenario: &Scenario, t_s: f64) -> bool {
         .faults
         .iter()
         .any(|f| f.kind == FaultKind::MarkerLoss && f.active_at(t_s))
-}
-
-fn track_of(status: EstimatorStatus) -> Track {
-    match status {
-        EstimatorStatus::Initializing => Track::Initializing,
-        EstimatorStatus::Tracking => Track::Tracking,
-        EstimatorStatus::Coasting => Track::Coasting,
-        EstimatorStatus::Lost => Track::Lost,
-    }
 }
 
 /// `runs` runs with seeds `seed`, `seed + 1`, ... on `threads` threads; results in seed order,

@@ -175,3 +175,57 @@ fn cli_names_the_bad_key_and_exits_non_zero() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("control.k_v"));
 }
+
+#[test]
+fn the_lockstep_runs_the_graphs_glue() {
+    // GIVEN the paper's vision circle (camera 30 Hz, guidance 50 Hz, states 250 Hz)
+    let s = setup("paper-circle-025-vision");
+    let (m, c) = lockstep::run_counted(&s, 1).unwrap();
+    assert_eq!(m.outcome, Outcome::Landed, "{m:?}");
+    // the graph runs until land mode (the autopilot lands from there)
+    let t = m.ttl_s.unwrap();
+    // THEN every camera frame that was fused made guidance step at once, between its ticks:
+    // more references than 50 Hz ticks alone give, and every new capture stepped once
+    let fused_frames = c.guidance_new_capture_steps;
+    assert!(
+        fused_frames as f64 > 0.8 * 30.0 * t && fused_frames <= c.marker,
+        "{c:?}"
+    );
+    assert!(
+        c.velocity_reference as f64 > 50.0 * t + 0.8 * fused_frames as f64 - 60.0,
+        "{c:?} over {t} s"
+    );
+    // AND control answered each state and re-answered new captures between states at once
+    assert!(c.control_reanswers > 0, "{c:?}");
+    assert!(
+        c.rate_thrust >= c.control_reanswers + c.follower_state - 60,
+        "{c:?}"
+    );
+    // AND the supervisor's ticks reached guidance at its rate
+    assert!(
+        (c.supervisor_command as f64 - 20.0 * t).abs() <= 2.0,
+        "{c:?}"
+    );
+}
+
+#[test]
+fn a_marker_loss_in_the_lockstep_holds_then_aborts_through_the_supervisor() {
+    // GIVEN the marker hidden from 1 s to the end (a marker_loss fault)
+    let mut s = setup("paper-circle-025-vision");
+    s.scenario.faults = vec![remora_config::Fault {
+        kind: remora_config::FaultKind::MarkerLoss,
+        process: None,
+        at_s: 1.0,
+        duration_s: Some(100.0),
+    }];
+    let (m, _) = lockstep::run_counted(&s, 1).unwrap();
+    // THEN no landing: the supervisor aborts once the estimate is lost or the marker is unseen
+    // longer than marker_abort_s, not before marker_hold_s
+    assert_eq!(m.outcome, Outcome::Aborted, "{m:?}");
+    let abort_s = s.config.supervisor.marker_abort_s;
+    assert!(
+        m.end_time_s > 1.0 + s.config.supervisor.marker_hold_s
+            && m.end_time_s <= 1.0 + abort_s + 0.2,
+        "{m:?}"
+    );
+}

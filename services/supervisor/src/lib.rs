@@ -12,3 +12,4 @@
 pub mod monitor;
 pub mod policy;
 pub mod process;
+pub mod supervisor;

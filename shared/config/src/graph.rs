@@ -187,12 +187,16 @@ pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     binary: "remora-supervisor",
     runtime: Runtime::Rust,
     role: Role::Flight,
+    // The first output of every flight process (ready = first sample out): the policy reads
+    // the first four; marker and rate_thrust tell vision and control ready and alive
+    // (`remora_supervisor::supervisor`).
     inputs: &[
         CARRIER_ESTIMATE,
         AUTOPILOT_STATUS,
         FOLLOWER_STATE,
         VELOCITY_REFERENCE,
         MARKER,
+        RATE_THRUST,
     ],
     outputs: &[SUPERVISOR_COMMAND],
     after: &["mavlink"],
