@@ -34,6 +34,7 @@
 //! and reports [`FlightLog::truncated`]. SIGINT/SIGTERM: the recorder drains its buffers, writes
 //! the stats and the summary, and exits 0.
 
+pub mod foxglove;
 mod reader;
 mod schema;
 mod stats;

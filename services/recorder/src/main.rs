@@ -25,8 +25,10 @@ use remora_msgs::{
     AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
     Message, RateThrustCommand, SupervisorCommand, VelocityReference,
 };
+use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams};
 use remora_recorder::{
-    FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER, default_log_path,
+    FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER, Verdict,
+    default_log_path,
 };
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -53,16 +55,52 @@ trait Input {
     fn listener(&self) -> Result<&Listener<Ipc>, BusError>;
     /// Adds this input's channel to the log.
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String>;
-    /// Records every buffered sample; returns how many.
-    fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String>;
+    /// Records every buffered sample and its Foxglove messages; returns how many samples.
+    fn drain(&self, log: &mut FlightLogWriter, view: &mut View) -> Result<usize, String>;
 }
 
-struct SampleInput<T: Message + Recordable> {
+/// The Foxglove channels' state and the messages waiting to be written.
+struct View {
+    view: FoxgloveView,
+    out: Vec<Output>,
+}
+
+impl View {
+    /// Accounts a recorded sample in the view (restarts, losses, rejections).
+    fn account<T: Recordable>(
+        &mut self,
+        topic: &'static str,
+        publisher: u128,
+        received_ns: u64,
+        sample: &T,
+        verdict: Verdict,
+        gap: u64,
+    ) {
+        self.view
+            .received(topic, publisher, received_ns, &mut self.out);
+        let rejection = (verdict == Verdict::Reject)
+            .then(|| sample.check().err().map(|e| e.to_string()))
+            .flatten();
+        if gap > 0 || rejection.is_some() {
+            self.view.loss(topic, gap, rejection);
+        }
+    }
+
+    fn write(&mut self, log: &mut FlightLogWriter, received_ns: u64) -> Result<(), String> {
+        for o in self.out.drain(..) {
+            log.write_foxglove(&o, received_ns)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+}
+
+struct SampleInput<T: Message + Recordable + Feed> {
     subscriber: Subscriber<T>,
     topic: &'static str,
 }
 
-impl<T: Message + Recordable> Input for SampleInput<T> {
+impl<T: Message + Recordable + Feed> Input for SampleInput<T> {
     fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
         self.subscriber.listener()
     }
@@ -70,11 +108,25 @@ impl<T: Message + Recordable> Input for SampleInput<T> {
         log.add_topic::<T>(self.topic, self.subscriber.service_name())
             .map_err(|e| e.to_string())
     }
-    fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
+    fn drain(&self, log: &mut FlightLogWriter, view: &mut View) -> Result<usize, String> {
         let mut n = 0;
         while let Some(rx) = self.subscriber.receive().map_err(|e| e.to_string())? {
-            log.record(self.topic, rx.publisher.0, rx.received_ns, &rx.sample)
+            let verdict = log
+                .record(self.topic, rx.publisher.0, rx.received_ns, &rx.sample)
                 .map_err(|e| e.to_string())?;
+            let gap = log.last_gap();
+            view.account(
+                self.topic,
+                rx.publisher.0,
+                rx.received_ns,
+                &rx.sample,
+                verdict,
+                gap,
+            );
+            if verdict == Verdict::Record {
+                rx.sample.feed(self.topic, &mut view.view, &mut view.out);
+            }
+            view.write(log, rx.received_ns)?;
             n += 1;
         }
         Ok(n)
@@ -96,32 +148,41 @@ impl Input for FrameInput {
         )
         .map_err(|e| e.to_string())
     }
-    fn drain(&self, log: &mut FlightLogWriter) -> Result<usize, String> {
+    fn drain(&self, log: &mut FlightLogWriter, view: &mut View) -> Result<usize, String> {
         let mut n = 0;
+        let topic = <FrameHeader as Recordable>::TOPIC;
         while let Some(frame) = self.subscriber.receive().map_err(|e| e.to_string())? {
-            // copy the header and release the shared-memory slot before writing
+            // copy the header (and the pixels of a frame due on /camera/image) and release
+            // the shared-memory slot before encoding and writing
             let (header, publisher, received_ns) =
                 (*frame.header(), frame.publisher().0, frame.received_ns());
+            let valid = header.validate_with_payload(frame.pixels().len()).is_ok();
+            let pixels = (valid && view.view.frame_due(header.header.stamp_ns))
+                .then(|| frame.pixels().to_vec());
             drop(frame);
-            log.record(
-                <FrameHeader as Recordable>::TOPIC,
-                publisher,
-                received_ns,
-                &header,
-            )
-            .map_err(|e| e.to_string())?;
+            let verdict = log
+                .record(topic, publisher, received_ns, &header)
+                .map_err(|e| e.to_string())?;
+            let gap = log.last_gap();
+            view.account(topic, publisher, received_ns, &header, verdict, gap);
+            if let Some(pixels) = pixels {
+                view.view
+                    .frame(&header, &pixels, &mut view.out)
+                    .map_err(|e| format!("{topic}: {e}"))?;
+            }
+            view.write(log, received_ns)?;
             n += 1;
         }
         Ok(n)
     }
 }
 
-fn sample_input<T: Message + Recordable>(bus: &Bus) -> Result<Box<dyn Input>, String> {
+fn sample_input<T: Message + Recordable + Feed>(bus: &Bus) -> Result<Box<dyn Input>, String> {
     sample_input_on::<T>(bus, <T as Message>::TOPIC)
 }
 
 /// `T` on another topic than its own (`setpoint_sent` carries RateThrustCommand).
-fn sample_input_on<T: Message + Recordable>(
+fn sample_input_on<T: Message + Recordable + Feed>(
     bus: &Bus,
     topic: &'static str,
 ) -> Result<Box<dyn Input>, String> {
@@ -179,6 +240,14 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
     for input in &inputs {
         input.add_channel(&mut log)?;
     }
+    log.add_foxglove_channels().map_err(|e| e.to_string())?;
+    let mut view = View {
+        view: FoxgloveView::new(SceneParams::from_config(
+            config,
+            config.recorder.image_rate_hz,
+        )),
+        out: Vec::new(),
+    };
     log.flush().map_err(|e| e.to_string())?;
 
     let waitset = WaitSet::new().map_err(|e| e.to_string())?;
@@ -213,7 +282,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         let wake = waiter.wait().map_err(|e| e.to_string())?;
         for (input, source) in inputs.iter().zip(&sources) {
             if wake.fired(*source) || wake.fired(tick) {
-                input.drain(&mut log)?;
+                input.drain(&mut log, &mut view)?;
             }
         }
         if wake.fired(tick) {
@@ -225,15 +294,21 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
 
     // what arrived before the signal is in the buffers: record it too
     for input in &inputs {
-        input.drain(&mut log)?;
+        input.drain(&mut log, &mut view)?;
     }
     let written = log.written();
+    let foxglove_written = log.foxglove_written();
     let stats = log
         .finish()
         .map_err(|e| format!("cannot finish {}: {e}", path.display()))?;
     drop(waiter);
     drop(inputs);
     eprint!("{}", stats.report());
-    eprintln!("{NAME}: wrote {} samples to {}", written, path.display());
+    eprintln!(
+        "{NAME}: wrote {} samples and {} Foxglove messages to {}",
+        written,
+        foxglove_written,
+        path.display()
+    );
     Ok(())
 }

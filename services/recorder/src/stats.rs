@@ -142,6 +142,7 @@ pub enum Verdict {
 pub struct LossTracker {
     index: BTreeMap<(String, u128), usize>,
     stats: RecorderStats,
+    last_gap: u64,
 }
 
 impl LossTracker {
@@ -179,8 +180,10 @@ impl LossTracker {
             });
         let p = &mut self.stats.publishers[i];
         p.received += 1;
+        self.last_gap = 0;
         if seq > p.last_seq {
-            p.lost += seq - p.last_seq - 1;
+            self.last_gap = seq - p.last_seq - 1;
+            p.lost += self.last_gap;
             p.last_seq = seq;
         } else {
             p.out_of_order += 1;
@@ -196,6 +199,11 @@ impl LossTracker {
                 Verdict::Reject
             }
         }
+    }
+
+    /// The sequence gap (samples lost) before the last observed sample.
+    pub fn last_gap(&self) -> u64 {
+        self.last_gap
     }
 
     /// The counts so far.

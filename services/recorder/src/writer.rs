@@ -1,5 +1,6 @@
 //! Writing one flight log: an MCAP file with one JSON channel per topic.
 
+use crate::foxglove::{CHANNELS, ChannelKind, Output};
 use crate::schema::{Recordable, json_schema};
 use crate::stats::{LossTracker, RecorderStats, Verdict};
 use crate::{Error, RECORDING_METADATA, STATS_METADATA};
@@ -17,6 +18,9 @@ pub struct FlightLogWriter {
     writer: mcap::Writer<BufWriter<File>>,
     path: PathBuf,
     channels: HashMap<String, u16>,
+    /// Foxglove channels: id and the last log time written (kept monotonic per channel).
+    foxglove: BTreeMap<ChannelKind, (u16, u64)>,
+    foxglove_written: u64,
     tracker: LossTracker,
     dirty: bool,
     written: u64,
@@ -64,6 +68,8 @@ impl FlightLogWriter {
             writer,
             path: path.to_path_buf(),
             channels: HashMap::new(),
+            foxglove: BTreeMap::new(),
+            foxglove_written: 0,
             tracker: LossTracker::new(),
             dirty: false,
             written: 0,
@@ -111,6 +117,54 @@ impl FlightLogWriter {
         self.channels.insert(topic.to_owned(), id);
         self.dirty = true;
         Ok(())
+    }
+
+    /// Adds every Foxglove channel ([`crate::foxglove::CHANNELS`]): message encoding `json`,
+    /// schema encoding `jsonschema`, schema named as Foxglove's well-known schema.
+    pub fn add_foxglove_channels(&mut self) -> Result<(), Error> {
+        for kind in CHANNELS {
+            let schema = serde_json::to_vec(&kind.schema())?;
+            let schema_id = self
+                .writer
+                .add_schema(kind.schema_name(), "jsonschema", &schema)?;
+            let id = self
+                .writer
+                .add_channel(schema_id, kind.topic(), "json", &BTreeMap::new())?;
+            self.foxglove.insert(kind, (id, 0));
+        }
+        self.dirty = true;
+        Ok(())
+    }
+
+    /// Writes one Foxglove message: `publish_time` = its timestamp, `log_time` = `received_ns`
+    /// of the sample it was derived from (never below the channel's previous log time).
+    pub fn write_foxglove(&mut self, out: &Output, received_ns: u64) -> Result<(), Error> {
+        let (id, last) = self
+            .foxglove
+            .get_mut(&out.channel)
+            .ok_or_else(|| Error::UnknownTopic(out.channel.topic().to_owned()))?;
+        *last = (*last).max(received_ns);
+        let header = MessageHeader {
+            channel_id: *id,
+            sequence: 0,
+            log_time: *last,
+            publish_time: out.stamp_ns,
+        };
+        self.writer.write_to_known_channel(&header, &out.json)?;
+        self.dirty = true;
+        self.foxglove_written += 1;
+        Ok(())
+    }
+
+    /// Foxglove messages written so far.
+    pub fn foxglove_written(&self) -> u64 {
+        self.foxglove_written
+    }
+
+    /// Samples lost before the last sample [`FlightLogWriter::record`] accounted (its
+    /// sequence gap).
+    pub fn last_gap(&self) -> u64 {
+        self.tracker.last_gap()
     }
 
     /// Accounts one received sample (sequence gaps, validation) and, if valid, writes it:

@@ -282,13 +282,59 @@ pub struct RecorderParams {
     /// Folder of the flight logs (one MCAP file per flight). Default `runs` (relative to the
     /// working directory; `/var/lib/remora/flights` on the vehicle).
     pub directory: PathBuf,
+    /// Camera images written to the log's `/camera/image` channel (JPEG), Hz, in [0, 30];
+    /// 0 = no images. Frames are decimated to this rate. Default 5.
+    pub image_rate_hz: f64,
 }
 
 impl Default for RecorderParams {
     fn default() -> Self {
         Self {
             directory: PathBuf::from("runs"),
+            image_rate_hz: 5.0,
         }
+    }
+}
+
+impl RecorderParams {
+    fn validate(&self, c: &mut Checker) {
+        c.in_range("image_rate_hz", self.image_rate_hz, 0.0, 30.0);
+    }
+}
+
+/// `[viewer]`: the live Foxglove WebSocket view (`remora-viewer`, not started by default).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ViewerParams {
+    /// Address the Foxglove WebSocket server binds, `HOST:PORT` (an IP address, not a name).
+    /// Default `127.0.0.1:8765`: this host only. Any other address exposes the live flight
+    /// to that network, with no authentication: the integrator's explicit choice.
+    pub listen: String,
+    /// Camera images sent on `/camera/image` (JPEG), Hz, in [0, 30]; 0 = none. Default 5.
+    pub image_rate_hz: f64,
+}
+
+impl Default for ViewerParams {
+    fn default() -> Self {
+        Self {
+            listen: "127.0.0.1:8765".into(),
+            image_rate_hz: 5.0,
+        }
+    }
+}
+
+impl ViewerParams {
+    fn validate(&self, c: &mut Checker) {
+        if self.listen.parse::<std::net::SocketAddr>().is_err() {
+            c.fail(
+                "listen",
+                format!(
+                    "must be IP:PORT, e.g. \"127.0.0.1:8765\" (got {:?})",
+                    self.listen
+                ),
+            );
+        }
+        c.in_range("image_rate_hz", self.image_rate_hz, 0.0, 30.0);
     }
 }
 
@@ -313,6 +359,8 @@ pub struct Config {
     pub sitl: SitlParams,
     /// The flight recorder.
     pub recorder: RecorderParams,
+    /// The live Foxglove view.
+    pub viewer: ViewerParams,
     /// The vision process and the SITL render camera.
     pub vision: crate::vision::VisionConfig,
 }
@@ -383,6 +431,8 @@ impl Config {
         c.section("supervisor", |s| self.supervisor.validate(s));
         c.section("inputs", |s| self.inputs.validate(s));
         c.section("sitl", |s| self.sitl.validate(s));
+        c.section("recorder", |s| self.recorder.validate(s));
+        c.section("viewer", |s| self.viewer.validate(s));
         c.section("vision", |s| self.vision.validate(s));
         c.finish()
     }

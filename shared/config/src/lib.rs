@@ -17,6 +17,7 @@ pub mod vision;
 
 pub use config::{
     Config, ConfigError, InputLimits, RecorderParams, SitlParams, SupervisorParams, VehicleConfig,
+    ViewerParams,
 };
 pub use scenario::{
     CameraKind, CameraSpec, CarrierSpec, Fault, FaultKind, FollowerSpec, Scenario, ScenarioError,
