@@ -292,6 +292,7 @@ fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     };
     let out = serde_json::json!({
         "vehicle": list(graph::vehicle_processes()),
+        "vehicle_optional": list(graph::optional_vehicle_processes()),
         "sitl": list(graph::sitl_processes(false)),
         "sitl_render": list(graph::sitl_processes(true)),
     });

@@ -181,6 +181,31 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
     realtime_priority: 40,
 };
 
+/// The live Foxglove WebSocket view (`[viewer] listen`): every topic, read only while a client
+/// is connected. Optional: its unit is installed, not enabled (not wanted by remora.target);
+/// `remora sitl --viewer ADDR` starts it in SITL, last, ready when its port accepts.
+pub const VIEWER: ProcessSpec = ProcessSpec {
+    name: "viewer",
+    binary: "remora-viewer",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[
+        FOLLOWER_STATE,
+        MARKER,
+        CARRIER_ESTIMATE,
+        VELOCITY_REFERENCE,
+        RATE_THRUST,
+        SUPERVISOR_COMMAND,
+        AUTOPILOT_STATUS,
+        GROUND_TRUTH,
+        CAMERA_FRAME,
+    ],
+    outputs: &[],
+    after: &[],
+    rate_hz: 0.0,
+    realtime_priority: 0,
+};
+
 /// The supervisor (under systemd: monitor and failsafes only).
 pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     name: "supervisor",
@@ -212,6 +237,12 @@ pub fn sitl_processes(render: bool) -> Vec<ProcessSpec> {
     }
     p.extend([ESTIMATOR, GUIDANCE, CONTROL]);
     p
+}
+
+/// Processes with a unit on the vehicle that is installed but not enabled (not wanted by
+/// remora.target): started by hand (`systemctl start remora-viewer`).
+pub fn optional_vehicle_processes() -> Vec<ProcessSpec> {
+    vec![VIEWER]
 }
 
 /// The processes on the vehicle (systemd units), the supervisor included.
