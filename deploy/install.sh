@@ -34,6 +34,8 @@ PYTHON=${PYTHON:-/usr/bin/python3}
 unitdir=/etc/systemd/system
 units=(remora-recorder remora-mavlink remora-vision remora-estimator remora-supervisor
        remora-guidance remora-control)
+# installed, not wanted by remora.target (graph::optional_vehicle_processes): started by hand
+optional_units=(remora-viewer)
 # the processes with a realtime_priority in the graph (`remora graph --json`; tests/deploy checks)
 realtime_units=(remora-recorder remora-estimator remora-guidance remora-control remora-mavlink)
 
@@ -80,8 +82,8 @@ restart_stack() {
 
 if [ "$mode" = uninstall ]; then
     systemctl_ disable --now remora.target || true
-    systemctl_ stop "${units[@]/%/.service}" || true
-    for u in "${units[@]}"; do
+    systemctl_ stop "${units[@]/%/.service}" "${optional_units[@]/%/.service}" || true
+    for u in "${units[@]}" "${optional_units[@]}"; do
         rm -f "$root$unitdir/$u.service"
         rm -f "$root$unitdir/$u.service.d/50-realtime.conf"
         rmdir "$root$unitdir/$u.service.d" 2>/dev/null || true
@@ -167,7 +169,7 @@ ln -sfn "$PREFIX/current/bin/remora" "$root/usr/local/bin/remora"
 
 # 4. Units, user, directories.
 mkdir -p "$root$unitdir" "$root/etc/sysusers.d" "$root/etc/tmpfiles.d"
-for u in "${units[@]}"; do install -m 0644 "$here/systemd/$u.service" "$root$unitdir/"; done
+for u in "${units[@]}" "${optional_units[@]}"; do install -m 0644 "$here/systemd/$u.service" "$root$unitdir/"; done
 install -m 0644 "$here/systemd/remora.target" "$root$unitdir/"
 for u in "${realtime_units[@]}"; do
     if [ "$realtime" = 1 ]; then

@@ -24,7 +24,8 @@ def unit_files():
 
 
 def vehicle(graph):
-    return {p["name"]: p for p in graph["vehicle"]}
+    """Every process with a unit: the target's and the optional ones (the viewer)."""
+    return {p["name"]: p for p in graph["vehicle"] + graph.get("vehicle_optional", [])}
 
 
 def test_systemd_analyze_verify_passes_on_every_installed_unit(installed, tmp_path_factory):
@@ -70,7 +71,9 @@ def test_one_unit_per_vehicle_process_and_the_target_wants_them_all(graph):
     names = set(vehicle(graph))
     assert {f.name for f in unit_files()} == {f"remora-{n}.service" for n in names}
     target = parse_unit(UNITS / "remora.target")
-    assert set(words(target, "Unit", "Wants")) == {f"remora-{n}.service" for n in names}
+    wanted = {p["name"] for p in graph["vehicle"]}
+    assert set(words(target, "Unit", "Wants")) == {f"remora-{n}.service" for n in wanted}
+    assert "viewer" in names - wanted  # installed, not enabled
     assert one(target, "Install", "WantedBy") == "multi-user.target"
 
 

@@ -18,11 +18,13 @@ const USAGE: &str = "usage:
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
       scenario's seed). Prints a table, or one JSON object with --json.
   remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
-              [--link-proxy SIM_PORT:BRIDGE_PORT] [--json]
+              [--link-proxy SIM_PORT:BRIDGE_PORT] [--viewer IP:PORT] [--json]
       Real-time SITL: the whole process graph against the simulated autopilot, supervised by
       this process; ends with the landing report of one run. Exit 0 if it landed.
       --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
       127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
+      --viewer: also run remora-viewer, the live Foxglove WebSocket view, on IP:PORT
+      (e.g. 127.0.0.1:8765; open it in Foxglove: Open connection, Foxglove WebSocket).
   remora report LOG [--scenario FILE] [--json] [--plots DIR]
       One flight from its flight log (MCAP): landing metrics (within the scenario's duration if
       given), the latency chain (per hop and end to end), loop jitter; --plots DIR draws the
@@ -223,6 +225,7 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         namespace: None,
         run_dir: None,
         link_proxy: None,
+        viewer: None,
     };
     let mut json = false;
     let mut scenario = None;
@@ -239,6 +242,12 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                     .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
                     .with_context(|| format!("--link-proxy SIM_PORT:BRIDGE_PORT (got {v:?})"))?;
                 opts.link_proxy = Some(ports);
+            }
+            Long("viewer") => {
+                let v = parser.value()?.string()?;
+                v.parse::<std::net::SocketAddr>()
+                    .with_context(|| format!("--viewer IP:PORT (got {v:?})"))?;
+                opts.viewer = Some(v);
             }
             Long("json") => json = true,
             other => bail!("{}\n{USAGE}", other.unexpected()),

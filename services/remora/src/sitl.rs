@@ -50,6 +50,9 @@ pub struct SitlOptions {
     /// bridge listens on 127.0.0.1:bridge_port, so that a proxy forwarding between the two sees
     /// every message on the link (the fault suite's pymavlink listener). Default: one port.
     pub link_proxy: Option<(u16, u16)>,
+    /// `IP:PORT`: also run the live Foxglove view (`remora-viewer`) there, last, ready when
+    /// its port accepts connections. Default: no viewer.
+    pub viewer: Option<String>,
 }
 
 /// The result of one SITL flight.
@@ -99,6 +102,13 @@ fn flight_logs(dir: &Path) -> Vec<PathBuf> {
         .unwrap_or_default();
     logs.sort();
     logs
+}
+
+/// Whether the viewer's port accepts a TCP connection (closed at once, before any handshake).
+fn viewer_accepts(listen: &str) -> bool {
+    listen.parse().is_ok_and(|addr| {
+        std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(100)).is_ok()
+    })
 }
 
 fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String], realtime: bool) -> ChildSpec {
@@ -153,6 +163,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize()?;
     config.recorder.directory = run_dir.clone();
+    if let Some(listen) = &opts.viewer {
+        config.viewer.listen = listen.clone();
+    }
     config
         .validate()
         .map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
@@ -194,7 +207,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     )?;
     let bin = binary_dir()?;
     let render = scenario.camera.model == CameraKind::Render;
-    let graph = graph::sitl_processes(render);
+    let mut graph = graph::sitl_processes(render);
+    if opts.viewer.is_some() {
+        graph.push(graph::VIEWER);
+    }
 
     let mut truth = Latest::<GroundTruth>::default();
     let mut inputs = Inputs::default();
@@ -282,6 +298,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             publish_decision(&mut commands, &policy)?;
             drain!();
             let ready = match p.outputs.first().copied() {
+                None if p.name == graph::VIEWER.name => viewer_accepts(&config.viewer.listen),
                 None => !flight_logs(&run_dir).is_empty(),
                 Some(remora_msgs::TOPIC_GROUND_TRUTH) => truth.count > 0,
                 Some(remora_msgs::TOPIC_FOLLOWER_STATE) => {
