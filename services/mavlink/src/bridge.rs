@@ -22,11 +22,24 @@
 //!   the supervisor allows disarm on land, MAV_CMD_COMPONENT_ARM_DISARM (disarm) is sent at
 //!   once and every `command_retry_s` until a live heartbeat shows the autopilot disarmed.
 //!   OFFBOARD is no longer requested after the landing latched.
+//! - ArduPilot (`autopilot = "ardupilot"`): OFFBOARD is ArduCopter's GUIDED. Land: instead of a
+//!   disarm command, LAND is requested (at once, then every `command_retry_s` until the
+//!   heartbeat shows LAND or disarmed): ArduCopter's own land detector touches down and disarms.
+//!   State streams: while no Follower state was decoded for 1 s and the link is live,
+//!   SET_MESSAGE_INTERVAL asks for LOCAL_POSITION_NED and ATTITUDE_QUATERNION at
+//!   `state_rate_hz` (ATTITUDE_QUATERNION ≤ 100 Hz) and EXTENDED_SYS_STATE at 5 Hz, once a
+//!   second. GUID_TIMEOUT (3 s without a setpoint → level, hold altitude) is far above
+//!   `setpoint_timeout_s`: a stream the bridge keeps never reaches it.
 
 use crate::decode::{AutopilotStatusIn, CommandAckIn};
 use crate::encode::{self, EncodeError, FlightMode, RateThrustIn};
-use crate::params::MavlinkParams;
-use mavlink::dialects::common::{MavCmd, MavMessage, MavResult};
+use crate::params::{AutopilotKind, MavlinkParams};
+use mavlink::dialects::common::{MavCmd, MavMessage, MavModeFlag, MavResult};
+
+/// MAVLink message ids asked of ArduPilot.
+const LOCAL_POSITION_NED_ID: u32 = 32;
+const ATTITUDE_QUATERNION_ID: u32 = 31;
+const EXTENDED_SYS_STATE_ID: u32 = 245;
 use remora_core::Vec3;
 
 /// What the supervisor wants from the autopilot.
@@ -88,6 +101,10 @@ pub struct BridgeCounters {
     pub hold_requests: u64,
     pub disarms_sent: u64,
     pub landing_targets_sent: u64,
+    /// ArduPilot: LAND requests after the land decision.
+    pub land_requests: u64,
+    /// ArduPilot: rounds of SET_MESSAGE_INTERVAL requests for the state streams.
+    pub stream_requests: u64,
     /// COMMAND_ACKs with a result other than ACCEPTED / IN_PROGRESS.
     pub commands_rejected: u64,
 }
@@ -115,8 +132,17 @@ pub struct Bridge {
     disarm_retry: Option<Retry>,
     carrier: Option<CarrierIn>,
     next_landing_target_ns: u64,
+    last_state_ns: Option<u64>,
+    next_stream_request_ns: u64,
     counters: BridgeCounters,
 }
+
+/// ArduPilot: the state streams are asked for again when no state came for this long, ns.
+const STREAM_REQUEST_PERIOD_NS: u64 = 1_000_000_000;
+/// ArduCopter streams ATTITUDE_QUATERNION at most this fast, Hz.
+const ARDUPILOT_MAX_ATTITUDE_HZ: f64 = 100.0;
+/// EXTENDED_SYS_STATE rate asked of ArduPilot, Hz (landed state for the supervisor).
+const EXTENDED_SYS_STATE_HZ: f64 = 5.0;
 
 fn secs_to_ns(s: f64) -> u64 {
     (s * 1e9).round() as u64
@@ -141,6 +167,8 @@ impl Bridge {
             disarm_retry: None,
             carrier: None,
             next_landing_target_ns: now_ns,
+            last_state_ns: None,
+            next_stream_request_ns: now_ns,
             counters: BridgeCounters::default(),
         }
     }
@@ -223,6 +251,11 @@ impl Bridge {
         self.supervisor = s;
     }
 
+    /// A Follower state was decoded at `now_ns` (the streams are running).
+    pub fn on_state(&mut self, now_ns: u64) {
+        self.last_state_ns = Some(now_ns);
+    }
+
     /// The autopilot's latest status (from [`crate::decode::Decoder`]).
     pub fn on_status(&mut self, s: &AutopilotStatusIn) {
         self.status = *s;
@@ -281,7 +314,12 @@ impl Bridge {
         let live = self.link_live(now_ns);
 
         // Mode requests.
+        let ardupilot = self.params.autopilot == AutopilotKind::Ardupilot;
         let wanted = match self.supervisor.wish {
+            // ArduPilot lands by itself once remora decided to land (terminal).
+            _ if ardupilot && self.landing && self.supervisor.disarm_on_land => {
+                Some(FlightMode::Land)
+            }
             SupervisorWish::Offboard if !self.landing => Some(FlightMode::Offboard),
             SupervisorWish::HandBack => Some(FlightMode::Hold),
             _ => None,
@@ -289,6 +327,15 @@ impl Bridge {
         let active = match wanted {
             Some(FlightMode::Offboard) => self.status.offboard_active,
             Some(FlightMode::Hold) => self.status.hold_active,
+            Some(FlightMode::Land) => {
+                let custom = self.status.base_mode
+                    & MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits()
+                    != 0;
+                !self.status.armed
+                    || (custom
+                        && FlightMode::Land
+                            .is_active(self.params.autopilot, self.status.custom_mode))
+            }
             None => true,
         };
         let allowed = match wanted {
@@ -329,6 +376,7 @@ impl Bridge {
                 match mode {
                     FlightMode::Offboard => self.counters.offboard_requests += 1,
                     FlightMode::Hold => self.counters.hold_requests += 1,
+                    FlightMode::Land => self.counters.land_requests += 1,
                 }
             }
         } else if wanted.is_none() || active {
@@ -337,7 +385,7 @@ impl Bridge {
 
         // Disarm on land: until a live heartbeat shows disarmed.
         let disarmed_seen = live && !self.status.armed;
-        if self.landing && self.supervisor.disarm_on_land && !disarmed_seen {
+        if !ardupilot && self.landing && self.supervisor.disarm_on_land && !disarmed_seen {
             let due = self
                 .disarm_retry
                 .is_none_or(|r| now_ns.saturating_sub(r.last_ns) >= retry_ns);
@@ -355,6 +403,28 @@ impl Bridge {
                 });
                 self.counters.disarms_sent += 1;
             }
+        }
+
+        // ArduPilot's state streams: asked for while none arrive.
+        if ardupilot
+            && live
+            && now_ns >= self.next_stream_request_ns
+            && self
+                .last_state_ns
+                .is_none_or(|t| now_ns.saturating_sub(t) >= STREAM_REQUEST_PERIOD_NS)
+        {
+            let rate = self.params.state_rate_hz;
+            for (id, hz) in [
+                (LOCAL_POSITION_NED_ID, rate),
+                (ATTITUDE_QUATERNION_ID, rate.min(ARDUPILOT_MAX_ATTITUDE_HZ)),
+                (EXTENDED_SYS_STATE_ID, EXTENDED_SYS_STATE_HZ),
+            ] {
+                if let Ok(m) = encode::message_interval(id, hz, &self.params) {
+                    out.push(MavMessage::COMMAND_LONG(m));
+                }
+            }
+            self.counters.stream_requests += 1;
+            self.next_stream_request_ns = now_ns + STREAM_REQUEST_PERIOD_NS;
         }
 
         // Landing target.
@@ -690,5 +760,121 @@ mod tests {
             b.tick(t * MS);
         }
         assert_eq!(b.counters().landing_targets_sent, before);
+    }
+
+    fn ardupilot() -> MavlinkParams {
+        MavlinkParams {
+            autopilot: AutopilotKind::Ardupilot,
+            ..MavlinkParams::default()
+        }
+    }
+
+    fn ardupilot_status(now_ns: u64, armed: bool, custom_mode: u32) -> AutopilotStatusIn {
+        AutopilotStatusIn {
+            armed,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits()
+                | if armed {
+                    MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED.bits()
+                } else {
+                    0
+                },
+            custom_mode,
+            offboard_active: custom_mode == 4,
+            hold_active: custom_mode == 5,
+            last_heartbeat_ns: Some(now_ns),
+            ..AutopilotStatusIn::default()
+        }
+    }
+
+    #[test]
+    fn ardupilot_land_requests_land_mode_and_never_disarms() {
+        let mut b = Bridge::new(ardupilot(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Offboard,
+            disarm_on_land: true,
+        });
+        let sent = run(&mut b, 0, 2000, |now| ardupilot_status(now, true, 4));
+        // In GUIDED already: no mode request.
+        assert!(offboard_requests(&sent).is_empty());
+        let land = RateThrustIn {
+            land: true,
+            ..cmd(2000 * MS)
+        };
+        assert!(b.on_command(land, 2000 * MS).is_some());
+        let mut lands = Vec::new();
+        for t in (2000..3100).step_by(10) {
+            b.on_status(&ardupilot_status(t * MS, true, 4));
+            for m in b.tick(t * MS) {
+                if let MavMessage::COMMAND_LONG(c) = m {
+                    assert_ne!(c.command, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+                    if c.command == MavCmd::MAV_CMD_DO_SET_MODE {
+                        lands.push((t, c.param2));
+                    }
+                }
+            }
+        }
+        // LAND (9) at once, retried every 0.5 s while the heartbeat shows GUIDED.
+        assert_eq!(lands, vec![(2000, 9.0), (2500, 9.0), (3000, 9.0)]);
+        // The heartbeat shows LAND, then disarmed: no more requests, never a disarm.
+        for (t0, armed, mode) in [(3100, true, 9), (3600, false, 9), (4100, false, 5)] {
+            for t in (t0..t0 + 500).step_by(10) {
+                b.on_status(&ardupilot_status(t * MS, armed, mode));
+                assert!(b.tick(t * MS).iter().all(|m| !matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE)));
+            }
+        }
+        assert_eq!(
+            (b.counters().land_requests, b.counters().disarms_sent),
+            (3, 0)
+        );
+    }
+
+    #[test]
+    fn ardupilot_streams_are_requested_until_states_arrive() {
+        let requests = |b: &mut Bridge, from: u64, to: u64, states: bool| {
+            let mut n = Vec::new();
+            for t in (from..to).step_by(10) {
+                b.on_status(&ardupilot_status(t * MS, true, 5));
+                if states {
+                    b.on_state(t * MS);
+                }
+                for m in b.tick(t * MS) {
+                    if let MavMessage::COMMAND_LONG(c) = m
+                        && c.command == MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                    {
+                        n.push((t, c.param1 as u32, c.param2));
+                    }
+                }
+            }
+            n
+        };
+        let mut b = Bridge::new(
+            MavlinkParams {
+                state_rate_hz: 200.0,
+                ..ardupilot()
+            },
+            0,
+        );
+        // No states: asked at once and every second; ATTITUDE_QUATERNION capped at 100 Hz.
+        let r = requests(&mut b, 0, 2500, false);
+        assert_eq!(r.len(), 9);
+        assert_eq!(
+            r[..3],
+            [(0, 32, 5_000.0), (0, 31, 10_000.0), (0, 245, 200_000.0)]
+        );
+        assert_eq!((r[3].0, r[6].0), (1000, 2000));
+        // States arrive: no more requests; they stop for 1 s: asked again.
+        assert!(requests(&mut b, 2500, 5000, true).is_empty());
+        let again = requests(&mut b, 5000, 6500, false);
+        assert_eq!(again.first().map(|r| r.0), Some(5990));
+        // PX4 is never asked (it streams ODOMETRY itself); nor without a live link.
+        let mut px4 = Bridge::new(MavlinkParams::default(), 0);
+        assert!(requests(&mut px4, 0, 3000, false).is_empty());
+        let mut silent = Bridge::new(ardupilot(), 0);
+        assert!(
+            silent
+                .tick(0)
+                .iter()
+                .all(|m| !matches!(m, MavMessage::COMMAND_LONG(_)))
+        );
     }
 }

@@ -76,7 +76,7 @@ pub struct AutopilotStatusIn {
     pub base_mode: u8,
     /// Last HEARTBEAT.custom_mode (firmware specific).
     pub custom_mode: u32,
-    /// The autopilot follows remora's setpoints (PX4 OFFBOARD / ArduCopter GUIDED_NOGPS).
+    /// The autopilot follows remora's setpoints (PX4 OFFBOARD / ArduCopter GUIDED).
     pub offboard_active: bool,
     /// The autopilot is in remora's hold mode (PX4 AUTO.LOITER / ArduCopter LOITER).
     pub hold_active: bool,

@@ -27,6 +27,8 @@ pub mod px4 {
     pub const MAIN_OFFBOARD: u8 = 6;
     /// AUTO sub mode LOITER ("Hold" in QGroundControl).
     pub const SUB_AUTO_LOITER: u8 = 3;
+    /// AUTO sub mode LAND.
+    pub const SUB_AUTO_LAND: u8 = 6;
 
     /// HEARTBEAT.custom_mode of a PX4 (main, sub) mode: bytes 2 and 3 of the little-endian u32.
     pub const fn custom_mode(main: u8, sub: u8) -> u32 {
@@ -44,10 +46,13 @@ pub mod px4 {
 
 /// ArduCopter mode numbers.
 pub mod ardupilot {
-    /// GUIDED_NOGPS: attitude / rate targets without a position requirement.
-    pub const GUIDED_NOGPS: u32 = 20;
+    /// GUIDED: follows SET_ATTITUDE_TARGET (body rates + thrust); no message for GUID_TIMEOUT
+    /// (3 s) → levels and holds altitude.
+    pub const GUIDED: u32 = 4;
     /// LOITER: position hold.
     pub const LOITER: u32 = 5;
+    /// LAND: descends at LAND_SPEED, its land detector disarms on touchdown.
+    pub const LAND: u32 = 9;
 }
 
 /// One rate + thrust command of the inner loop, as the bridge receives it (from the
@@ -154,12 +159,16 @@ pub fn heartbeat() -> HEARTBEAT_DATA {
 /// A flight mode remora asks the autopilot for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FlightMode {
-    /// The autopilot follows remora's setpoints: PX4 OFFBOARD, ArduCopter GUIDED_NOGPS.
+    /// The autopilot follows remora's setpoints: PX4 OFFBOARD, ArduCopter GUIDED.
     Offboard,
     /// The autopilot holds position on its own: PX4 AUTO.LOITER ("Hold"), ArduCopter LOITER.
     /// PX4 POSCTL was not chosen: it follows the RC sticks and is refused (or fails safe)
     /// without RC, which a companion-driven landing cannot assume.
     Hold,
+    /// The autopilot lands on its own and its land detector disarms: PX4 AUTO.LAND, ArduCopter
+    /// LAND. Requested by the bridge after remora's land decision with an ArduPilot autopilot
+    /// (see [`crate::bridge`]).
+    Land,
 }
 
 impl FlightMode {
@@ -170,8 +179,12 @@ impl FlightMode {
             (AutopilotKind::Px4, FlightMode::Hold) => {
                 px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LOITER)
             }
-            (AutopilotKind::Ardupilot, FlightMode::Offboard) => ardupilot::GUIDED_NOGPS,
+            (AutopilotKind::Px4, FlightMode::Land) => {
+                px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND)
+            }
+            (AutopilotKind::Ardupilot, FlightMode::Offboard) => ardupilot::GUIDED,
             (AutopilotKind::Ardupilot, FlightMode::Hold) => ardupilot::LOITER,
+            (AutopilotKind::Ardupilot, FlightMode::Land) => ardupilot::LAND,
         }
     }
 
@@ -184,6 +197,7 @@ impl FlightMode {
                 match self {
                     FlightMode::Offboard => main == px4::MAIN_OFFBOARD,
                     FlightMode::Hold => main == px4::MAIN_AUTO && sub == px4::SUB_AUTO_LOITER,
+                    FlightMode::Land => main == px4::MAIN_AUTO && sub == px4::SUB_AUTO_LAND,
                 }
             }
             AutopilotKind::Ardupilot => custom_mode == self.custom_mode(kind),
@@ -237,6 +251,39 @@ pub fn disarm(params: &MavlinkParams, confirmation: u8) -> COMMAND_LONG_DATA {
         params,
         confirmation,
     )
+}
+
+/// COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL: param1 = message id, param2 = interval, µs
+/// (1e6 / `rate_hz`). ArduPilot sends nothing but HEARTBEAT on a link until asked.
+///
+/// Refused: a rate that is not finite and > 0.
+pub fn message_interval(
+    message_id: u32,
+    rate_hz: f64,
+    params: &MavlinkParams,
+) -> Result<COMMAND_LONG_DATA, EncodeError> {
+    finite("rate_hz", &[rate_hz])?;
+    if rate_hz <= 0.0 {
+        return Err(EncodeError::OutOfBounds {
+            field: "rate_hz",
+            value: rate_hz,
+            allowed: "(0, inf) Hz".to_string(),
+        });
+    }
+    Ok(command_long(
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [
+            message_id as f32,
+            (1e6 / rate_hz).round() as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ],
+        params,
+        0,
+    ))
 }
 
 fn command_long(
@@ -396,8 +443,22 @@ mod tests {
             ..MavlinkParams::default()
         };
         let off = set_mode(FlightMode::Offboard, &p, 0);
-        assert_eq!((off.param1, off.param2), (1.0, 20.0));
+        assert_eq!((off.param1, off.param2), (1.0, 4.0));
+        assert_eq!(set_mode(FlightMode::Land, &p, 0).param2, 9.0);
         assert!(FlightMode::Hold.is_active(AutopilotKind::Ardupilot, 5));
+        assert!(FlightMode::Land.is_active(AutopilotKind::Ardupilot, 9));
+        assert!(!FlightMode::Offboard.is_active(AutopilotKind::Ardupilot, 20));
+    }
+
+    #[test]
+    fn message_intervals_are_microseconds_and_refuse_bad_rates() {
+        let p = MavlinkParams::default();
+        let m = message_interval(32, 50.0, &p).unwrap();
+        assert_eq!(m.command, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL);
+        assert_eq!((m.param1, m.param2), (32.0, 20_000.0));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(message_interval(31, bad, &p).is_err(), "{bad}");
+        }
     }
 
     #[test]

@@ -14,8 +14,11 @@ pub enum AutopilotKind {
     /// PX4: custom_mode = main mode << 16 | sub mode << 24. Offboard = main 6; hold = AUTO (4)
     /// sub LOITER (3).
     Px4,
-    /// ArduCopter: custom_mode = mode number. Offboard = GUIDED_NOGPS (20) (attitude/rate
-    /// targets without a position requirement); hold = LOITER (5).
+    /// ArduCopter: custom_mode = mode number. Offboard = GUIDED (4); hold = LOITER (5); after
+    /// remora's land decision LAND (9), whose land detector disarms (no disarm command is
+    /// sent). The state streams (LOCAL_POSITION_NED, ATTITUDE_QUATERNION, EXTENDED_SYS_STATE)
+    /// are requested with SET_MESSAGE_INTERVAL. Thrust: ArduCopter with `GUID_OPTIONS` bit 3
+    /// (8) set, so SET_ATTITUDE_TARGET.thrust is normalised collective thrust.
     Ardupilot,
 }
 
@@ -54,6 +57,7 @@ pub struct SigningParams {
 /// | `state_max_skew_s` | 0.05 | s, > 0; LOCAL_POSITION_NED and ATTITUDE_QUATERNION further apart are not combined |
 /// | `heartbeat_timeout_s` | 3.0 | s, > 1/heartbeat rate; link considered lost after it |
 /// | `landing_target_hz` | 0.0 | Hz, [0, 50]; 0 = LANDING_TARGET not sent |
+/// | `state_rate_hz` | 50.0 | Hz, [1, 250]; ArduPilot only: LOCAL_POSITION_NED and ATTITUDE_QUATERNION rate requested (ATTITUDE_QUATERNION at most 100) |
 /// | `disarm_force` | true | disarm with param2 = 21196 (see [`crate::encode::disarm`]) |
 /// | `signing` | no key, not required | see [`SigningParams`] |
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -94,6 +98,10 @@ pub struct MavlinkParams {
     pub heartbeat_timeout_s: f64,
     /// LANDING_TARGET rate, Hz; 0 disables it.
     pub landing_target_hz: f64,
+    /// ArduPilot only: the rate of LOCAL_POSITION_NED and ATTITUDE_QUATERNION the bridge asks
+    /// for with SET_MESSAGE_INTERVAL (ATTITUDE_QUATERNION capped at 100 Hz, ArduCopter's
+    /// limit), Hz. PX4 streams ODOMETRY by itself and is not asked.
+    pub state_rate_hz: f64,
     /// Disarm with the force magic (param2 = 21196) on land.
     pub disarm_force: bool,
     /// MAVLink 2 signing.
@@ -118,6 +126,7 @@ impl Default for MavlinkParams {
             state_max_skew_s: 0.05,
             heartbeat_timeout_s: 3.0,
             landing_target_hz: 0.0,
+            state_rate_hz: 50.0,
             disarm_force: true,
             signing: SigningParams::default(),
         }
@@ -259,6 +268,7 @@ impl MavlinkParams {
             }
         }
         c.in_range("landing_target_hz", self.landing_target_hz, 0.0, 50.0);
+        c.in_range("state_rate_hz", self.state_rate_hz, 1.0, 250.0);
         if self.signing.require && self.signing.key_file.is_none() {
             c.fail(
                 "signing.require",
@@ -346,6 +356,7 @@ mod tests {
             offboard_stream_s: 0.9,
             heartbeat_hz: f64::NAN,
             target_system: 0,
+            state_rate_hz: 400.0,
             signing: SigningParams {
                 key_file: None,
                 require: true,
@@ -363,6 +374,7 @@ mod tests {
             "mavlink.offboard_stream_s",
             "mavlink.heartbeat_hz",
             "mavlink.target_system",
+            "mavlink.state_rate_hz",
             "mavlink.signing.require",
         ] {
             assert!(text.contains(key), "{key} missing in:\n{text}");

@@ -5,7 +5,7 @@
 //! |---|---|
 //! | `rate_thrust` RateThrustCommand (stream, buffer 16; gate max age = `mavlink.setpoint_timeout_s`) | SET_ATTITUDE_TARGET on the link, sent the moment a fresh valid command arrives (the "bytes on the socket" point of latency profiling) |
 //! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
-//! | `supervisor_command` SupervisorCommand (latest; gate max age = `inputs.supervisor_command_max_age_s`) | COMMAND_LONG DO_SET_MODE (offboard / hold), COMPONENT_ARM_DISARM (disarm on land) |
+//! | `supervisor_command` SupervisorCommand (latest; gate max age = `inputs.supervisor_command_max_age_s`) | COMMAND_LONG DO_SET_MODE (offboard / hold; ArduPilot: LAND on land), COMPONENT_ARM_DISARM (PX4: disarm on land); ArduPilot: SET_MESSAGE_INTERVAL for the state streams |
 //! | `carrier_estimate` CarrierEstimate (latest, polled on every wake-up; gate max age = `inputs.carrier_estimate_max_age_s`) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
 //! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz); HEARTBEAT (1 Hz) on the link |
 //!
@@ -290,7 +290,10 @@ fn run(config: Config) -> Result<()> {
                     bridge.on_status(&s);
                 }
                 Decoded::CommandAck(a) => bridge.on_ack(&a),
-                Decoded::FollowerState(s) => follower_position = Some(s.position_enu),
+                Decoded::FollowerState(s) => {
+                    follower_position = Some(s.position_enu);
+                    bridge.on_state(s.received_ns);
+                }
             }
         }
 
