@@ -20,9 +20,9 @@ import cv2
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from mcap.reader import make_reader
 
 PHASE_COLOURS = {0: "#dde6f5", 1: "#fde8c8", 2: "#f7c9c9"}
 PHASE_NAMES = {0: "synchronize", 1: "approach", 2: "land"}

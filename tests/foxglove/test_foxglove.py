@@ -15,21 +15,20 @@ import subprocess
 import threading
 import time
 from collections import defaultdict
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 import websocket
-from google.protobuf import json_format
-from mcap.reader import make_reader
-
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 from foxglove_schemas_protobuf.Log_pb2 import Log
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from google.protobuf import json_format
+from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[2]
 REMORA = ROOT / "target" / "release" / "remora"
@@ -59,7 +58,7 @@ def to_protobuf_json(value, key=None):
         if set(value) == {"sec", "nsec"}:
             if key == "lifetime":
                 return f"{value['sec'] + value['nsec'] * 1e-9:.9f}s"
-            t = datetime.fromtimestamp(value["sec"], tz=timezone.utc)
+            t = datetime.fromtimestamp(value["sec"], tz=UTC)
             return t.strftime("%Y-%m-%dT%H:%M:%S") + f".{value['nsec']:09d}Z"
         return {k: to_protobuf_json(v, k) for k, v in value.items()}
     if isinstance(value, list):
@@ -106,7 +105,7 @@ class LiveClient(threading.Thread):
                 sub, stamp = struct.unpack_from("<IQ", data, 1)
                 self.messages[channels[sub - 100]].append((stamp, data[13:]))
             ws.close()
-        except Exception as e:  # reported by the test
+        except (OSError, websocket.WebSocketException, AssertionError, KeyError, ValueError) as e:
             self.error = repr(e)
 
 
@@ -121,7 +120,7 @@ def flight(tmp_path_factory):
     proc = subprocess.run(
         [str(REMORA), "sitl", "--scenario", str(SCENARIO), "--run-dir", str(tmp / "run"),
          "--viewer", f"127.0.0.1:{port}", "--json"],
-        capture_output=True, text=True, timeout=WATCHDOG_S, cwd=tmp,
+        capture_output=True, text=True, timeout=WATCHDOG_S, cwd=tmp, check=False,
     )
     client.join(timeout=30)
     assert proc.stdout.strip(), proc.stderr
@@ -182,8 +181,8 @@ def test_the_frames_are_connected_to_the_world(flight):
             q = t["rotation"]
             assert abs(np.linalg.norm([q["x"], q["y"], q["z"], q["w"]]) - 1) < 1e-6
     assert set(parent) == {"follower", "camera", "deck_truth", "follower_truth", "deck_estimate"}
-    for frame in parent:
-        seen = set()
+    for child in list(parent):
+        frame, seen = child, set()
         while frame != "world":
             assert frame not in seen and frame in parent, frame
             seen.add(frame)
@@ -196,7 +195,7 @@ def test_the_frames_are_connected_to_the_world(flight):
 
 
 def test_images_are_decimated_jpegs_opencv_decodes(flight):
-    channels, messages = read_log(flight["log"])
+    _, messages = read_log(flight["log"])
     images = messages["/camera/image"]
     frames = messages["camera_frame"]
     width, height = (json.loads(frames[0].data)[k] for k in ("width_px", "height_px"))
@@ -279,11 +278,11 @@ def test_a_client_without_the_subprotocol_is_refused(tmp_path):
 
 def test_a_bad_listen_address_is_refused_with_its_key(tmp_path):
     viewer = ROOT / "target" / "release" / "remora-viewer"
-    p = subprocess.run([str(viewer), "--listen", "localhost"], capture_output=True, text=True, timeout=30)
+    p = subprocess.run([str(viewer), "--listen", "localhost"], capture_output=True, text=True, timeout=30, check=False)
     assert p.returncode == 2 and "listen" in p.stderr and "IP:PORT" in p.stderr
     cfg = tmp_path / "bad.toml"
     cfg.write_text('[viewer]\nlisten = "nowhere:1"\n[recorder]\nimage_rate_hz = 99.0\n')
-    p = subprocess.run([str(viewer), "--config", str(cfg)], capture_output=True, text=True, timeout=30)
+    p = subprocess.run([str(viewer), "--config", str(cfg)], capture_output=True, text=True, timeout=30, check=False)
     assert p.returncode == 2
     assert "viewer.listen" in p.stderr and "recorder.image_rate_hz" in p.stderr, p.stderr
 

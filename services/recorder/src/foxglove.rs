@@ -784,27 +784,29 @@ impl FoxgloveView {
         due(&mut next, capture_ns, self.params.image_rate_hz)
     }
 
-    /// A camera frame: remembered for its size; JPEG-encoded on `/camera/image` if due.
+    /// A camera frame: remembered for its size; if due, returns whether it is (and counts it
+    /// as sent): the caller then encodes it with [`image_message`], here or on another thread
+    /// (the recorder does, so that the encoding never delays its receive times).
+    pub fn take_frame(&mut self, header: &FrameHeader) -> bool {
+        self.image_size = [header.width_px, header.height_px];
+        let ns = header.header.stamp_ns;
+        if !self.frame_due(ns) {
+            return false;
+        }
+        due(&mut self.next_image_ns, ns, self.params.image_rate_hz);
+        true
+    }
+
+    /// [`FoxgloveView::take_frame`] and, if due, the `/camera/image` message into `out`.
     pub fn frame(
         &mut self,
         header: &FrameHeader,
         pixels: &[u8],
         out: &mut Vec<Output>,
     ) -> Result<(), String> {
-        self.image_size = [header.width_px, header.height_px];
-        let ns = header.header.stamp_ns;
-        if !self.frame_due(ns) {
-            return Ok(());
+        if self.take_frame(header) {
+            out.push(image_message(header, pixels)?);
         }
-        due(&mut self.next_image_ns, ns, self.params.image_rate_hz);
-        let jpeg = encode_jpeg(header, pixels)?;
-        let msg = json!({"timestamp": time(ns), "frame_id": "camera",
-                         "data": base64(&jpeg), "format": "jpeg"});
-        out.push(Output {
-            channel: ChannelKind::Image,
-            stamp_ns: ns,
-            json: msg.to_string().into_bytes(),
-        });
         Ok(())
     }
 
@@ -991,6 +993,19 @@ impl FoxgloveView {
                 .into_bytes(),
         });
     }
+}
+
+/// The `/camera/image` message of a frame: JPEG, base64, stamped with the capture time.
+pub fn image_message(header: &FrameHeader, pixels: &[u8]) -> Result<Output, String> {
+    let ns = header.header.stamp_ns;
+    let jpeg = encode_jpeg(header, pixels)?;
+    let msg = json!({"timestamp": time(ns), "frame_id": "camera",
+                     "data": base64(&jpeg), "format": "jpeg"});
+    Ok(Output {
+        channel: ChannelKind::Image,
+        stamp_ns: ns,
+        json: msg.to_string().into_bytes(),
+    })
 }
 
 /// Whether a message of a channel at `rate_hz` is due at `ns`; `next` is the time the next

@@ -25,13 +25,14 @@ use remora_msgs::{
     AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
     Message, RateThrustCommand, SupervisorCommand, VelocityReference,
 };
-use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams};
+use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams, image_message};
 use remora_recorder::{
     FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER, Verdict,
     default_log_path,
 };
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::mpsc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 const NAME: &str = "remora-recorder";
@@ -63,6 +64,54 @@ trait Input {
 struct View {
     view: FoxgloveView,
     out: Vec<Output>,
+    /// Frames due on `/camera/image` go to the encoder thread (JPEG takes milliseconds: done
+    /// here it would delay the receive of every other topic, whose receive times are the
+    /// latency profile's hops); the encoded messages come back with their receive time.
+    encode: Option<mpsc::Sender<(FrameHeader, Vec<u8>, u64)>>,
+    encoded: mpsc::Receiver<Result<(Output, u64), String>>,
+}
+
+impl View {
+    fn new(view: FoxgloveView) -> Self {
+        let (encode, jobs) = mpsc::channel::<(FrameHeader, Vec<u8>, u64)>();
+        let (done, encoded) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("jpeg".into())
+            .spawn(move || {
+                for (header, pixels, received_ns) in jobs {
+                    let result = image_message(&header, &pixels).map(|o| (o, received_ns));
+                    if done.send(result).is_err() {
+                        break;
+                    }
+                }
+            })
+            .expect("a thread can be spawned");
+        Self {
+            view,
+            out: Vec::new(),
+            encode: Some(encode),
+            encoded,
+        }
+    }
+
+    /// Writes the images encoded so far; `wait`: first let the encoder finish every job.
+    fn write_images(&mut self, log: &mut FlightLogWriter, wait: bool) -> Result<(), String> {
+        if wait {
+            self.encode = None; // the thread ends once its queue is empty
+            for r in self.encoded.iter() {
+                let (o, received_ns) = r.map_err(|e| format!("camera_frame: {e}"))?;
+                log.write_foxglove(&o, received_ns)
+                    .map_err(|e| e.to_string())?;
+            }
+            return Ok(());
+        }
+        while let Ok(r) = self.encoded.try_recv() {
+            let (o, received_ns) = r.map_err(|e| format!("camera_frame: {e}"))?;
+            log.write_foxglove(&o, received_ns)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
 }
 
 impl View {
@@ -157,18 +206,16 @@ impl Input for FrameInput {
             let (header, publisher, received_ns) =
                 (*frame.header(), frame.publisher().0, frame.received_ns());
             let valid = header.validate_with_payload(frame.pixels().len()).is_ok();
-            let pixels = (valid && view.view.frame_due(header.header.stamp_ns))
-                .then(|| frame.pixels().to_vec());
+            let pixels = (valid && view.view.take_frame(&header)).then(|| frame.pixels().to_vec());
             drop(frame);
             let verdict = log
                 .record(topic, publisher, received_ns, &header)
                 .map_err(|e| e.to_string())?;
             let gap = log.last_gap();
             view.account(topic, publisher, received_ns, &header, verdict, gap);
-            if let Some(pixels) = pixels {
-                view.view
-                    .frame(&header, &pixels, &mut view.out)
-                    .map_err(|e| format!("{topic}: {e}"))?;
+            if let (Some(pixels), Some(encode)) = (pixels, &view.encode) {
+                // the encoder thread lives as long as the view: a send cannot fail
+                let _ = encode.send((header, pixels, received_ns));
             }
             view.write(log, received_ns)?;
             n += 1;
@@ -241,13 +288,10 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         input.add_channel(&mut log)?;
     }
     log.add_foxglove_channels().map_err(|e| e.to_string())?;
-    let mut view = View {
-        view: FoxgloveView::new(SceneParams::from_config(
-            config,
-            config.recorder.image_rate_hz,
-        )),
-        out: Vec::new(),
-    };
+    let mut view = View::new(FoxgloveView::new(SceneParams::from_config(
+        config,
+        config.recorder.image_rate_hz,
+    )));
     log.flush().map_err(|e| e.to_string())?;
 
     let waitset = WaitSet::new().map_err(|e| e.to_string())?;
@@ -285,6 +329,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
                 input.drain(&mut log, &mut view)?;
             }
         }
+        view.write_images(&mut log, false)?;
         if wake.fired(tick) {
             log.flush()
                 .map_err(|e| format!("{}: {e}", path.display()))?;
@@ -296,6 +341,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
     for input in &inputs {
         input.drain(&mut log, &mut view)?;
     }
+    view.write_images(&mut log, true)?;
     let written = log.written();
     let foxglove_written = log.foxglove_written();
     let stats = log
