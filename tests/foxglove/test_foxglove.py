@@ -162,14 +162,18 @@ def test_log_times_and_message_timestamps_are_monotonic_per_channel(flight):
     for topic in FOXGLOVE_TOPICS:
         times = [m.log_time for m in messages[topic]]
         assert times == sorted(times), topic
-    for topic in ["/tf", "/scene", "/camera/image", "/camera/annotations", "/metrics"]:
+    for topic in ["/tf", "/scene", "/camera/image", "/metrics"]:
         stamps = [m.publish_time for m in messages[topic]]
         assert stamps == sorted(stamps), topic
-        for m in messages[topic][:50]:
-            body = json.loads(m.data)
-            stamp = body.get("timestamp") or body.get("entities", [{}])[0].get("timestamp") \
-                or (body.get("transforms") or body.get("circles") or body.get("texts"))[0]["timestamp"]
-            assert stamp["sec"] * 10**9 + stamp["nsec"] <= m.log_time + 10**9, topic
+    # annotations carry their frame's capture time, in the marker stream's order (the vision
+    # process may publish a frame's result after a later frame's)
+    captures = [json.loads(m.data)["header"]["stamp_ns"] for m in messages["marker"]]
+    assert [m.publish_time for m in messages["/camera/annotations"]] == captures
+    # the MCAP publish time is the message's own timestamp
+    for topic in ["/camera/image", "/metrics", "/events"]:
+        for m in messages[topic]:
+            stamp = json.loads(m.data)["timestamp"]
+            assert stamp["sec"] * 10**9 + stamp["nsec"] == m.publish_time, topic
 
 
 def test_the_frames_are_connected_to_the_world(flight):
