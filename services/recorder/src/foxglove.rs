@@ -6,7 +6,7 @@
 //! | `/tf` | `foxglove.FrameTransforms` | follower_state (world → `follower` → `camera`), ground_truth (world → `deck_truth`, world → `follower_truth`), carrier_estimate (world → `deck_estimate`) | [`TF_RATE_HZ`] |
 //! | `/scene` | `foxglove.SceneUpdate` | deck disk and marker squares (truth and estimate), the approach cylinders r_m / r_t up to h_s, the commit disk (r_t at h_a), the predicted touchdown point | [`SCENE_RATE_HZ`] |
 //! | `/camera/image` | `foxglove.CompressedImage` | camera_frame pixels, JPEG | `image_rate_hz` (0 = none) |
-//! | `/camera/annotations` | `foxglove.ImageAnnotations` | marker: the measured centre, the marker's apparent size at the measured range, id and reprojection error | every processed frame |
+//! | `/camera/annotations` | `foxglove.ImageAnnotations` | marker: the measured deck centre reprojected into the image (ring and cross), marker id, range z and reprojection error; "no marker" otherwise | every processed frame |
 //! | `/events` | `foxglove.Log` | supervisor state, guidance phase, estimator status, autopilot and contact changes with their context; new publishers (restarts); sample losses and rejections (summarised once per second per topic) | on change |
 //! | `/metrics` | `remora.FlightMetrics.v1` | ‖e⊥‖ true and estimated, phase, Carrier velocity estimate and truth, state_to_wire (max since the last message) | [`TF_RATE_HZ`] |
 //!
@@ -746,17 +746,14 @@ impl FoxgloveView {
             let (u, v) = (f * x / z + 0.5 * w, f * y / z + 0.5 * h);
             let green = rgba(0.1, 1.0, 0.2, 1.0);
             let none = rgba(0.0, 0.0, 0.0, 0.0);
-            if let Some(&(side, _)) = self.params.markers.first() {
-                circles.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
-                    "diameter": f * side * std::f64::consts::SQRT_2 / z, "thickness": 2.0,
-                    "fill_color": none, "outline_color": green}));
-            }
+            circles.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
+                "diameter": 14.0, "thickness": 2.0, "fill_color": none, "outline_color": green}));
             let c = 6.0;
             points.push(json!({"timestamp": time(ns), "type": 4,
                 "points": [{"x": u - c, "y": v}, {"x": u + c, "y": v}, {"x": u, "y": v - c}, {"x": u, "y": v + c}],
                 "outline_color": green, "outline_colors": [], "fill_color": none, "thickness": 2.0}));
             texts.push(json!({"timestamp": time(ns), "position": {"x": u + 8.0, "y": v - 8.0},
-                "text": format!("id {} · {:.2} m · {:.2} px", m.marker_id, z, m.reprojection_error_px),
+                "text": format!("deck centre · id {} · z {:.2} m · {:.2} px", m.marker_id, z, m.reprojection_error_px),
                 "font_size": 12.0, "text_color": green, "background_color": rgba(0.0, 0.0, 0.0, 0.5)}));
         } else {
             texts.push(
