@@ -6,7 +6,7 @@
 //! | `/tf` | `foxglove.FrameTransforms` | follower_state (world → `follower` → `camera`), ground_truth (world → `deck_truth`, world → `follower_truth`), carrier_estimate (world → `deck_estimate`) | [`TF_RATE_HZ`] |
 //! | `/scene` | `foxglove.SceneUpdate` | deck disk and marker squares (truth and estimate), the approach cylinders r_m / r_t up to h_s, the commit disk (r_t at h_a), the predicted touchdown point | [`SCENE_RATE_HZ`] |
 //! | `/camera/image` | `foxglove.CompressedImage` | camera_frame pixels, JPEG | `image_rate_hz` (0 = none) |
-//! | `/camera/annotations` | `foxglove.ImageAnnotations` | marker: the measured centre, the marker's apparent size at the measured range, id and reprojection error | every processed frame |
+//! | `/camera/annotations` | `foxglove.ImageAnnotations` | marker: the measured deck centre reprojected into the image (ring and cross), marker id, range z and reprojection error; "no marker" otherwise | every processed frame |
 //! | `/events` | `foxglove.Log` | supervisor state, guidance phase, estimator status, autopilot and contact changes with their context; new publishers (restarts); sample losses and rejections (summarised once per second per topic) | on change |
 //! | `/metrics` | `remora.FlightMetrics.v1` | ‖e⊥‖ true and estimated, phase, Carrier velocity estimate and truth, state_to_wire (max since the last message) | [`TF_RATE_HZ`] |
 //!
@@ -746,17 +746,14 @@ impl FoxgloveView {
             let (u, v) = (f * x / z + 0.5 * w, f * y / z + 0.5 * h);
             let green = rgba(0.1, 1.0, 0.2, 1.0);
             let none = rgba(0.0, 0.0, 0.0, 0.0);
-            if let Some(&(side, _)) = self.params.markers.first() {
-                circles.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
-                    "diameter": f * side * std::f64::consts::SQRT_2 / z, "thickness": 2.0,
-                    "fill_color": none, "outline_color": green}));
-            }
+            circles.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
+                "diameter": 14.0, "thickness": 2.0, "fill_color": none, "outline_color": green}));
             let c = 6.0;
             points.push(json!({"timestamp": time(ns), "type": 4,
                 "points": [{"x": u - c, "y": v}, {"x": u + c, "y": v}, {"x": u, "y": v - c}, {"x": u, "y": v + c}],
                 "outline_color": green, "outline_colors": [], "fill_color": none, "thickness": 2.0}));
             texts.push(json!({"timestamp": time(ns), "position": {"x": u + 8.0, "y": v - 8.0},
-                "text": format!("id {} · {:.2} m · {:.2} px", m.marker_id, z, m.reprojection_error_px),
+                "text": format!("deck centre · id {} · z {:.2} m · {:.2} px", m.marker_id, z, m.reprojection_error_px),
                 "font_size": 12.0, "text_color": green, "background_color": rgba(0.0, 0.0, 0.0, 0.5)}));
         } else {
             texts.push(
@@ -784,27 +781,29 @@ impl FoxgloveView {
         due(&mut next, capture_ns, self.params.image_rate_hz)
     }
 
-    /// A camera frame: remembered for its size; JPEG-encoded on `/camera/image` if due.
+    /// A camera frame: remembered for its size; if due, returns whether it is (and counts it
+    /// as sent): the caller then encodes it with [`image_message`], here or on another thread
+    /// (the recorder does, so that the encoding never delays its receive times).
+    pub fn take_frame(&mut self, header: &FrameHeader) -> bool {
+        self.image_size = [header.width_px, header.height_px];
+        let ns = header.header.stamp_ns;
+        if !self.frame_due(ns) {
+            return false;
+        }
+        due(&mut self.next_image_ns, ns, self.params.image_rate_hz);
+        true
+    }
+
+    /// [`FoxgloveView::take_frame`] and, if due, the `/camera/image` message into `out`.
     pub fn frame(
         &mut self,
         header: &FrameHeader,
         pixels: &[u8],
         out: &mut Vec<Output>,
     ) -> Result<(), String> {
-        self.image_size = [header.width_px, header.height_px];
-        let ns = header.header.stamp_ns;
-        if !self.frame_due(ns) {
-            return Ok(());
+        if self.take_frame(header) {
+            out.push(image_message(header, pixels)?);
         }
-        due(&mut self.next_image_ns, ns, self.params.image_rate_hz);
-        let jpeg = encode_jpeg(header, pixels)?;
-        let msg = json!({"timestamp": time(ns), "frame_id": "camera",
-                         "data": base64(&jpeg), "format": "jpeg"});
-        out.push(Output {
-            channel: ChannelKind::Image,
-            stamp_ns: ns,
-            json: msg.to_string().into_bytes(),
-        });
         Ok(())
     }
 
@@ -991,6 +990,19 @@ impl FoxgloveView {
                 .into_bytes(),
         });
     }
+}
+
+/// The `/camera/image` message of a frame: JPEG, base64, stamped with the capture time.
+pub fn image_message(header: &FrameHeader, pixels: &[u8]) -> Result<Output, String> {
+    let ns = header.header.stamp_ns;
+    let jpeg = encode_jpeg(header, pixels)?;
+    let msg = json!({"timestamp": time(ns), "frame_id": "camera",
+                     "data": base64(&jpeg), "format": "jpeg"});
+    Ok(Output {
+        channel: ChannelKind::Image,
+        stamp_ns: ns,
+        json: msg.to_string().into_bytes(),
+    })
 }
 
 /// Whether a message of a channel at `rate_hz` is due at `ns`; `next` is the time the next
