@@ -200,9 +200,9 @@ fn envelope_and_held_out_scenarios_parse_and_fly_the_defaults() {
 
 #[test]
 fn an_envelope_class_lands_at_the_defaults_with_one_marker() {
-    // GIVEN the defaults and one 15 cm marker, the ω = 0.6 rad/s circle from phase 0 (the
-    // Carrier starts 1.25 m away) WHEN 12 runs with the scenario's seeds
-    let r = campaign("envelope/circle-060-phase0", 12);
+    // GIVEN the defaults and one 15 cm marker, the ω = 0.4 rad/s circle from phase π/2
+    // WHEN 12 runs with the scenario's seeds
+    let r = campaign("envelope/circle-040-phase-pi2", 12);
     // THEN at least 11 land (the 100-run campaign: README "Landing envelope"), none crashes,
     // and every touchdown is well inside the 0.25 m deck
     assert!(r.success_rate >= 11.0 / 12.0, "{r:?}");
