@@ -53,9 +53,8 @@ pub struct GuidanceParams {
     /// preset too; with σ = 0, motion capture, it never binds): it refuses a disarm after a
     /// blind stretch whose prediction has grown uncertain. At the 0.25 m deck radius itself
     /// the estimator's σ (r_meas = 0.01 m², pessimistic for the Table I camera) refuses too
-    /// much: 4 Hz camera class, 50 runs, 0.58 landed at 0.25 m, 0.92 at 0.3 m, 0.96 without
-    /// the check; the crashes of the envelope campaigns (touchdowns beside the deck after a
-    /// confidently wrong estimate) are the same with and without it.
+    /// much (README "Landing envelope", 2100 runs: 0.25 m lands 1614 and crashes 2, 0.35 m
+    /// 1719 and 7, no check 1720 and 7; the 4 Hz camera 0.51 / 0.97 / 0.98).
     pub commit_radius_m: f64,
     /// Constant heading set-point h_d, rad, ENU yaw (0 = body x towards east, counter-clockwise
     /// positive); passed through to the attitude layer. Finite.
