@@ -29,6 +29,8 @@ pub struct LandingObserver {
     max_descent: f64,
     contact: Option<(f64, Contact)>,
     aborted: bool,
+    /// The supervisor's reason for ending the flight (`Reason::name`), if it gave one.
+    reason: Option<&'static str>,
     end_time_s: f64,
     estimator: EstimatorMetrics,
     estimator_used: bool,
@@ -48,6 +50,7 @@ impl LandingObserver {
             max_descent: 0.0,
             contact: None,
             aborted: false,
+            reason: None,
             end_time_s: 0.0,
             estimator: EstimatorMetrics::new(estimator_period_s, duration_s),
             estimator_used: false,
@@ -181,9 +184,11 @@ impl LandingObserver {
         }
     }
 
-    /// The supervisor aborted the landing (and handed back).
-    pub fn aborted(&mut self, t_s: f64) {
+    /// The supervisor aborted the landing (and handed back), for `reason` (`Reason::name`,
+    /// e.g. "marker_lost", "not_acquired"; None if it gave none).
+    pub fn aborted(&mut self, t_s: f64, reason: Option<&'static str>) {
         self.aborted = true;
+        self.reason = self.reason.or(reason);
         self.end_time_s = self.end_time_s.max(t_s);
     }
 
@@ -220,9 +225,16 @@ impl LandingObserver {
             None if self.aborted => (Outcome::Aborted, None),
             None => (Outcome::Timeout, None),
         };
+        let reason = match outcome {
+            Outcome::Aborted => self.reason.unwrap_or("aborted"),
+            Outcome::Landed => "landed",
+            Outcome::Crashed => "crashed",
+            Outcome::Timeout => "timeout",
+        };
         RunMetrics {
             seed,
             outcome,
+            reason,
             success: outcome == Outcome::Landed,
             ttl_s: self.land_time_s,
             final_inplane_error_m: self.final_inplane_m,
@@ -300,8 +312,9 @@ mod tests {
     #[test]
     fn abort_and_timeout() {
         let mut o = LandingObserver::new(40.0, 0.01);
-        o.aborted(12.0);
+        o.aborted(12.0, Some("not_acquired"));
         assert_eq!(o.finish(1).outcome, Outcome::Aborted);
+        assert_eq!(o.finish(1).reason, "not_acquired");
         assert_eq!(
             LandingObserver::new(40.0, 0.01).finish(1).outcome,
             Outcome::Timeout

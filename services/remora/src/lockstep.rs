@@ -122,7 +122,7 @@ struct Graph<'a> {
 }
 
 /// Samples published on the lockstep's bus in one run (what a test of the glue counts).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SampleCounts {
     pub follower_state: u64,
     pub marker: u64,
@@ -134,6 +134,9 @@ pub struct SampleCounts {
     pub guidance_new_capture_steps: u64,
     /// Commands re-answering the last state with a new capture (`on_new_capture`).
     pub control_reanswers: u64,
+    /// Simulated time the supervisor first was in control (offboard engaged, descent
+    /// allowed), s.
+    pub in_control_s: Option<f64>,
 }
 
 impl Graph<'_> {
@@ -396,11 +399,17 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
             }
             if step % supervisor_div == 0 {
                 g.supervisor.step(now, false);
+                if g.counts.in_control_s.is_none()
+                    && g.supervisor.policy().phase() == Phase::InControl
+                {
+                    g.counts.in_control_s = Some(t);
+                }
                 if matches!(
                     g.supervisor.policy().phase(),
                     Phase::Aborting | Phase::HandedBack
                 ) {
-                    g.observer.aborted(t);
+                    g.observer
+                        .aborted(t, g.supervisor.policy().reason().map(|r| r.name()));
                     break;
                 }
                 let c = g.supervisor.command(now);

@@ -24,6 +24,9 @@ pub enum Outcome {
 pub struct RunMetrics {
     pub seed: u64,
     pub outcome: Outcome,
+    /// Why the run ended so: "landed", "crashed", "timeout", or for an abort the supervisor's
+    /// reason ("marker_lost", "not_acquired", "autopilot_left_offboard", ...).
+    pub reason: &'static str,
     pub success: bool,
     /// s: start of the landing algorithm → land mode (None if land mode was never reached).
     pub ttl_s: Option<f64>,
@@ -115,6 +118,8 @@ pub struct CampaignReport {
     pub seed: u64,
     pub success_rate: f64,
     pub outcomes: OutcomeCounts,
+    /// Runs per ending reason ([`outcome_reasons`]).
+    pub outcome_reasons: std::collections::BTreeMap<&'static str, usize>,
     pub ttl_s: Option<Summary>,
     pub final_inplane_error_m: Option<Summary>,
     pub inplane_error_mean_m: Option<Summary>,
@@ -133,6 +138,16 @@ pub struct CampaignReport {
     pub estimator_velocity_rms_m_s: Option<Summary>,
     /// Velocity lag per run, s (the delay best aligning estimated and true velocity).
     pub velocity_lag_s: Option<Summary>,
+}
+
+/// How many runs ended for each reason ([`RunMetrics::reason`]), e.g.
+/// `{"landed": 97, "marker_lost": 2, "not_acquired": 1}`: every failure says why.
+pub fn outcome_reasons(runs: &[RunMetrics]) -> std::collections::BTreeMap<&'static str, usize> {
+    let mut counts = std::collections::BTreeMap::new();
+    for r in runs {
+        *counts.entry(r.reason).or_insert(0) += 1;
+    }
+    counts
 }
 
 /// How many runs ended each way.
@@ -176,6 +191,7 @@ impl CampaignReport {
                 successes as f64 / runs.len() as f64
             },
             outcomes,
+            outcome_reasons: outcome_reasons(runs),
             ttl_s: Summary::of(runs.iter().filter_map(|r| r.ttl_s)),
             final_inplane_error_m: Summary::of(runs.iter().filter_map(|r| r.final_inplane_error_m)),
             inplane_error_mean_m: Summary::of(runs.iter().map(|r| r.inplane_error_mean_m)),
@@ -207,6 +223,12 @@ impl CampaignReport {
             self.outcomes.crashed,
             self.outcomes.timeout
         ));
+        let reasons: Vec<String> = self
+            .outcome_reasons
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect();
+        out.push_str(&format!("reasons: {}\n", reasons.join(", ")));
         out.push_str(&format!(
             "{:<32} {:>10} {:>10} {:>10}\n",
             "metric", "median", "p95", "max"

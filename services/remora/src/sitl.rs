@@ -27,11 +27,12 @@ use remora_msgs::{
     AutopilotStatus, CarrierEstimate, FollowerState, GroundTruth, MarkerMeasurement,
     RateThrustCommand, SupervisorCommand, VelocityReference,
 };
-use remora_supervisor::monitor::{Inputs, Latest};
-use remora_supervisor::policy::{Phase, Policy};
+use remora_supervisor::monitor::Latest;
+use remora_supervisor::policy::Phase;
 use remora_supervisor::process::{
     ChildSpec, Event, ProcessSet, RestartPolicy, binary_dir, realtime_priority_of,
 };
+use remora_supervisor::supervisor::{Sample, Supervisor};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -196,18 +197,17 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let graph = graph::sitl_processes(render);
 
     let mut truth = Latest::<GroundTruth>::default();
-    let mut inputs = Inputs::default();
-    let mut command = Latest::<RateThrustCommand>::default();
-    let mut marker = Latest::<MarkerMeasurement>::default();
-    let mut policy = Policy::new(config.supervisor.clone());
+    // The one supervisor loop (freshness, readiness, policy); this function adds the process
+    // management, the faults and the observer around it.
+    let mut supervisor = Supervisor::new(config.supervisor.clone(), config.inputs.clone(), &graph);
     let mut observer = LandingObserver::new(scenario.duration_s, 1.0 / config.estimator.rate_hz);
     let mut setpoint_gap_max_s: f64 = 0.0;
     let mut samples_rejected: u64 = 0;
     let mut events_log: Vec<String> = Vec::new();
     let publish_decision = |commands: &mut remora_bus::Publisher<SupervisorCommand>,
-                            policy: &Policy|
+                            supervisor: &Supervisor|
      -> anyhow::Result<()> {
-        commands.publish(policy.decision().command(now_ns()))?;
+        commands.publish(supervisor.command(now_ns()))?;
         Ok(())
     };
 
@@ -226,47 +226,48 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             })?;
             reference_sub.drain(|r| {
                 let v = r.sample;
-                if v.validate().is_err() {
-                    samples_rejected += 1;
+                if !supervisor.receive(Sample::VelocityReference(v), now) {
                     return;
                 }
                 if let Some(t) = truth.value
-                    && policy.phase() != Phase::Engaging
+                    && supervisor.policy().phase() != Phase::Engaging
                 {
                     observer.velocity_reference(&v, &t);
                 }
-                inputs.reference.set(v, now);
             })?;
             estimate_sub.drain(|r| {
                 let e = r.sample;
-                if e.validate().is_err() {
-                    samples_rejected += 1;
+                if !supervisor.receive(Sample::CarrierEstimate(e), now) {
                     return;
                 }
                 if let Some(t) = truth.value {
                     observer.carrier_estimate(&e, &t);
                 }
-                inputs.estimate.set(e, now);
             })?;
             command_sub.drain(|r| {
                 let c = r.sample;
                 let in_control = matches!(
-                    policy.phase(),
-                    Phase::InControl | Phase::Holding | Phase::Aborting
+                    supervisor.policy().phase(),
+                    Phase::InControl | Phase::Holding | Phase::Aborting | Phase::Acquiring
                 );
-                if in_control && command.count > 0 {
+                let last_ns = supervisor.last_arrival_ns(remora_msgs::TOPIC_RATE_THRUST);
+                if !supervisor.receive(Sample::RateThrust(c), now) {
+                    return;
+                }
+                if in_control && last_ns > 0 {
                     setpoint_gap_max_s =
-                        setpoint_gap_max_s.max((now.saturating_sub(command.at_ns)) as f64 * 1e-9);
+                        setpoint_gap_max_s.max((now.saturating_sub(last_ns)) as f64 * 1e-9);
                 }
                 observer.body_rate_command(Vec3::from(c.body_rate_flu_rad_s).norm());
-                command.set(c, now);
             })?;
-            marker_sub.drain(|r| marker.set(r.sample, now))?;
+            marker_sub.drain(|r| {
+                supervisor.receive(Sample::Marker(r.sample), now);
+            })?;
             if let Some(r) = state_sub.latest()? {
-                inputs.state.set(r.sample, now);
+                supervisor.receive(Sample::FollowerState(r.sample), now);
             }
             if let Some(r) = status_sub.latest()? {
-                inputs.status.set(r.sample, now);
+                supervisor.receive(Sample::AutopilotStatus(r.sample), now);
             }
         }};
     }
@@ -278,18 +279,16 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         eprintln!("remora sitl: starting {:<10} pid {pid}", p.name);
         let deadline = Instant::now() + Duration::from_secs_f64(sp.ready_timeout_s);
         loop {
-            publish_decision(&mut commands, &policy)?;
+            publish_decision(&mut commands, &supervisor)?;
             drain!();
             let ready = match p.outputs.first().copied() {
                 None => !flight_logs(&run_dir).is_empty(),
                 Some(remora_msgs::TOPIC_GROUND_TRUTH) => truth.count > 0,
-                Some(remora_msgs::TOPIC_FOLLOWER_STATE) => {
-                    inputs.state.count > 0 && inputs.status.count > 0
+                // the supervisor reads it: its readiness rule
+                Some(topic) if supervisor.count(topic) > 0 => true,
+                Some(topic) if remora_supervisor::supervisor::input_topics().contains(&topic) => {
+                    false
                 }
-                Some(remora_msgs::TOPIC_MARKER) => marker.count > 0,
-                Some(remora_msgs::TOPIC_CARRIER_ESTIMATE) => inputs.estimate.count > 0,
-                Some(remora_msgs::TOPIC_VELOCITY_REFERENCE) => inputs.reference.count > 0,
-                Some(remora_msgs::TOPIC_RATE_THRUST) => command.count > 0,
                 // Frames are not subscribed here: alive for a second is ready.
                 Some(_) => {
                     Instant::now() > deadline - Duration::from_secs_f64(sp.ready_timeout_s - 1.0)
@@ -353,7 +352,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let mut end_at: Option<Instant> = None;
     let watchdog = Instant::now() + Duration::from_secs_f64(scenario.duration_s + 30.0);
     let mut interrupted = false;
-    let mut last_phase = policy.phase();
+    let mut last_phase = supervisor.policy().phase();
     let mut silent_processes: Vec<&str> = Vec::new();
     // Height above the deck (true) when a hold or abort began, and the lowest since.
     let mut held_from: Option<(f64, f64)> = None;
@@ -372,18 +371,19 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         }
         let now = now_ns();
         let world_s = truth.value.map_or(0.0, |t| t.sim_time_s);
-        let obs = inputs.observations(now, &config.inputs, true, procs.any_given_up());
-        policy.step(&obs);
-        publish_decision(&mut commands, &policy)?;
+        supervisor.step(now, procs.any_given_up());
+        let policy = supervisor.policy().clone();
+        publish_decision(&mut commands, &supervisor)?;
         procstat.sample_summary(&procs.summary());
-        if command.at_ns + 50_000_000 >= now {
+        let command_at_ns = supervisor.last_arrival_ns(remora_msgs::TOPIC_RATE_THRUST);
+        if command_at_ns + 50_000_000 >= now {
             last_command_world_s = world_s;
         }
         if let Some(t) = truth.value {
             let h = t.follower_position_enu_m[2] - t.carrier_position_enu_m[2];
             if matches!(
                 policy.phase(),
-                Phase::Holding | Phase::Aborting | Phase::HandedBack
+                Phase::Holding | Phase::Aborting | Phase::HandedBack | Phase::Acquiring
             ) && !observer.has_contact()
             {
                 let (start, low) = held_from.get_or_insert((h, h));
@@ -412,22 +412,24 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         // A gap still open is a gap too (the drain above only sees gaps that ended).
         if matches!(
             policy.phase(),
-            Phase::InControl | Phase::Holding | Phase::Aborting
-        ) && command.count > 0
+            Phase::InControl | Phase::Holding | Phase::Aborting | Phase::Acquiring
+        ) && command_at_ns > 0
         {
             setpoint_gap_max_s =
-                setpoint_gap_max_s.max(now.saturating_sub(command.at_ns) as f64 * 1e-9);
+                setpoint_gap_max_s.max(now.saturating_sub(command_at_ns) as f64 * 1e-9);
         }
         // Liveness by sample age: a process alive but silent (stalled, wedged) is reported once
         // per silence; the policy already treats its stale output as absent.
-        let last_output_ns = [
-            ("sim", truth.at_ns),
-            ("mavlink", inputs.state.at_ns),
-            ("vision", marker.at_ns),
-            ("estimator", inputs.estimate.at_ns),
-            ("guidance", inputs.reference.at_ns),
-            ("control", command.at_ns),
-        ];
+        let last_output_ns = graph.iter().filter_map(|p| {
+            let topic = *p.outputs.first()?;
+            if topic == remora_msgs::TOPIC_GROUND_TRUTH {
+                Some((p.name, truth.at_ns))
+            } else {
+                remora_supervisor::supervisor::input_topics()
+                    .contains(&topic)
+                    .then(|| (p.name, supervisor.last_arrival_ns(topic)))
+            }
+        });
         for (name, at_ns) in last_output_ns {
             let silent = now.saturating_sub(at_ns) as f64 * 1e-9 > sp.liveness_timeout_s;
             if silent != silent_processes.contains(&name) {
@@ -477,7 +479,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             }
         }
         if policy.phase() == Phase::HandedBack && end_at.is_none() {
-            observer.aborted(world_s);
+            observer.aborted(world_s, policy.reason().map(|r| r.name()));
             end_at = Some(Instant::now() + Duration::from_secs(2));
         }
         if observer.has_contact() && end_at.is_none() {
@@ -494,10 +496,11 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         eprintln!("remora sitl: interrupted: handing back to the autopilot");
     }
     // Hand back if still in control, then stop the graph.
-    policy.shut_down(now_ns() as f64 * 1e-9);
+    supervisor.shut_down(now_ns());
+    let policy = supervisor.policy().clone();
     let until = Instant::now() + Duration::from_millis(500);
     while Instant::now() < until {
-        publish_decision(&mut commands, &policy)?;
+        publish_decision(&mut commands, &supervisor)?;
         std::thread::sleep(Duration::from_millis(50));
     }
     let processes: Vec<_> = procs
@@ -517,11 +520,11 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         std::slice::from_ref(&metrics),
     );
     let mut counts = BTreeMap::new();
-    counts.insert("ground_truth", truth.count);
-    counts.insert("velocity_reference", inputs.reference.count);
-    counts.insert("carrier_estimate", inputs.estimate.count);
-    counts.insert("rate_thrust", command.count);
-    counts.insert("marker", marker.count);
+    counts.insert(remora_msgs::TOPIC_GROUND_TRUTH, truth.count);
+    for topic in remora_supervisor::supervisor::input_topics() {
+        counts.insert(topic, supervisor.count(topic));
+    }
+    let samples_rejected = samples_rejected + supervisor.rejected();
     let mut extra = json!({
         "outcome": outcome,
         "setpoint_gap_max_s": setpoint_gap_max_s,

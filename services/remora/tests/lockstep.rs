@@ -206,6 +206,11 @@ fn the_lockstep_runs_the_graphs_glue() {
         (c.supervisor_command as f64 - 20.0 * t).abs() <= 2.0,
         "{c:?}"
     );
+    // AND it took control once the graph was ready (first estimate, reference and command)
+    // and the autopilot engaged: a few supervisor periods after the start
+    let engaged = c.in_control_s.expect("in control");
+    println!("in control at {engaged} s, TTL {t} s, {c:?}");
+    assert!(engaged > 0.0 && engaged < 0.5, "{c:?}");
 }
 
 #[test]
@@ -228,4 +233,43 @@ fn a_marker_loss_in_the_lockstep_holds_then_aborts_through_the_supervisor() {
             && m.end_time_s <= 1.0 + abort_s + 0.2,
         "{m:?}"
     );
+}
+
+#[test]
+fn a_carrier_arriving_into_view_is_waited_for_then_landed_on() {
+    // GIVEN the Carrier 2.5 m away at the start, arriving under the Follower at 0.4 m/s
+    let s = setup("acquire-carrier-arriving");
+    let r = campaign("acquire-carrier-arriving", 10);
+    // THEN every run lands, after the wait (the marker enters the image after a few seconds)
+    assert_eq!(r.success_rate, 1.0, "{}", r.to_table());
+    assert_eq!(r.outcome_reasons.get("landed"), Some(&10));
+    let (_, c) = lockstep::run_counted(&s, 1).unwrap();
+    let acquired = c.in_control_s.expect("acquired");
+    assert!(
+        acquired > 3.0,
+        "in control at {acquired} s: the marker was in view at once?"
+    );
+    assert!(r.ttl_s.unwrap().median > acquired, "{}", r.to_table());
+}
+
+#[test]
+fn a_carrier_never_in_view_ends_not_acquired_without_descent() {
+    // GIVEN a Carrier flying away out of view, acquire_timeout_s = 5 s
+    let s = setup("acquire-carrier-never-seen");
+    let timeout = s.config.supervisor.acquire_timeout_s;
+    let results = lockstep::campaign(&s, 1, 4, 2).unwrap();
+    for m in &results {
+        // THEN handed back for not acquiring the marker, after the timeout, having held
+        // position: no descent
+        assert_eq!(m.outcome, Outcome::Aborted, "{m:?}");
+        assert_eq!(m.reason, "not_acquired", "{m:?}");
+        assert!(
+            m.end_time_s > timeout && m.end_time_s < timeout + 1.0,
+            "{m:?}"
+        );
+        assert!(m.max_descent_speed_m_s < 0.05, "{m:?}");
+        assert!(m.touchdown_offset_m.is_none() && m.ttl_s.is_none());
+    }
+    let r = CampaignReport::new(&s.scenario.name, 1, &results);
+    assert_eq!(r.outcome_reasons.get("not_acquired"), Some(&4), "{r:?}");
 }

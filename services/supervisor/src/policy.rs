@@ -55,6 +55,9 @@ pub enum Phase {
     Idle,
     /// Setpoints streaming, offboard requested, not yet engaged.
     Engaging,
+    /// remora in control, holding position (no descent) until the marker is first acquired
+    /// (an estimate tracking), at most `acquire_timeout_s`.
+    Acquiring,
     /// remora in control, landing.
     InControl,
     /// remora in control, no descent (marker lost for a while, or low and blind).
@@ -73,6 +76,8 @@ pub enum Phase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reason {
     MarkerLost,
+    /// The marker was not acquired within `acquire_timeout_s` of offboard engaging.
+    NotAcquired,
     OffboardRefused,
     AutopilotLeftOffboard,
     ProcessLost,
@@ -80,6 +85,22 @@ pub enum Reason {
     AbortClimbTimeout,
     /// The supervisor was stopped (Ctrl-C, end of a run) while in control.
     Shutdown,
+}
+
+impl Reason {
+    /// The reason's name in reports (`outcome_reasons`), snake_case.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reason::MarkerLost => "marker_lost",
+            Reason::NotAcquired => "not_acquired",
+            Reason::OffboardRefused => "offboard_refused",
+            Reason::AutopilotLeftOffboard => "autopilot_left_offboard",
+            Reason::ProcessLost => "process_lost",
+            Reason::AbortClimbDone => "abort_climb_done",
+            Reason::AbortClimbTimeout => "abort_climb_timeout",
+            Reason::Shutdown => "shutdown",
+        }
+    }
 }
 
 /// The decision of one tick: what SupervisorCommand carries.
@@ -125,8 +146,10 @@ pub struct Policy {
     last_capture_s: Option<f64>,
     last_deck_height_m: Option<f64>,
     holds: u32,
-    /// When offboard was first requested, s.
+    /// When the marker became expected, s: offboard requested, then the acquisition.
     engaged_s: Option<f64>,
+    /// An estimate was seen tracking (the marker acquired) since the start.
+    acquired: bool,
 }
 
 impl Policy {
@@ -140,6 +163,7 @@ impl Policy {
             last_deck_height_m: None,
             holds: 0,
             engaged_s: None,
+            acquired: false,
         }
     }
 
@@ -213,10 +237,11 @@ impl Policy {
                 let capture = now - e.measurement_age_s.max(0.0);
                 self.last_capture_s = Some(self.last_capture_s.map_or(capture, |t| t.max(capture)));
             }
-            if e.deck_height_m.is_finite() {
+            if e.deck_height_m.is_finite() && e.status != Track::Initializing {
                 self.last_deck_height_m = Some(e.deck_height_m);
             }
         }
+        let tracking = matches!(o.estimate.map(|e| e.status), Some(Track::Tracking));
         let marker_age = self.marker_age_s(now);
         let height_above_deck = match (o.follower_height_m, self.last_deck_height_m) {
             (Some(f), Some(d)) => Some(f - d),
@@ -235,9 +260,28 @@ impl Policy {
             }
             Phase::Engaging => {
                 if in_offboard == Some(true) {
-                    self.enter(Phase::InControl, now);
+                    if tracking || self.acquired {
+                        self.acquired = true;
+                        self.enter(Phase::InControl, now);
+                    } else {
+                        self.enter(Phase::Acquiring, now);
+                    }
                 } else if now - self.since_s > ENGAGE_TIMEOUT_S {
                     self.hand_back(Reason::OffboardRefused, now);
+                }
+            }
+            Phase::Acquiring => {
+                if o.process_lost {
+                    self.abort(Reason::ProcessLost, now);
+                } else if in_offboard == Some(false) {
+                    self.hand_back(Reason::AutopilotLeftOffboard, now);
+                } else if tracking {
+                    // the marker is expected from now on
+                    self.acquired = true;
+                    self.engaged_s = Some(now);
+                    self.enter(Phase::InControl, now);
+                } else if now - self.since_s > p.acquire_timeout_s {
+                    self.hand_back(Reason::NotAcquired, now);
                 }
             }
             Phase::InControl | Phase::Holding => {
@@ -307,7 +351,8 @@ impl Policy {
             Phase::Idle => d(SupervisorState::Standby, false, true, false),
             Phase::Engaging => d(SupervisorState::Standby, true, true, false),
             Phase::InControl | Phase::Landing => d(SupervisorState::Offboard, true, false, false),
-            Phase::Holding => d(SupervisorState::Hold, true, true, false),
+            // Hold: guidance holds position without a usable estimate (no descent).
+            Phase::Holding | Phase::Acquiring => d(SupervisorState::Hold, true, true, false),
             Phase::Aborting => d(SupervisorState::Abort, true, true, true),
             Phase::Landed => d(SupervisorState::Idle, false, true, false),
             Phase::HandedBack => d(SupervisorState::HandBack, false, true, false),
@@ -464,17 +509,69 @@ mod tests {
     }
 
     #[test]
-    fn the_marker_is_expected_from_the_landing_start_not_before() {
-        // GIVEN a slow camera: no estimate yet when control begins
+    fn the_marker_is_expected_from_its_acquisition_not_before() {
+        // GIVEN a slow camera: no estimate yet when offboard engages
         let mut p = Policy::new(params());
         let mut o = obs(10.0);
         o.estimate = None;
         p.step(&o);
         o.now_s = 10.3;
-        // THEN no abort for a marker never seen before the start
+        // THEN position hold until the marker is acquired, no abort for a marker never seen
+        let d = p.step(&o);
+        assert_eq!(p.phase(), Phase::Acquiring);
+        assert!(d.state == SupervisorState::Hold && d.hold_descent && !d.abort);
+        o.now_s = 10.0 + params().marker_abort_s + 1.0;
+        assert_eq!(p.step(&o).state, SupervisorState::Hold);
+        // WHEN acquired THEN in control, and the marker is expected from then on
+        let acquired_s = o.now_s;
+        let mut o = obs(acquired_s);
         assert_eq!(p.step(&o).state, SupervisorState::Offboard);
-        // but holding and aborting when it stays unseen
-        holds_then_aborts(&mut p, &mut o, 10.0);
+        o.estimate = None;
+        holds_then_aborts(&mut p, &mut o, acquired_s);
+    }
+
+    #[test]
+    fn a_carrier_never_acquired_is_handed_back_after_the_timeout() {
+        let mut p = Policy::new(params());
+        let mut o = obs(0.0);
+        // GIVEN the estimator initializing (alive, no marker yet) from the start
+        o.estimate = Some(EstimateView {
+            status: Track::Initializing,
+            measurement_age_s: 0.0,
+            deck_height_m: 0.0,
+        });
+        p.step(&o);
+        o.now_s = 0.05;
+        p.step(&o);
+        assert_eq!(p.phase(), Phase::Acquiring);
+        // THEN holding, descent forbidden, up to the timeout
+        o.now_s = params().acquire_timeout_s;
+        let d = p.step(&o);
+        assert!(d.hold_descent && d.state == SupervisorState::Hold);
+        // an initializing estimate carries no deck height
+        assert_eq!(p.last_deck_height_m(), None);
+        // AND after it handed back, for NotAcquired
+        o.now_s = params().acquire_timeout_s + 0.1;
+        let d = p.step(&o);
+        assert_eq!(d.state, SupervisorState::HandBack);
+        assert!(!d.request_offboard && !d.abort && p.finished());
+        assert_eq!(p.reason(), Some(Reason::NotAcquired));
+        assert_eq!(Reason::NotAcquired.name(), "not_acquired");
+    }
+
+    #[test]
+    fn leaving_offboard_while_acquiring_hands_back() {
+        let mut p = Policy::new(params());
+        let mut o = obs(0.0);
+        o.estimate = None;
+        p.step(&o);
+        o.now_s = 0.05;
+        p.step(&o);
+        assert_eq!(p.phase(), Phase::Acquiring);
+        o.autopilot = Some(autopilot(false));
+        o.now_s = 0.1;
+        assert_eq!(p.step(&o).state, SupervisorState::HandBack);
+        assert_eq!(p.reason(), Some(Reason::AutopilotLeftOffboard));
     }
 
     #[test]

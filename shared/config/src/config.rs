@@ -68,6 +68,10 @@ pub struct SupervisorParams {
     /// above the 0.17 m where the default camera loses the marker (Remark 9), below which the
     /// approach is allowed to finish on the prediction.
     pub blind_descent_floor_m: f64,
+    /// Once offboard engages without the marker in view (no tracking estimate yet), the
+    /// Follower holds position (no descent) this long waiting for the Carrier, then control is
+    /// handed back with reason `not_acquired`, s, in [0.001, 600]. Default 20.
+    pub acquire_timeout_s: f64,
     /// A process not ready (first sample out) this long after its start fails the startup, s.
     /// Default 15.
     pub ready_timeout_s: f64,
@@ -90,6 +94,7 @@ impl Default for SupervisorParams {
             marker_abort_s: 3.0,
             safe_height_m: 1.5,
             blind_descent_floor_m: 0.4,
+            acquire_timeout_s: 20.0,
             ready_timeout_s: 15.0,
             liveness_timeout_s: 0.5,
             restart_backoff_s: 0.2,
@@ -111,6 +116,7 @@ impl SupervisorParams {
         );
         c.positive("safe_height_m", self.safe_height_m);
         c.non_negative("blind_descent_floor_m", self.blind_descent_floor_m);
+        c.in_range("acquire_timeout_s", self.acquire_timeout_s, 1e-3, 600.0);
         c.positive("ready_timeout_s", self.ready_timeout_s);
         c.positive("liveness_timeout_s", self.liveness_timeout_s);
         c.positive("restart_backoff_s", self.restart_backoff_s);

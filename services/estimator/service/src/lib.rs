@@ -110,12 +110,30 @@ impl EstimatorService {
         }
     }
 
-    /// The estimate predicted to `now_ns`, as the sample to publish; `None` before the filter is
-    /// initialised or if the sample would not validate (never NaN on the bus).
+    /// The estimate predicted to `now_ns`, as the sample to publish; `None` if the sample would
+    /// not validate (never NaN on the bus). Before the filter is initialised (no marker seen
+    /// yet, e.g. the Carrier not in view) the sample says `Initializing`, with position,
+    /// velocity, their σ and the age 0 (not an estimate: no consumer steers by it), so that
+    /// the estimator is seen alive and ready from the start.
     /// `input_rejections`: markers refused before the filter (invalid, stale, out of order),
     /// added to the filter's rejections.
     pub fn estimate(&self, now_ns: u64, input_rejections: u64) -> Option<CarrierEstimate> {
         let e = self.filter.estimate_at(seconds(now_ns));
+        if e.status == EstimatorStatus::Initializing {
+            let zero = remora_core::Vec3::zeros();
+            let msg = CarrierEstimate::new(
+                Header::stamped(now_ns, self.origin_ns),
+                CarrierStatus::Initializing,
+                &zero,
+                &zero,
+                &zero,
+                &zero,
+                0.0,
+                e.accepted,
+                e.rejected + input_rejections,
+            );
+            return msg.validate().ok().map(|()| msg);
+        }
         let finite = e
             .position_enu_m
             .iter()
@@ -163,21 +181,30 @@ mod tests {
     }
 
     #[test]
-    fn nothing_before_initialisation_then_an_estimate_near_the_truth() {
+    fn the_status_alone_before_initialisation_then_an_estimate_near_the_truth() {
         let params = EstimatorParams::default();
         let camera = CameraMount::from_params(&params);
         let mut s = EstimatorService::new(params).unwrap();
         let carrier = Vec3::new(0.3, -0.2, 1.0);
         let follower = Vec3::new(0.0, 0.0, 2.5);
-        // GIVEN no measurement THEN nothing to publish
-        assert!(s.estimate(T0, 0).is_none());
+        // GIVEN no measurement THEN the status alone: initializing, no origin, zeros
+        let init = s.estimate(T0, 2).expect("published from the start");
+        assert!(init.validate().is_ok());
+        assert_eq!(init.status(), Some(CarrierStatus::Initializing));
+        assert_eq!(init.header.stamp_ns, T0);
+        assert_eq!(init.header.origin_ns, 0);
+        assert_eq!(init.position(), Vec3::zeros());
+        assert_eq!(init.rejected, 2);
         // AND a frame without a marker is only counted
         assert_eq!(
             s.on_marker(&MarkerMeasurement::no_detection(Header::stamped(T0, T0))),
             MarkerOutcome::NoMarker
         );
         assert_eq!(s.frames_without_marker(), 1);
-        assert!(s.estimate(T0, 0).is_none());
+        assert_eq!(
+            s.estimate(T0, 0).unwrap().status(),
+            Some(CarrierStatus::Initializing)
+        );
         // WHEN 200 Hz states and 30 Hz exact markers arrive for 1 s
         let mut last_capture = 0;
         for k in 0..200u64 {

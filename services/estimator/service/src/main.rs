@@ -9,9 +9,10 @@
 //!
 //! Follower states go into the filter's history (drained before the markers of the same
 //! wake-up, so a marker finds the pose at its capture time); a detection is fused at its capture
-//! time (`stamp_ns`); frames without a marker are counted, not fused. Nothing is published
-//! before the filter is initialised; every sample is validated before it is published (never a
-//! NaN). `rejected` = the filter's rejections + markers refused by the input gate.
+//! time (`stamp_ns`); frames without a marker are counted, not fused. Before the filter is
+//! initialised (no marker yet: the Carrier not in view) each tick publishes the status alone,
+//! `Initializing` (`EstimatorService::estimate`), so the process is ready and seen alive without
+//! a marker; every sample is validated before it is published (never a NaN). `rejected` = the filter's rejections + markers refused by the input gate.
 //!
 //! stderr: one `ready` line once the ports are open, then status changes and a summary at most
 //! every 5 s when counts changed. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus error or

@@ -1,5 +1,6 @@
 //! The real remora-estimator process, fed over iceoryx2 by this test: Follower states alone (and
-//! frames without a marker) → no estimate; a consistent 200 Hz state + 30 Hz marker stream of a
+//! frames without a marker) → the status alone, `Initializing`, at the estimator's rate (ready
+//! without a marker); a consistent 200 Hz state + 30 Hz marker stream of a
 //! hovering Carrier → estimates near the truth, tracking, predicted to their stamp, carrying
 //! the capture time of a fused frame; SIGTERM → exit 0.
 
@@ -39,7 +40,7 @@ fn a_consistent_marker_and_state_stream_gives_the_carrier() {
         )
     };
 
-    // GIVEN states and frames without a marker only THEN no estimate
+    // GIVEN states and frames without a marker only THEN the status alone, initializing
     for k in 0..60u64 {
         let t = now_ns();
         states.publish(state(t)).unwrap();
@@ -53,10 +54,17 @@ fn a_consistent_marker_and_state_stream_gives_the_carrier() {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    assert!(
-        estimates.receive().unwrap().is_none(),
-        "an estimate before any marker"
-    );
+    let mut before = 0;
+    while let Some(rx) = estimates.receive().unwrap() {
+        let e = rx.sample;
+        assert!(e.validate().is_ok(), "{e:?}");
+        assert_eq!(e.status(), Some(CarrierStatus::Initializing), "{e:?}");
+        assert_eq!(e.header.origin_ns, 0, "{e:?}");
+        assert_eq!(e.accepted, 0);
+        before += 1;
+    }
+    // 0.3 s at 100 Hz (a loaded machine may deliver fewer ticks; none at all would be a fault)
+    assert!(before >= 5, "{before} status samples before any marker");
 
     // WHEN markers of the hovering Carrier arrive (captured 20 ms before they are sent)
     let mut captures = HashSet::new();
@@ -94,6 +102,9 @@ fn a_consistent_marker_and_state_stream_gives_the_carrier() {
             // THEN every estimate is valid, stamped at or before its publication, from a frame
             assert!(e.validate().is_ok(), "{e:?}");
             assert!(e.header.stamp_ns <= e.header.publish_ns);
+            if e.status() == Some(CarrierStatus::Initializing) && e.header.origin_ns == 0 {
+                continue; // the status alone, before the first fusion
+            }
             assert!(captures.contains(&e.header.origin_ns), "{e:?}");
             if e.status() == Some(CarrierStatus::Tracking)
                 && e.accepted >= 10

@@ -1,6 +1,7 @@
 //! The guidance process's decisions, kept out of `main.rs` so they can be tested without a bus:
-//! when to publish a VelocityReference, what it is (the position layer, or the abort climb),
-//! and how the samples of the graph map onto [`remora_guidance::Guidance`].
+//! when to publish a VelocityReference, what it is (the position layer, the position hold
+//! without a usable estimate, or the abort climb), and how the samples of the graph map onto
+//! [`remora_guidance::Guidance`].
 //!
 //! Time is injected (`now_ns`, CLOCK_MONOTONIC ns); nothing here reads a clock or a port.
 
@@ -55,10 +56,15 @@ pub enum Silence {
     NotCommanded,
     /// No fresh FollowerState.
     NoFollowerState,
-    /// No fresh CarrierEstimate (outside an abort).
-    NoEstimate,
-    /// The estimate is initializing or lost (outside an abort).
-    EstimateUnusable,
+}
+
+/// Why guidance holds position instead of steering by the Carrier.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoEstimate {
+    /// No fresh CarrierEstimate.
+    Missing,
+    /// The estimate is initializing (no marker acquired yet) or lost.
+    Unusable,
 }
 
 /// What guidance does this tick.
@@ -68,6 +74,8 @@ pub enum Decision {
     Silent(Silence),
     /// Run the position layer; `hold`: no further descent ([`Guidance::hold`]).
     Track { hold: bool },
+    /// No usable estimate: hold position (u_v = 0, [`hold_reference`]), the automaton held.
+    HoldPosition(NoEstimate),
     /// Climb away from the deck ([`abort_reference`]), estimate or not.
     Abort,
 }
@@ -75,8 +83,14 @@ pub enum Decision {
 /// The decision from the fresh inputs (`None` = missing or stale).
 ///
 /// Publishes only for a supervisor state Standby, Offboard, Hold or Abort and a fresh Follower
-/// state; outside an abort also only on a fresh estimate that is tracking or coasting. An abort
-/// is the state Abort or the `abort` flag; a hold is the state Hold or the `hold_descent` flag.
+/// state. Outside an abort it tracks a fresh estimate that is tracking or coasting, and
+/// without one holds position: a Carrier not yet in view (the supervisor's acquisition), a
+/// stale or lost estimate (which the supervisor turns into a hold or an abort). Holding
+/// position keeps the setpoint stream the autopilot needs to stay in offboard, so the
+/// supervisor, not the autopilot's setpoint-loss failsafe, decides what follows; silence
+/// would hand the decision to the autopilot's failsafe (land or return, as configured
+/// there). An abort is the state Abort or the `abort` flag; a hold is the state Hold or the
+/// `hold_descent` flag.
 pub fn decide(
     command: Option<&SupervisorCommand>,
     follower: Option<&FollowerState>,
@@ -104,10 +118,10 @@ pub fn decide(
         return Decision::Abort;
     }
     let Some(estimate) = estimate else {
-        return Decision::Silent(Silence::NoEstimate);
+        return Decision::HoldPosition(NoEstimate::Missing);
     };
     if !usable(estimate) {
-        return Decision::Silent(Silence::EstimateUnusable);
+        return Decision::HoldPosition(NoEstimate::Unusable);
     }
     Decision::Track {
         hold: command.holds_descent() || state == Some(SupervisorState::Hold),
@@ -145,6 +159,25 @@ pub fn abort_reference(
         gamma_jacobian: Mat3::zeros(),
         carrier_velocity_enu: Vec3::zeros(),
         position_error_enu: Vec3::new(0.0, 0.0, height.filter(|h| h.is_finite()).unwrap_or(0.0)),
+        sync_height_m: safe_height_m,
+        mode_switches: 0,
+        held: true,
+        heading_enu_rad: params.heading_enu_rad,
+        valid: true,
+    }
+}
+
+/// The position hold without a usable estimate: u_v = 0 (no descent, no horizontal motion
+/// commanded), mode synchronize, γ = 0, J = 0, v_t = 0; the position error is unknown (0) and
+/// h_s is the supervisor's safe height.
+pub fn hold_reference(params: &GuidanceParams, safe_height_m: f64) -> GuidanceOutput {
+    GuidanceOutput {
+        mode: Mode::Synchronize,
+        velocity_cmd_enu: Vec3::zeros(),
+        gamma_enu: Vec3::zeros(),
+        gamma_jacobian: Mat3::zeros(),
+        carrier_velocity_enu: Vec3::zeros(),
+        position_error_enu: Vec3::zeros(),
         sync_height_m: safe_height_m,
         mode_switches: 0,
         held: true,
@@ -240,6 +273,15 @@ impl GuidanceService {
                 out.valid
                     .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
             }
+            (Decision::HoldPosition(_), Some(c), Some(f)) => {
+                if !self.guidance.is_held() {
+                    // back to synchronize, no approach until the supervisor releases it
+                    self.guidance.hold();
+                }
+                self.aborting = false;
+                let out = hold_reference(self.guidance.params(), c.safe_height_m);
+                Some(to_message(&out, f.header.stamp_ns, 0))
+            }
             (Decision::Abort, Some(c), Some(f)) => {
                 if !self.aborting && !self.guidance.is_held() {
                     // back to synchronize, no approach until released
@@ -331,15 +373,16 @@ mod tests {
             decide(Some(&off), None, Some(&e)),
             Decision::Silent(Silence::NoFollowerState)
         );
+        // GIVEN no usable estimate THEN hold position
         assert_eq!(
             decide(Some(&off), Some(&f), None),
-            Decision::Silent(Silence::NoEstimate)
+            Decision::HoldPosition(NoEstimate::Missing)
         );
         for s in [CarrierStatus::Initializing, CarrierStatus::Lost] {
             let e = estimate(100 * MS, s, Vec3::zeros(), Vec3::zeros());
             assert_eq!(
                 decide(Some(&off), Some(&f), Some(&e)),
-                Decision::Silent(Silence::EstimateUnusable)
+                Decision::HoldPosition(NoEstimate::Unusable)
             );
         }
         let coasting = estimate(
@@ -436,6 +479,50 @@ mod tests {
         );
         // AND the sample is valid
         assert!(to_message(&out, 5, 3).validate().is_ok());
+    }
+
+    #[test]
+    fn without_a_usable_estimate_it_holds_position_and_never_descends() {
+        let mut s = GuidanceService::new(GuidanceParams::default());
+        let f = follower(100 * MS, Vec3::new(1.0, 0.0, 3.0));
+        let init = estimate(
+            100 * MS,
+            CarrierStatus::Initializing,
+            Vec3::zeros(),
+            Vec3::zeros(),
+        );
+        // GIVEN the acquisition (supervisor Hold, the estimator initializing: no marker yet)
+        for (state, e) in [
+            (SupervisorState::Hold, Some(&init)),
+            (SupervisorState::Standby, None),
+            (SupervisorState::Offboard, Some(&init)),
+        ] {
+            let (d, msg) = s.step(Some(&command(state, true, false)), Some(&f), e);
+            assert!(matches!(d, Decision::HoldPosition(_)), "{d:?}");
+            // THEN u_v = 0: no descent, no motion, a valid sample without an origin
+            let msg = msg.expect("a hold reference");
+            assert!(msg.validate().is_ok());
+            assert_eq!(msg.velocity_ref(), Vec3::zeros());
+            assert_eq!(msg.gamma(), Vec3::zeros());
+            assert_eq!(msg.mode(), Some(GuidanceMode::Synchronize));
+            assert_eq!(msg.header.stamp_ns, f.header.stamp_ns);
+            assert_eq!(msg.header.origin_ns, 0);
+            assert!(s.guidance().is_held());
+        }
+        // WHEN the marker is acquired THEN it steers by the estimate again
+        let e = estimate(
+            100 * MS,
+            CarrierStatus::Tracking,
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::zeros(),
+        );
+        let (d, msg) = s.step(
+            Some(&command(SupervisorState::Offboard, false, false)),
+            Some(&f),
+            Some(&e),
+        );
+        assert_eq!(d, Decision::Track { hold: false });
+        assert!(msg.unwrap().velocity_ref().x < 0.0);
     }
 
     #[test]

@@ -14,10 +14,11 @@
 //! steps change nothing but the age of the information behind the reference.
 //!
 //! Publishes only while the supervisor command is fresh and says Standby/Offboard/Hold/Abort and
-//! the Follower state is fresh; outside an abort also only on a fresh tracking or coasting
-//! estimate (`remora_guidance_service::decide`). Hold (state Hold or `hold_descent`) →
-//! `Guidance::hold()`, else `release()`; abort → a climb to `safe_height_m` above the last known
-//! deck, then u_v = 0.
+//! the Follower state is fresh (`remora_guidance_service::decide`): the position layer on a
+//! fresh tracking or coasting estimate; without one (the Carrier not yet in view, a stale or
+//! lost estimate) a position hold, u_v = 0, so the setpoint stream never stops while the
+//! supervisor decides. Hold (state Hold or `hold_descent`) → `Guidance::hold()`, else
+//! `release()`; abort → a climb to `safe_height_m` above the last known deck, then u_v = 0.
 //!
 //! stderr: one `ready` line once the ports are open, then decision changes, mode changes and a
 //! rejection summary at most every 5 s. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus
