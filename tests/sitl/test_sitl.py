@@ -124,3 +124,46 @@ def test_a_ten_second_marker_loss_aborts_to_position_hold_without_descending(tmp
     # into the hold, measured 0.02–0.06 m
     assert report["sitl"]["max_descent_while_held_m"] < 0.10, report["sitl"]
     assert any("HandedBack" in e for e in report["sitl"]["events"])
+
+
+def phase_change_time(events: list[str], change: str) -> float | None:
+    """World time (s) of the first policy event containing `change`, e.g. 'Acquiring -> InControl'."""
+    for e in events:
+        m = re.match(r"t ([0-9.]+) s: (.*)", e)
+        if m and change in m.group(2):
+            return float(m.group(1))
+    return None
+
+
+def test_a_carrier_arriving_into_view_is_waited_for_then_landed_on(tmp_path):
+    # GIVEN the Carrier 2.5 m away when offboard engages, arriving under the Follower at 0.4 m/s:
+    # no marker at the start, so every process must be ready without one (the graph starts)
+    proc, report = sitl(SCENARIOS / "acquire-carrier-arriving.toml", tmp_path)
+    assert report is not None, proc.stderr
+    events = report["sitl"]["events"]
+    # THEN the supervisor held position until the marker was acquired, then it landed
+    assert report["outcome"] == "landed", (proc.stderr, events)
+    assert report["outcome_reasons"] == {"landed": 1}, report["outcome_reasons"]
+    acquired = phase_change_time(events, "Acquiring -> InControl")
+    assert acquired is not None and acquired > 3.0, events
+    assert report["ttl_s"]["median"] > acquired
+    # no descent while waiting (the hold's own braking aside)
+    assert report["sitl"]["max_descent_while_held_m"] < 0.10, report["sitl"]
+    assert report["setpoint_gap_max_s"] < 0.5
+
+
+def test_a_carrier_never_in_view_ends_not_acquired_without_descent(tmp_path):
+    # GIVEN a Carrier flying away out of view, acquire_timeout_s = 5 s
+    proc, report = sitl(SCENARIOS / "acquire-carrier-never-seen.toml", tmp_path)
+    assert report is not None, proc.stderr
+    events = report["sitl"]["events"]
+    # THEN handed back for not acquiring the marker, after the timeout, without descending
+    assert report["outcome"] == "aborted", (proc.stderr, events)
+    assert report["outcome_reasons"] == {"not_acquired": 1}, report["outcome_reasons"]
+    assert report["sitl"]["policy_reason"] == "NotAcquired"
+    assert proc.returncode != 0
+    handed_back = phase_change_time(events, "Acquiring -> HandedBack")
+    assert handed_back is not None and handed_back >= 5.0, events
+    assert report["sitl"]["max_descent_while_held_m"] < 0.05, report["sitl"]
+    # the setpoints never stopped while holding (the autopilot stayed in offboard under remora)
+    assert report["setpoint_gap_max_s"] < 0.5

@@ -1,8 +1,11 @@
 //! `remora sitl`: the whole process graph against the simulated autopilot, in real time, with the
 //! supervisor of this process in charge, ending with the landing report of one run.
 //!
-//! The supervisor (this process) publishes SupervisorCommand and reads every topic it needs for
-//! the policy and the report:
+//! The supervisor (this process) runs the one supervisor loop
+//! (`remora_supervisor::supervisor::Supervisor`: freshness, readiness, policy — the same as
+//! `remora-supervisor` on the vehicle and the lockstep's) and adds the process management, the
+//! fault injection and the landing observer around it. It publishes SupervisorCommand and reads
+//! every topic it needs for the policy and the report:
 //!
 //! | topic | type | use |
 //! |---|---|---|
@@ -14,7 +17,9 @@
 //! | rate_thrust, marker | | readiness, setpoint gaps, counts |
 //!
 //! Start order and readiness follow `remora_config::graph`: a process is ready when its first
-//! output topic carried a sample (the recorder: when its log file exists).
+//! output topic carried a sample (the recorder: when its log file exists). No process needs a
+//! marker to be ready: with the Carrier out of view the supervisor holds position once
+//! offboard engages (the world clock starts then) until the marker is acquired.
 
 use crate::landing::LandingObserver;
 use crate::report::CampaignReport;
