@@ -2,8 +2,8 @@
 or asserts time; the waits are watchdogs against a hang).
 
 - every binary is an aarch64 ELF, prints its version and validates the shipped config;
-- two aarch64 processes exchange samples over iceoryx2: remora-mavlink-feed publishes the
-  rate/thrust and supervisor streams, remora-recorder records them;
+- two aarch64 processes exchange samples over iceoryx2: remora-supervisor publishes its
+  command stream (it needs no input to do so), remora-recorder records it;
 - the same pair again, each process in its own sandbox built the way the units' hardening
   builds it (ProtectSystem=strict: every mount read-only but ReadWritePaths=/tmp/iceoryx2
   /dev/shm and the log folder; capability bounding set empty; no_new_privs): iceoryx2 needs
@@ -14,6 +14,7 @@ import re
 import signal
 import subprocess
 import threading
+import time
 import uuid
 
 import pytest
@@ -21,9 +22,9 @@ import pytest
 from deploylib import VERSION
 
 QEMU = ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"]
-# binaries with the shared service command line (--version, --check-config) beyond the graph's;
-# the bundle's other binaries are test helpers with their own (remora-mavlink-feed, ...)
-SERVICES_BEYOND_GRAPH = {"remora", "remora-sim", "remora-camera-model"}
+# the bundle's binary beyond the graph's vehicle processes (the bundle holds nothing else:
+# tests/deploy/test_install.py)
+SERVICES_BEYOND_GRAPH = {"remora"}
 WATCHDOG_S = 300  # emulated start-up of a process is slow; this only guards against a hang
 
 
@@ -48,7 +49,7 @@ def test_every_binary_is_aarch64(bundle):
 
 def test_each_binary_prints_its_version_and_validates_the_shipped_config(bundle, graph):
     config = bundle / "remora.toml"
-    services = {p["binary"] for p in graph["vehicle"] + graph["sitl"] if p["runtime"] == "rust"}
+    services = {p["binary"] for p in graph["vehicle"] if p["runtime"] == "rust"}
     services |= SERVICES_BEYOND_GRAPH
     assert services <= set(binaries(bundle)), services - set(binaries(bundle))
     for name in sorted(services):
@@ -81,7 +82,7 @@ exec setpriv --no-new-privs --bounding-set=-all --inh-caps=-all -- "$@"
 
 
 def exchange(bundle, tmp_path, wrap=lambda argv, writable: argv):
-    """The feed publishes for 2 s; the recorder, started first, must record its samples."""
+    """The supervisor publishes for 2 s; the recorder, started first, must record its samples."""
     ns = f"deploy{uuid.uuid4().hex[:8]}"
     log = tmp_path / f"{ns}.mcap"
     config = bundle / "remora.toml"
@@ -99,11 +100,19 @@ def exchange(bundle, tmp_path, wrap=lambda argv, writable: argv):
             if "ready" in line:
                 break
         assert any("ready" in l for l in lines), "".join(lines)
-        feed = subprocess.run(
-            wrap([*QEMU, bundle / "bin/remora-mavlink-feed", "--namespace", ns, "--duration-s",
-                  "2", "--rate-hz", "50", "--supervisor", "offboard"], writable),
-            capture_output=True, text=True, timeout=WATCHDOG_S)
-        assert feed.returncode == 0, feed.stderr
+        supervisor = subprocess.Popen(
+            wrap([*QEMU, bundle / "bin/remora-supervisor", "--config", config, "--namespace", ns],
+                 writable),
+            stderr=subprocess.PIPE, text=True)
+        try:
+            for line in supervisor.stderr:
+                if "ready" in line:
+                    break
+            time.sleep(2)  # let it publish (20 Hz); not a timing check
+        finally:
+            supervisor.send_signal(signal.SIGTERM)
+            err = supervisor.communicate(timeout=WATCHDOG_S)[1]
+        assert supervisor.returncode == 0, err
         recorder.send_signal(signal.SIGTERM)
         rest = recorder.stderr.read()
         assert recorder.wait() == 0, "".join(lines) + rest

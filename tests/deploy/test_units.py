@@ -114,20 +114,25 @@ def rust_main_sources() -> dict:
             if "bin" in t["kind"]}
 
 
-def test_type_notify_and_watchdog_only_where_the_process_reports_them(graph):
+def test_type_notify_and_watchdog_where_the_graph_says_and_the_process_reports_them(graph):
+    """Every unit is Type=notify; WatchdogSec= is the graph's watchdog_s, and the process's main
+    source both notifies readiness and pings the watchdog from its loop."""
     sources = rust_main_sources()
     for name, p in vehicle(graph).items():
         unit = parse_unit(UNITS / f"remora-{name}.service")
-        kind = one(unit, "Service", "Type")
         if p["runtime"] == "rust":
             src = sources[p["binary"]].read_text()
             ready, kicks = "sd_notify::ready()" in src, "watchdog.kick()" in src
-        else:  # the vision process (Python) does not speak sd_notify yet
-            ready = kicks = False
-        assert kind == ("notify" if ready else "exec"), f"{name}: Type={kind}, sd_notify {ready}"
-        assert (one(unit, "Service", "WatchdogSec") is not None) == kicks, name
-        if ready:
-            assert one(unit, "Service", "NotifyAccess") == "main", name
+        else:
+            src = (ROOT / "services/vision" / p["binary"] / "service.py").read_text()
+            ready, kicks = 'sd_notify.notify("READY=1")' in src, "alive=watchdog.kick" in src
+        assert one(unit, "Service", "Type") == "notify" and ready, name
+        assert one(unit, "Service", "NotifyAccess") == "main", name
+        watchdog = one(unit, "Service", "WatchdogSec")
+        if p["watchdog_s"] > 0:
+            assert kicks and float(watchdog) == p["watchdog_s"], (name, watchdog)
+        else:
+            assert watchdog is None, name
 
 
 def test_restart_policy_and_start_limits():

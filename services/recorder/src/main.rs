@@ -34,8 +34,14 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 const NAME: &str = "remora-recorder";
 
+const OUTPUT_OPTION: remora_config::service::ExtraOption = remora_config::service::ExtraOption {
+    key: "output",
+    value: "FILE",
+    help: "the flight log to write (default: a new file under recorder.directory)",
+};
+
 fn main() -> ExitCode {
-    let Some((args, setup)) = remora_config::service::start(NAME, &["output"]) else {
+    let Some((args, setup)) = remora_config::service::start(NAME, &[OUTPUT_OPTION]) else {
         return ExitCode::SUCCESS;
     };
     let output = args.extra("output").map(PathBuf::from);

@@ -4,7 +4,11 @@
 //! remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
 //! remora report LOG [--scenario FILE] [--json] [--plots DIR]
 //! remora check-config FILE
+//! remora graph [--json]
+//! remora deploy-files [--check] [DIR]
 //! ```
+//! Every command answers `--help`/`-h` (usage on stdout, exit 0); errors go to stderr with
+//! exit status 2 (1: `sitl` did not land, `deploy-files --check` found a difference).
 
 use anyhow::{Context, bail};
 use remora::lockstep::{self, Setup};
@@ -13,26 +17,48 @@ use remora_config::{Config, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-const USAGE: &str = "usage:
-  remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+const SIM_USAGE: &str = "  remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
-      scenario's seed). Prints a table, or one JSON object with --json.
-  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
+      scenario's seed). Prints a table, or one JSON object with --json.";
+const SITL_USAGE: &str = "  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
               [--link-proxy SIM_PORT:BRIDGE_PORT] [--json]
       Real-time SITL: the whole process graph against the simulated autopilot, supervised by
       this process; ends with the landing report of one run. Exit 0 if it landed.
       --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
-      127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
-  remora report LOG [--scenario FILE] [--json] [--plots DIR]
+      127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.";
+const REPORT_USAGE: &str = "  remora report LOG [--scenario FILE] [--json] [--plots DIR]
       One flight from its flight log (MCAP): landing metrics (within the scenario's duration if
       given), the latency chain (per hop and end to end), loop jitter; --plots DIR draws the
-      PNG figures with matplotlib from the project's .venv (or $REMORA_PYTHON).
-  remora check-config FILE
-      Validates a configuration file; prints every invalid key and exits non-zero.
-  remora graph [--json]
+      PNG figures with matplotlib from the project's .venv (or $REMORA_PYTHON).";
+const CHECK_CONFIG_USAGE: &str = "  remora check-config FILE
+      Validates a configuration file; prints every invalid key and exits non-zero.";
+const GRAPH_USAGE: &str = "  remora graph [--json]
       The process graph (shared/config/src/graph.rs): the vehicle's processes (the systemd
-      units) and the SITL ones, as JSON.
-  remora --version";
+      units) and the SITL ones, as JSON.";
+const DEPLOY_FILES_USAGE: &str = "  remora deploy-files [--check] [DIR]
+      Writes the files generated from the process graph and the configuration defaults into
+      DIR (default: deploy): the systemd units, their real-time drop-ins, remora.target,
+      remora.toml and the generated block of install.sh. --check writes nothing: it lists the
+      files that differ from what it would write and exits 1 if any does.";
+
+fn usage() -> String {
+    format!(
+        "remora: the vision-landing graph's command line\nusage:\n{SIM_USAGE}\n{SITL_USAGE}\n\
+         {REPORT_USAGE}\n{CHECK_CONFIG_USAGE}\n{GRAPH_USAGE}\n{DEPLOY_FILES_USAGE}\n  \
+         remora --version\n  remora COMMAND --help"
+    )
+}
+
+/// `--help` / `-h` of a subcommand: its usage on stdout, exit 0.
+fn help(text: &str) -> anyhow::Result<ExitCode> {
+    println!("usage:\n{text}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The error of an unexpected argument, with the subcommand's usage.
+fn unexpected(arg: lexopt::Arg, text: &str) -> anyhow::Error {
+    anyhow::anyhow!("{}\nusage:\n{text}", arg.unexpected())
+}
 
 fn main() -> ExitCode {
     match run() {
@@ -53,22 +79,29 @@ fn run() -> anyhow::Result<ExitCode> {
             println!("remora {}", env!("CARGO_PKG_VERSION"));
             return Ok(ExitCode::SUCCESS);
         }
-        Some(Long("help")) | Some(Short('h')) | None => {
-            println!("{USAGE}");
+        Some(Long("help")) | Some(Short('h')) => {
+            println!("{}", usage());
             return Ok(ExitCode::SUCCESS);
         }
-        Some(other) => bail!("{}\n{USAGE}", other.unexpected()),
+        None => bail!("a COMMAND is needed\n{}", usage()),
+        Some(other) => bail!("{}\n{}", other.unexpected(), usage()),
     };
     match command.as_str() {
         "sim" => sim(parser),
         "sitl" => sitl(parser),
         "graph" => graph(parser),
         "report" => report(parser),
+        "deploy-files" => deploy_files(parser),
         "check-config" => {
             let path: PathBuf = match parser.next()? {
                 Some(Value(v)) => v.into(),
-                _ => bail!("check-config needs a FILE\n{USAGE}"),
+                Some(Long("help") | Short('h')) => return help(CHECK_CONFIG_USAGE),
+                Some(other) => return Err(unexpected(other, CHECK_CONFIG_USAGE)),
+                None => bail!("check-config needs a FILE\nusage:\n{CHECK_CONFIG_USAGE}"),
             };
+            if let Some(extra) = parser.next()? {
+                return Err(unexpected(extra, CHECK_CONFIG_USAGE));
+            }
             let config = Config::load(&path)?;
             println!(
                 "{}: valid (namespace {:?})",
@@ -77,7 +110,7 @@ fn run() -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        other => bail!("unknown command {other:?}\n{USAGE}"),
+        other => bail!("unknown command {other:?}\n{}", usage()),
     }
 }
 
@@ -99,11 +132,12 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             Long("seed") => seed = Some(parser.value()?.parse().context("--seed")?),
             Long("threads") => threads = parser.value()?.parse().context("--threads")?,
             Long("json") => json = true,
-            other => bail!("{}\n{USAGE}", other.unexpected()),
+            Long("help") | Short('h') => return help(SIM_USAGE),
+            other => return Err(unexpected(other, SIM_USAGE)),
         }
     }
     let Some(scenario_path) = scenario_path else {
-        bail!("sim needs --scenario FILE\n{USAGE}")
+        bail!("sim needs --scenario FILE\nusage:\n{SIM_USAGE}")
     };
     if runs == 0 {
         bail!("--runs must be at least 1");
@@ -139,11 +173,12 @@ fn report(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             Long("scenario") => scenario_path = Some(parser.value()?.into()),
             Long("plots") => plots = Some(parser.value()?.into()),
             Long("json") => json = true,
-            other => bail!("{}\n{USAGE}", other.unexpected()),
+            Long("help") | Short('h') => return help(REPORT_USAGE),
+            other => return Err(unexpected(other, REPORT_USAGE)),
         }
     }
     let Some(log_path) = log_path else {
-        bail!("report needs a flight LOG\n{USAGE}")
+        bail!("report needs a flight LOG\nusage:\n{REPORT_USAGE}")
     };
     let (duration_s, estimator_period_s) = match &scenario_path {
         Some(p) => {
@@ -241,11 +276,12 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                 opts.link_proxy = Some(ports);
             }
             Long("json") => json = true,
-            other => bail!("{}\n{USAGE}", other.unexpected()),
+            Long("help") | Short('h') => return help(SITL_USAGE),
+            other => return Err(unexpected(other, SITL_USAGE)),
         }
     }
     let Some(scenario) = scenario else {
-        bail!("sitl needs --scenario FILE\n{USAGE}")
+        bail!("sitl needs --scenario FILE\nusage:\n{SITL_USAGE}")
     };
     opts.scenario = scenario;
     let result = remora::sitl::run(&opts)?;
@@ -274,7 +310,8 @@ fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     while let Some(arg) = parser.next()? {
         match arg {
             lexopt::Arg::Long("json") => {}
-            other => bail!("{}\n{USAGE}", other.unexpected()),
+            lexopt::Arg::Long("help") | lexopt::Arg::Short('h') => return help(GRAPH_USAGE),
+            other => return Err(unexpected(other, GRAPH_USAGE)),
         }
     }
     let list = |ps: Vec<ProcessSpec>| -> Vec<serde_json::Value> {
@@ -285,7 +322,8 @@ fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                     "runtime": format!("{:?}", p.runtime).to_lowercase(),
                     "role": format!("{:?}", p.role), "inputs": p.inputs, "outputs": p.outputs,
                     "after": p.after, "rate_hz": p.rate_hz,
-                    "realtime_priority": p.realtime_priority,
+                    "realtime_priority": p.realtime_priority, "watchdog_s": p.watchdog_s,
+                    "summary": p.summary,
                 })
             })
             .collect()
@@ -296,5 +334,48 @@ fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         "sitl_render": list(graph::sitl_processes(true)),
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `remora deploy-files [--check] [DIR]`: the files generated from the graph and the defaults
+/// (`remora_config::deploy`), written into DIR or compared with it.
+fn deploy_files(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut dir = PathBuf::from("deploy");
+    let mut check = false;
+    while let Some(arg) = parser.next()? {
+        match arg {
+            Long("check") => check = true,
+            Value(v) => dir = v.into(),
+            Long("help") | Short('h') => return help(DEPLOY_FILES_USAGE),
+            other => return Err(unexpected(other, DEPLOY_FILES_USAGE)),
+        }
+    }
+    let install_path = dir.join("install.sh");
+    let install = std::fs::read_to_string(&install_path)
+        .with_context(|| format!("reading {}", install_path.display()))?;
+    let files = remora_config::deploy::generated_files(&install).map_err(anyhow::Error::msg)?;
+    let mut differ = 0;
+    for f in &files {
+        let path = dir.join(&f.path);
+        let same = std::fs::read_to_string(&path).is_ok_and(|t| t == f.text);
+        if check {
+            if !same {
+                println!("differs: {}", path.display());
+                differ += 1;
+            }
+        } else if !same {
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent)
+                    .with_context(|| format!("creating {}", parent.display()))?;
+            }
+            std::fs::write(&path, &f.text).with_context(|| format!("writing {}", path.display()))?;
+            println!("wrote {}", path.display());
+        }
+    }
+    if check && differ > 0 {
+        eprintln!("remora: {differ} generated file(s) differ: run `remora deploy-files {}`", dir.display());
+        return Ok(ExitCode::from(1));
+    }
     Ok(ExitCode::SUCCESS)
 }

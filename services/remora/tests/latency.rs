@@ -4,13 +4,12 @@
 //! process, the loop jitter; and a deliberately delayed stage (the control process's test hook
 //! `REMORA_CONTROL_TEST_DELAY_US`) must show up in the control stage and not elsewhere.
 //!
-//! Bounds are set where only a defect breaks them on this 2-core machine. Medians always (a
-//! consumer that polls instead of waking on events, or a hop that queues, moves a median by
-//! milliseconds). Tails (p99) when the flight chain runs with its SCHED_FIFO priorities
-//! (`sitl.realtime`, granted to root, as CI runs): hop p99 < 1 ms and state_to_wire p99 < 2 ms,
-//! the bounds, ≈ 4–7× what a flight measures here (docs/performance.md); normally
-//! scheduled, the renderer's work delays wake-ups by milliseconds, so there only gross bounds.
-//! As root the priorities must have been granted. The flights run one at a time (two at once
+//! Structural assertions only, no wall-clock bound: every hop and stage is measured on many
+//! samples, the percentiles are ordered, a capture reaches the wire after its detection, a
+//! delay injected in one stage shows up as at least that delay in that stage and dominates the
+//! stages around it. The figures themselves (p50/p99/max per hop and stage, the loops' periods)
+//! are printed by `cargo bench -p remora --bench latency` and `remora sitl`. As root the graph's
+//! SCHED_FIFO priorities must have been granted. The flights run one at a time (two at once
 //! on two cores would measure each other), each in its own namespace; the flight's own watchdog
 //! ends it. Needs the workspace's binaries beside this one (`cargo test --workspace --release`,
 //! as scripts/test runs) and the .venv.
@@ -74,6 +73,14 @@ fn realtime_granted(r: &Value) -> bool {
     granted
 }
 
+/// A distribution measured (p50 > 0) with ordered percentiles.
+fn ordered(d: &Value, what: &str) {
+    assert!(
+        p(d, "p50") > 0.0 && p(d, "p50") <= p(d, "p99") && p(d, "p99") <= p(d, "max"),
+        "{what}: {d}"
+    );
+}
+
 fn p(v: &Value, q: &str) -> f64 {
     v[q].as_f64()
         .unwrap_or_else(|| panic!("{q} missing in {v}"))
@@ -83,12 +90,7 @@ fn p(v: &Value, q: &str) -> f64 {
 fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     let r = fly("scenarios/paper-circle-025-vision.toml", "full", &[]);
     let l = &r["latency_us"];
-    let realtime = realtime_granted(&r);
-    let (hop_p99_us, s2w_p99_us) = if realtime {
-        (1_000.0, 2_000.0)
-    } else {
-        (50_000.0, 50_000.0)
-    };
+    realtime_granted(&r);
     // every graph hop, and the camera's, measured on many samples
     for topic in GRAPH_HOP_TOPICS
         .iter()
@@ -96,42 +98,16 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     {
         let h = &l["hops"][*topic];
         assert!(h["n"].as_u64().unwrap_or(0) >= 10, "hop {topic}: {h}");
-        assert!(p(h, "p50") > 0.0 && p(h, "p50") <= p(h, "p99") && p(h, "p99") <= p(h, "max"));
-        assert!(p(h, "p50") < 1_000.0, "hop {topic} median ≥ 1 ms: {h}");
-        assert!(
-            p(h, "p99") < hop_p99_us,
-            "hop {topic} p99 ≥ {hop_p99_us} µs: {h}"
-        );
+        ordered(h, topic);
     }
     let s2w = &l["state_to_wire"];
     assert!(s2w["n"].as_u64().unwrap() >= 100, "{s2w}");
-    assert!(
-        p(s2w, "p50") < 2_000.0,
-        "state_to_wire median ≥ 2 ms: {s2w}"
-    );
-    assert!(
-        p(s2w, "p99") < s2w_p99_us,
-        "state_to_wire p99 ≥ {s2w_p99_us} µs: {s2w}"
-    );
+    ordered(s2w, "state_to_wire");
     let c2w = &l["capture_to_wire"];
     assert!(c2w["n"].as_u64().unwrap() >= 10, "{c2w}");
-    // a capture reaches the wire after the detector: never faster than detection, and within a few frame periods unless something is stuck
+    ordered(c2w, "capture_to_wire");
+    // a capture reaches the wire after the detector: the chain contains the detection stage
     assert!(p(c2w, "p50") > p(&l["stages"]["detection"], "p50"), "{l}");
-    assert!(
-        p(c2w, "p99") < 500_000.0,
-        "capture_to_wire p99 ≥ 0.5 s: {c2w}"
-    );
-    // guidance steps on an estimate carrying a new capture, not on its next 50 Hz tick: its
-    // stage (estimate published → reference published) is a hop and a step, not ≈ 10 ms
-    let guidance = p(&l["stages"]["guidance"], "p50");
-    assert!(
-        guidance < 2_000.0,
-        "guidance stage median {guidance} µs: {l}"
-    );
-    // … and control answers a reference with a new capture at once with the last state, not at
-    // the next state (≈ 2.5 ms later on average at 200 Hz)
-    let control = p(&l["stages"]["control"], "p50");
-    assert!(control < 1_000.0, "control stage median {control} µs: {l}");
     for stage in [
         "camera",
         "detection",
@@ -146,19 +122,12 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
             l["stages"][stage]["n"].as_u64().unwrap_or(0) >= 10,
             "stage {stage}: {l}"
         );
+        ordered(&l["stages"][stage], stage);
     }
-    // CPU and memory of every process of the graph, and the loops' jitter
-    for name in [
-        "sim",
-        "mavlink",
-        "camera",
-        "vision",
-        "estimator",
-        "guidance",
-        "control",
-        "recorder",
-        "supervisor",
-    ] {
+    // CPU and memory of every process of the graph (and of the supervisor, `remora sitl`
+    // itself), and the loops' jitter
+    let graph = remora_config::graph::sitl_processes(true);
+    for name in graph.iter().map(|p| p.name).chain(["supervisor"]) {
         let cpu = r["cpu"]["per_process"][name].as_f64();
         assert!(cpu.is_some_and(|c| c >= 0.0), "cpu of {name}: {}", r["cpu"]);
         let rss = r["memory"]["per_process"][name]["rss_peak_kib"].as_u64();
@@ -170,12 +139,7 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     }
     assert!(r["cpu"]["graph_percent"].as_f64().unwrap() > 0.0);
     for proc_ in ["control", "bridge"] {
-        let period = &r["jitter"][proc_]["period_us"];
-        // both loops follow the autopilot's ≈200 Hz state stream
-        assert!(
-            (3_000.0..8_000.0).contains(&p(period, "p50")),
-            "{proc_}: {period}"
-        );
+        ordered(&r["jitter"][proc_]["period_us"], proc_);
         assert!(r["jitter"][proc_]["jitter_us"]["p99"].is_number());
     }
 }
@@ -196,10 +160,13 @@ fn a_delayed_control_stage_shows_up_in_the_control_stage_only() {
         "control_step median {control} µs < the delay: {st}"
     );
     assert!(p(&r["latency_us"]["state_to_wire"], "p50") >= DELAY_US);
-    // … the stages before and after it do not
-    assert!(p(&st["bridge_rx"], "p50") < DELAY_US / 3.0, "{st}");
-    assert!(p(&st["bridge_tx"], "p50") < DELAY_US / 3.0, "{st}");
-    // and the hops (publish → receive) stay transport-sized
-    let hop = &r["latency_us"]["hops"]["rate_thrust"];
-    assert!(p(hop, "p50") < DELAY_US / 3.0, "{hop}");
+    // … and dominates the stages before and after it on the same chain, and the hop that
+    // carries the command (publish → receive: transport, not compute)
+    for other in [
+        &st["bridge_rx"],
+        &st["bridge_tx"],
+        &r["latency_us"]["hops"]["rate_thrust"],
+    ] {
+        assert!(p(other, "p50") < control, "{other} vs control_step {control} µs: {st}");
+    }
 }

@@ -70,7 +70,11 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
         "{NAME}: ready: namespace {}, {} Hz",
         config.vehicle.namespace, config.supervisor.rate_hz
     );
+    // systemd (Type=notify): ready once the ports are open; WatchdogSec=: pinged from the tick.
+    remora_bus::sd_notify::ready();
+    let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
     loop {
+        watchdog.kick();
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
             break;

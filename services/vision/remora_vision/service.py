@@ -91,12 +91,15 @@ def process(captured: Captured, detector: Detector, calib: Calibration, stats: L
     return None, "end", captured.detail
 
 
-def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames=None, timeout_s=0.5, log=None):
-    """The loop: read, detect, publish, until the source ends, `stop()` or `max_frames`."""
+def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames=None, timeout_s=0.5, log=None,
+        alive=lambda: None):
+    """The loop: read, detect, publish, until the source ends, `stop()` or `max_frames`.
+    `alive()` is called on every turn (at least every `timeout_s`): the systemd watchdog."""
     stats = LoopStats()
     last_summary = time.monotonic()
     last_detail = None
     while not stop():
+        alive()
         captured = source.read(timeout_s)
         sample, status, detail = process(captured, detector, calib, stats, now_ns)
         del captured  # release the shared-memory sample before waiting for the next
@@ -181,6 +184,7 @@ def main(argv=None) -> int:
     import cv2
 
     from . import _bus
+    from . import sd_notify
     from . import sources
 
     cv2.setNumThreads(1)  # small frames: a thread pool costs more than it saves (bench)
@@ -201,8 +205,11 @@ def main(argv=None) -> int:
             source = sources.ImageFolderSource(s.vision["path"], s.rate_hz if args.realtime else 0.0)
         detector = Detector(calib, layout, use_roi=bool(s.vision["roi"]))
         log(f"namespace {s.namespace!r}, source {source_kind}, {calib.width_px}x{calib.height_px}, layout {[m.marker_id for m in layout.markers]}, roi {detector.use_roi}")
+        # systemd (Type=notify): ready once the ports are open; WatchdogSec=: pinged from the loop
+        sd_notify.notify("READY=1")
+        watchdog = sd_notify.Watchdog()
         stats = run(source, detector, calib, publisher.publish, _bus.now_ns, max_frames=args.max_frames,
-                    timeout_s=float(s.vision["frame_timeout_s"]), log=log)
+                    timeout_s=float(s.vision["frame_timeout_s"]), log=log, alive=watchdog.kick)
         log(f"done: frames {stats.frames}, detections {stats.detections}, published {stats.published}")
         return 0
     except _Shutdown:

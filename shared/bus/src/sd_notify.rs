@@ -80,6 +80,12 @@ impl Watchdog {
         self.half_period.is_some()
     }
 
+    /// How often the loop must turn for the pings (half the period), for a loop with no tick of
+    /// its own to attach as a timer (`Waiter::every`); `None` outside systemd.
+    pub fn interval(&self) -> Option<Duration> {
+        self.half_period
+    }
+
     pub fn kick(&mut self) {
         let Some(half) = self.half_period else { return };
         let now = Instant::now();

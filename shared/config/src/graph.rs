@@ -1,6 +1,8 @@
 //! The process graph: which processes exist, what each reads and writes, in which order they
-//! start. The supervisor, `remora graph` and the systemd units (deploy/systemd) agree with this
-//! one table; a test checks the units against it.
+//! start, how systemd watches them. `remora sitl` starts the SITL graph from this table; the
+//! systemd units, the target, the real-time drop-ins and install.sh's lists (deploy/) are
+//! generated from it (`remora deploy-files`, [`crate::deploy`]; a test fails when the committed
+//! files differ); every service's `--help` prints its entry.
 
 /// How a process is started.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,6 +34,8 @@ pub struct ProcessSpec {
     pub name: &'static str,
     /// Binary (Rust) or module (Python).
     pub binary: &'static str,
+    /// One line saying what it is: the first line of its `--help`, its unit's `Description=`.
+    pub summary: &'static str,
     pub runtime: Runtime,
     pub role: Role,
     /// Topics it subscribes to.
@@ -48,12 +52,21 @@ pub struct ProcessSpec {
     /// produced, moves on before its producer runs again; the simulated autopilot (a separate
     /// board on the vehicle) below the chain but above every normal process.
     pub realtime_priority: u8,
+    /// systemd liveness: the unit's `WatchdogSec=`, s (0 = no watchdog). A process with one
+    /// pings `WATCHDOG=1` from its loop (`remora_bus::sd_notify::Watchdog`; the vision process
+    /// through `remora_vision.service`), so a hung loop is restarted by systemd.
+    pub watchdog_s: f64,
 }
+
+/// The watchdog period of the flight processes, s: a loop stalled this long is killed and
+/// restarted by systemd (the bridge's own setpoint timeout has handed back long before).
+pub const WATCHDOG_S: f64 = 5.0;
 
 use remora_msgs::{
     TOPIC_AUTOPILOT_STATUS as AUTOPILOT_STATUS, TOPIC_CAMERA_FRAME as CAMERA_FRAME,
     TOPIC_CARRIER_ESTIMATE as CARRIER_ESTIMATE, TOPIC_FOLLOWER_STATE as FOLLOWER_STATE,
     TOPIC_GROUND_TRUTH as GROUND_TRUTH, TOPIC_MARKER as MARKER, TOPIC_RATE_THRUST as RATE_THRUST,
+    TOPIC_SETPOINT_SENT as SETPOINT_SENT,
     TOPIC_SUPERVISOR_COMMAND as SUPERVISOR_COMMAND, TOPIC_VELOCITY_REFERENCE as VELOCITY_REFERENCE,
 };
 
@@ -61,6 +74,7 @@ use remora_msgs::{
 pub const SIM: ProcessSpec = ProcessSpec {
     name: "sim",
     binary: "remora-sim",
+    summary: "simulated autopilot and world (SITL only): MAVLink endpoint and ground truth",
     runtime: Runtime::Rust,
     role: Role::SitlOnly,
     inputs: &[],
@@ -68,25 +82,29 @@ pub const SIM: ProcessSpec = ProcessSpec {
     after: &[],
     rate_hz: 200.0,
     realtime_priority: 45,
+    watchdog_s: 0.0,
 };
 
 /// The MAVLink bridge to the autopilot.
 pub const MAVLINK: ProcessSpec = ProcessSpec {
     name: "mavlink",
     binary: "remora-mavlink",
+    summary: "MAVLink bridge to the autopilot (serial or UDP)",
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[RATE_THRUST, SUPERVISOR_COMMAND, CARRIER_ESTIMATE],
-    outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS],
+    outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS, SETPOINT_SENT],
     after: &["sim"],
     rate_hz: 200.0,
     realtime_priority: 51,
+    watchdog_s: WATCHDOG_S,
 };
 
 /// The camera measurement model (SITL, `[camera] model = "measurement"`).
 pub const CAMERA_MODEL: ProcessSpec = ProcessSpec {
     name: "vision",
     binary: "remora-camera-model",
+    summary: "statistical camera measurement model (SITL, camera model \"measurement\")",
     runtime: Runtime::Rust,
     role: Role::SitlOnly,
     inputs: &[GROUND_TRUTH],
@@ -94,12 +112,14 @@ pub const CAMERA_MODEL: ProcessSpec = ProcessSpec {
     after: &["sim"],
     rate_hz: 30.0,
     realtime_priority: 0,
+    watchdog_s: 0.0,
 };
 
 /// The SITL camera with real pixels (`[camera] model = "render"`).
 pub const CAMERA_RENDER: ProcessSpec = ProcessSpec {
     name: "camera",
     binary: "remora_vision.render",
+    summary: "SITL camera rendering real pixels (camera model \"render\")",
     runtime: Runtime::Python,
     role: Role::SitlOnly,
     inputs: &[GROUND_TRUTH],
@@ -107,12 +127,14 @@ pub const CAMERA_RENDER: ProcessSpec = ProcessSpec {
     after: &["sim"],
     rate_hz: 30.0,
     realtime_priority: 0,
+    watchdog_s: 0.0,
 };
 
 /// The vision process: camera (or rendered frames) → ArUco → MarkerMeasurement.
 pub const VISION: ProcessSpec = ProcessSpec {
     name: "vision",
     binary: "remora_vision",
+    summary: "vision: camera frames to ArUco marker measurements (Python, OpenCV)",
     runtime: Runtime::Python,
     role: Role::Flight,
     inputs: &[CAMERA_FRAME],
@@ -120,11 +142,13 @@ pub const VISION: ProcessSpec = ProcessSpec {
     after: &[],
     rate_hz: 30.0,
     realtime_priority: 0,
+    watchdog_s: WATCHDOG_S,
 };
 
 pub const ESTIMATOR: ProcessSpec = ProcessSpec {
     name: "estimator",
     binary: "remora-estimator",
+    summary: "Carrier estimator (Kalman filter, latency-exact fusion)",
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[MARKER, FOLLOWER_STATE],
@@ -132,12 +156,14 @@ pub const ESTIMATOR: ProcessSpec = ProcessSpec {
     after: &["mavlink"],
     rate_hz: 100.0,
     realtime_priority: 48,
+    watchdog_s: WATCHDOG_S,
 };
 
 /// Steps on its 50 Hz tick and at once on an estimate carrying a new capture.
 pub const GUIDANCE: ProcessSpec = ProcessSpec {
     name: "guidance",
     binary: "remora-guidance",
+    summary: "guidance, the outer loop (position layer and landing automaton)",
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[CARRIER_ESTIMATE, FOLLOWER_STATE, SUPERVISOR_COMMAND],
@@ -145,11 +171,13 @@ pub const GUIDANCE: ProcessSpec = ProcessSpec {
     after: &["estimator", "supervisor"],
     rate_hz: 50.0,
     realtime_priority: 49,
+    watchdog_s: WATCHDOG_S,
 };
 
 pub const CONTROL: ProcessSpec = ProcessSpec {
     name: "control",
     binary: "remora-control",
+    summary: "control, the inner loop (adaptive velocity and geometric attitude layers)",
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[VELOCITY_REFERENCE, FOLLOWER_STATE, AUTOPILOT_STATUS],
@@ -157,11 +185,13 @@ pub const CONTROL: ProcessSpec = ProcessSpec {
     after: &["guidance"],
     rate_hz: 0.0,
     realtime_priority: 50,
+    watchdog_s: WATCHDOG_S,
 };
 
 pub const RECORDER: ProcessSpec = ProcessSpec {
     name: "recorder",
     binary: "remora-recorder",
+    summary: "flight recorder: every topic into one MCAP flight log",
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[
@@ -174,17 +204,20 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
         AUTOPILOT_STATUS,
         GROUND_TRUTH,
         CAMERA_FRAME,
+        SETPOINT_SENT,
     ],
     outputs: &[],
     after: &[],
     rate_hz: 0.0,
     realtime_priority: 40,
+    watchdog_s: WATCHDOG_S,
 };
 
 /// The supervisor (under systemd: monitor and failsafes only).
 pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     name: "supervisor",
     binary: "remora-supervisor",
+    summary: "supervisor (systemd mode): watches the inputs, decides the failsafes, spawns nothing",
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[
@@ -198,6 +231,7 @@ pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     after: &["mavlink"],
     rate_hz: 20.0,
     realtime_priority: 0,
+    watchdog_s: WATCHDOG_S,
 };
 
 /// The processes of a SITL flight in start order, with the measurement-model camera or the
@@ -219,6 +253,28 @@ pub fn vehicle_processes() -> Vec<ProcessSpec> {
     vec![
         RECORDER, MAVLINK, VISION, ESTIMATOR, SUPERVISOR, GUIDANCE, CONTROL,
     ]
+}
+
+/// Every process spec, each once (the vision name has two binaries: the real one and the
+/// SITL measurement model).
+pub fn all_processes() -> [ProcessSpec; 10] {
+    [
+        SIM,
+        MAVLINK,
+        CAMERA_MODEL,
+        CAMERA_RENDER,
+        VISION,
+        ESTIMATOR,
+        GUIDANCE,
+        CONTROL,
+        RECORDER,
+        SUPERVISOR,
+    ]
+}
+
+/// The spec of a binary (`remora-estimator`) or Python module (`remora_vision`).
+pub fn by_binary(binary: &str) -> Option<ProcessSpec> {
+    all_processes().into_iter().find(|p| p.binary == binary)
 }
 
 #[cfg(test)]

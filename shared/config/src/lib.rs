@@ -9,6 +9,7 @@
 //! configuration it is run with and validated the same way.
 
 mod config;
+pub mod deploy;
 pub mod graph;
 mod scenario;
 pub mod service;

@@ -1,11 +1,14 @@
 //! The command line every service binary shares:
 //!
 //! ```text
-//! remora-<name> [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]
+//! remora-<name> [--config FILE] [--scenario FILE] [--namespace NS] [--check-config]
+//!               [--version] [--help]
 //! ```
 //! `--config`: the graph configuration (default: the built-in defaults). `--scenario`: a scenario
 //! whose `[config]` overrides are merged over it (SITL), and which the simulated processes fly.
 //! `--namespace` overrides `vehicle.namespace`. `--check-config` validates and exits.
+//! `--help`/`-h` prints the usage (what the process reads and writes, from [`crate::graph`]) on
+//! stdout and exits 0; a bad argument prints the error and the usage on stderr and exits 2.
 
 use crate::{Config, Scenario};
 use std::fmt::Display;
@@ -20,6 +23,7 @@ pub struct ServiceArgs {
     pub namespace: Option<String>,
     pub check_config: bool,
     pub version: bool,
+    pub help: bool,
     /// Arguments the service defines itself (`--output FILE` of the recorder, ...), in order.
     pub extra: Vec<(String, String)>,
 }
@@ -32,15 +36,15 @@ pub struct ServiceSetup {
 }
 
 impl ServiceArgs {
-    /// Parses `std::env::args`; `extra_keys` are the `--key VALUE` options the service accepts
+    /// Parses `std::env::args`; `extra` are the `--key VALUE` options the service accepts
     /// beyond the common ones.
-    pub fn from_env(extra_keys: &[&str]) -> Result<Self, String> {
-        Self::parse(std::env::args_os().skip(1), extra_keys)
+    pub fn from_env(extra: &[ExtraOption]) -> Result<Self, String> {
+        Self::parse(std::env::args_os().skip(1), extra)
     }
 
     pub fn parse(
         args: impl IntoIterator<Item = std::ffi::OsString>,
-        extra_keys: &[&str],
+        extra: &[ExtraOption],
     ) -> Result<Self, String> {
         use lexopt::prelude::*;
         let mut out = ServiceArgs::default();
@@ -58,7 +62,8 @@ impl ServiceArgs {
                 Long("namespace") => out.namespace = Some(value(&mut parser)?),
                 Long("check-config") => out.check_config = true,
                 Long("version") => out.version = true,
-                Long(key) if extra_keys.contains(&key) => {
+                Long("help") | Short('h') => out.help = true,
+                Long(key) if extra.iter().any(|o| o.key == key) => {
                     let key = key.to_string();
                     out.extra.push((key, value(&mut parser)?));
                 }
@@ -102,20 +107,62 @@ impl ServiceArgs {
     }
 }
 
-/// The standard start of a service `main`: parse, answer `--version` / `--check-config`, load.
-/// Returns `None` when the process should exit 0 now; exits with status 2 and a message naming
-/// the problem on bad arguments or configuration.
-pub fn start(name: &str, extra_keys: &[&str]) -> Option<(ServiceArgs, ServiceSetup)> {
+/// An option a service accepts beyond the common ones: `--<key> <VALUE>`.
+#[derive(Debug, Clone, Copy)]
+pub struct ExtraOption {
+    pub key: &'static str,
+    /// The value's placeholder in the usage (`FILE`, `all|odometry|pair`).
+    pub value: &'static str,
+    pub help: &'static str,
+}
+
+/// The usage of service binary `name`: what it is and what it reads and writes (its entry of
+/// [`crate::graph`]), then the common options and `extra`.
+pub fn usage(name: &str, extra: &[ExtraOption]) -> String {
+    use std::fmt::Write;
+    let mut u = String::new();
+    if let Some(p) = crate::graph::by_binary(name) {
+        let list = |t: &[&str]| if t.is_empty() { "-".to_string() } else { t.join(", ") };
+        let _ = writeln!(u, "{name}: {}", p.summary);
+        let _ = writeln!(u, "  reads  {}", list(p.inputs));
+        let _ = writeln!(u, "  writes {}", list(p.outputs));
+    }
+    let _ = write!(
+        u,
+        "usage: {name} [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version] [--help]"
+    );
+    for o in extra {
+        let _ = write!(u, " [--{} {}]", o.key, o.value);
+    }
+    u.push_str(
+        "
+  --config FILE      the graph configuration (TOML); default: the built-in defaults
+  --scenario FILE    a scenario: its [config] overrides are merged over the configuration
+  --namespace NS     overrides vehicle.namespace (services are remora/<NS>/<topic>)
+  --check-config     validate the configuration, print one line and exit
+  --version          print the version and exit
+  -h, --help         print this help and exit",
+    );
+    for o in extra {
+        let _ = write!(u, "\n  --{:<16} {}", format!("{} {}", o.key, o.value), o.help);
+    }
+    u
+}
+
+/// The standard start of a service `main`: parse, answer `--help` / `--version` /
+/// `--check-config`, load. Returns `None` when the process should exit 0 now; exits with status
+/// 2 and a message naming the problem (on stderr) on bad arguments or configuration.
+pub fn start(name: &str, extra: &[ExtraOption]) -> Option<(ServiceArgs, ServiceSetup)> {
     let fail = |msg: String| -> ! {
         eprintln!("{name}: error: {msg}");
         std::process::exit(2)
     };
-    let args = ServiceArgs::from_env(extra_keys).unwrap_or_else(|e| {
-        fail(format!(
-            "{e}\nusage: {name} [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]{}",
-            extra_keys.iter().map(|k| format!(" [--{k} VALUE]")).collect::<String>()
-        ))
-    });
+    let args = ServiceArgs::from_env(extra)
+        .unwrap_or_else(|e| fail(format!("{e}\n{}", usage(name, extra))));
+    if args.help {
+        println!("{}", usage(name, extra));
+        return None;
+    }
     if args.version {
         println!("{name} {}", env!("CARGO_PKG_VERSION"));
         return None;
@@ -160,8 +207,14 @@ pub fn main<E: Display>(name: &str, run: impl FnOnce(&Config) -> Result<(), E>) 
 mod tests {
     use super::*;
 
+    const OUTPUT: ExtraOption = ExtraOption {
+        key: "output",
+        value: "FILE",
+        help: "where to write",
+    };
+
     fn parse(args: &[&str]) -> Result<ServiceArgs, String> {
-        ServiceArgs::parse(args.iter().map(std::ffi::OsString::from), &["output"])
+        ServiceArgs::parse(args.iter().map(std::ffi::OsString::from), &[OUTPUT])
     }
 
     #[test]
@@ -179,6 +232,19 @@ mod tests {
         assert_eq!(a.namespace.as_deref(), Some("t1"));
         assert_eq!(a.extra("output"), Some("x.mcap"));
         assert!(parse(&["--bogus"]).unwrap_err().contains("bogus"));
+        assert!(parse(&["-h"]).unwrap().help);
+        assert!(parse(&["--help"]).unwrap().help);
+    }
+
+    #[test]
+    fn the_usage_names_the_ports_and_every_option() {
+        let u = usage("remora-recorder", &[OUTPUT]);
+        assert!(u.starts_with("remora-recorder: "), "{u}");
+        assert!(u.contains("reads  follower_state"), "{u}");
+        assert!(u.contains("[--output FILE]") && u.contains("--output FILE"), "{u}");
+        for key in ["--config", "--scenario", "--namespace", "--check-config", "--version"] {
+            assert!(u.contains(key), "{key}: {u}");
+        }
     }
 
     #[test]

@@ -77,13 +77,19 @@ fn run(config: &Config) -> Result<()> {
         law.controller().kind(),
         commands.service_name()
     );
-    // systemd (Type=notify): dependants start once the ports are open.
+    // systemd (Type=notify): dependants start once the ports are open. WatchdogSec=: the loop
+    // is event-driven (states), so under systemd a timer makes it turn for the pings too.
     remora_bus::sd_notify::ready();
+    let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
+    if let Some(every) = watchdog.interval() {
+        waiter.every(every)?;
+    }
 
     let mut was_commanding: Option<bool> = None;
     let mut was_adapting = false;
     let mut rejection_log = RejectionLog::new(REPORT_EVERY_NS, now_ns());
     loop {
+        watchdog.kick();
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
             break;

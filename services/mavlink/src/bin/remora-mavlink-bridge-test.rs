@@ -32,6 +32,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+const USAGE: &str = "\
+remora-mavlink-bridge-test: the real Bridge and Link on a MAVLink endpoint, fed by a script
+usage: remora-mavlink-bridge-test [--endpoint EP] [--config FILE] [--duration-s S]
+         [--command-hz HZ] [--command-start-s S] [--command-stop-s S] [--rate-flu X,Y,Z]
+         [--thrust-specific A] [--land-at-s S] [--nan-every N] [--stale-by-s S]
+         [--wish standby|offboard|handback] [--no-disarm-on-land] [--key-file FILE]
+         [--require-signing] [--hover-thrust T] [--version] [--help]
+  at exit one JSON line on stdout: counters, last autopilot status and Follower state";
+
 const CLOCK_OFFSET_NS: u64 = 10_000_000_000;
 
 struct Script {
@@ -111,8 +120,12 @@ fn parse_args() -> Result<(MavlinkParams, Script)> {
                     other => bail!("--wish must be standby, offboard or handback (got {other:?})"),
                 }
             }
-            Long("help") => {
-                println!("see the module documentation of src/bin/remora-mavlink-bridge-test.rs");
+            Long("help") | Short('h') => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            Long("version") => {
+                println!("remora-mavlink-bridge-test {}", env!("CARGO_PKG_VERSION"));
                 std::process::exit(0);
             }
             _ => return Err(arg.unexpected().into()),

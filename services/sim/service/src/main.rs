@@ -94,8 +94,15 @@ enum StateMessages {
     Pair,
 }
 
+const STATE_MESSAGES_OPTION: remora_config::service::ExtraOption =
+    remora_config::service::ExtraOption {
+        key: "state-messages",
+        value: "all|odometry|pair",
+        help: "the MAVLink state messages sent (default all)",
+    };
+
 fn main() -> ExitCode {
-    let Some((args, setup)) = remora_config::service::start(NAME, &["state-messages"]) else {
+    let Some((args, setup)) = remora_config::service::start(NAME, &[STATE_MESSAGES_OPTION]) else {
         return ExitCode::SUCCESS;
     };
     let state_messages = match args.extra("state-messages").unwrap_or("all") {

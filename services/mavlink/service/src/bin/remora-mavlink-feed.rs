@@ -28,6 +28,16 @@ use remora_msgs::{
 };
 use std::time::Duration;
 
+const USAGE: &str = "\
+remora-mavlink-feed: test helper playing the graph for remora-mavlink over iceoryx2
+usage: remora-mavlink-feed --namespace NS [--duration-s S] [--rate-hz HZ]
+         [--command-start-s S] [--command-stop-s S] [--rate-flu X,Y,Z] [--thrust-specific A]
+         [--land-at-s S] [--stale-by-s S] [--nan-every N]
+         [--supervisor none|standby|offboard|hold|abort|hand_back] [--supervisor-stop-s S]
+         [--watch] [--version] [--help]
+  publishes a scripted rate_thrust stream (body rate FLU, rad/s; specific thrust, m/s^2) and
+  supervisor_command at 20 Hz; --watch prints follower_state / autopilot_status as JSON lines";
+
 struct Script {
     namespace: String,
     duration_s: f64,
@@ -101,8 +111,12 @@ fn parse_args() -> Result<Script> {
                 }
             }
             Long("watch") => s.watch = true,
-            Long("help") => {
-                println!("see the module documentation of remora-mavlink-feed.rs");
+            Long("help") | Short('h') => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            Long("version") => {
+                println!("remora-mavlink-feed {}", env!("CARGO_PKG_VERSION"));
                 std::process::exit(0);
             }
             _ => return Err(arg.unexpected().into()),

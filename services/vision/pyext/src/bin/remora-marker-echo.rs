@@ -13,6 +13,9 @@ use remora_msgs::MarkerMeasurement;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
+const USAGE: &str =
+    "usage: remora-marker-echo --namespace NS [--count N] [--timeout-s S] [--version] [--help]";
+
 fn main() {
     let mut namespace = None;
     let mut count: usize = 1;
@@ -26,12 +29,22 @@ fn main() {
             })
         };
         match a.as_str() {
+            "--help" | "-h" => {
+                println!(
+                    "remora-marker-echo: prints every MarkerMeasurement of remora/<NS>/marker as a JSON line\n{USAGE}"
+                );
+                return;
+            }
+            "--version" => {
+                println!("remora-marker-echo {}", env!("CARGO_PKG_VERSION"));
+                return;
+            }
             "--namespace" => namespace = Some(value()),
             "--count" => count = value().parse().expect("--count: an integer"),
             "--timeout-s" => timeout_s = value().parse().expect("--timeout-s: seconds"),
             other => {
                 eprintln!(
-                    "remora-marker-echo: unexpected {other}\nusage: remora-marker-echo --namespace NS [--count N] [--timeout-s S]"
+                    "remora-marker-echo: unexpected {other}\n{USAGE}"
                 );
                 std::process::exit(2)
             }
