@@ -18,7 +18,6 @@ import time
 import uuid
 
 import pytest
-
 from deploylib import VERSION
 
 QEMU = ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"]
@@ -99,7 +98,7 @@ def exchange(bundle, tmp_path, wrap=lambda argv, writable: argv):
             lines.append(line)
             if "ready" in line:
                 break
-        assert any("ready" in l for l in lines), "".join(lines)
+        assert any("ready" in ln for ln in lines), "".join(lines)
         supervisor = subprocess.Popen(
             wrap([*QEMU, bundle / "bin/remora-supervisor", "--config", config, "--namespace", ns],
                  writable),

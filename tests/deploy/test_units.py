@@ -186,7 +186,7 @@ def test_realtime_drop_ins_match_the_graphs_priorities(graph):
         # a reset on fork would drop the priority of every thread the process starts
         assert one(conf, "Service", "CPUSchedulingResetOnFork") == "no", name
     install = (DEPLOY / "install.sh").read_text()
-    line = next(l for l in install.splitlines() if l.startswith("realtime_units="))
+    line = next(ln for ln in install.splitlines() if ln.startswith("realtime_units="))
     assert set(line.split("=(")[1].rstrip(")").split()) == {f"remora-{n}" for n in wanted}
     for f in unit_files():  # RestrictRealtime=yes would forbid the drop-ins' policy
         assert one(parse_unit(f), "Service", "RestrictRealtime") in (None, "no"), f.name

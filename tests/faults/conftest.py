@@ -28,7 +28,7 @@ def pytest_sessionfinish(session, exitstatus):
     path = OUT / "results.jsonl"
     if not path.exists():
         return
-    rows = [json.loads(l) for l in path.read_text().splitlines() if l.strip()]
+    rows = [json.loads(ln) for ln in path.read_text().splitlines() if ln.strip()]
     if not rows:
         return
     groups = OrderedDict()

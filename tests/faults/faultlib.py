@@ -377,7 +377,7 @@ class Flight:
 
     def last_counters(self, process, prefix):
         """The last JSON after `prefix` in a process log (e.g. the bridge's counters line)."""
-        lines = [l for l in self.log(process).splitlines() if l.startswith(prefix)]
+        lines = [ln for ln in self.log(process).splitlines() if ln.startswith(prefix)]
         return json.loads(lines[-1][len(prefix):]) if lines else None
 
     def restarts(self):

@@ -10,9 +10,8 @@ services/mavlink/tests/fuzz_parser.rs (the MAVLink receive path).
 
 import subprocess
 
-import pytest
-
 import faultlib
+import pytest
 
 
 def remora(*args, timeout=60):

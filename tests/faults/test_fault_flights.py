@@ -19,8 +19,6 @@ import re
 import time
 
 import pytest
-
-import faultlib
 from faultlib import FAILSAFE_S, fly
 
 SAFE_OUTCOMES = ("landed", "aborted")

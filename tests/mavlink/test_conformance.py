@@ -18,14 +18,13 @@ import socket
 import subprocess
 
 import pytest
-
 from mavlink_peer import (
     ARMED,
-    G,
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_SET_MODE,
     PX4_OFFBOARD,
     DisarmingAutopilot,
+    G,
     assert_bounded_rate_setpoint,
     assert_counter_clockwise_yaw_at_hover_thrust,
     assert_disarm_retried_until_disarmed,

@@ -55,5 +55,5 @@ def test_the_bridge_speaks_mavlink2_on_a_serial_line(tmp_path):
     assert heartbeats[0].get_srcComponent() == 191
     assert proc.returncode == 0, err
     # and it read the autopilot's frames off the line (its counters at exit)
-    counters = [json.loads(l.split("counters ", 1)[1]) for l in err.splitlines() if " counters {" in l]
+    counters = [json.loads(ln.split("counters ", 1)[1]) for ln in err.splitlines() if " counters {" in ln]
     assert counters and counters[-1]["link"]["received"] > 0, err

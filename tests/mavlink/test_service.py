@@ -24,14 +24,13 @@ import time
 import uuid
 
 import pytest
-
 from mavlink_peer import (
     ARMED,
-    G,
     MAV_CMD_COMPONENT_ARM_DISARM,
     MAV_CMD_DO_SET_MODE,
     PX4_OFFBOARD,
     DisarmingAutopilot,
+    G,
     assert_bounded_rate_setpoint,
     assert_counter_clockwise_yaw_at_hover_thrust,
     assert_disarm_retried_until_disarmed,
@@ -92,7 +91,7 @@ class Service:
 
     def wait_ready(self):
         self.ready.wait(READY_TIMEOUT_S)
-        assert self.proc.poll() is None and any("ready" in l for l in self.lines), (
+        assert self.proc.poll() is None and any("ready" in ln for ln in self.lines), (
             "bridge not ready:\n" + "\n".join(self.lines)
         )
 
@@ -104,7 +103,7 @@ class Service:
         self.thread.join(timeout=5)
         text = "\n".join(self.lines)
         assert self.proc.returncode == 0, f"bridge exited {self.proc.returncode}:\n{text}"
-        counters = [l for l in self.lines if l.startswith("remora-mavlink: counters ")]
+        counters = [ln for ln in self.lines if ln.startswith("remora-mavlink: counters ")]
         assert counters, text
         return json.loads(counters[-1].split("counters ", 1)[1])
 
@@ -126,7 +125,7 @@ class Feed:
     def finish(self, timeout=20):
         out, err = self.proc.communicate(timeout=timeout)
         assert self.proc.returncode == 0, f"feed failed ({self.proc.returncode}): {err}"
-        lines = [json.loads(l) for l in out.splitlines() if l.strip()]
+        lines = [json.loads(ln) for ln in out.splitlines() if ln.strip()]
         assert lines and lines[-1].get("done"), out
         return lines
 
@@ -337,7 +336,7 @@ def test_follower_state_and_status_are_published_in_enu_flu(graph, port):
     collect(m, 1.8, heartbeat=hb)
     lines = feed.finish()
     stats = svc.stop()
-    states = [l["sample"] for l in lines if l.get("topic") == "follower_state"]
+    states = [ln["sample"] for ln in lines if ln.get("topic") == "follower_state"]
     assert states, lines[-5:]
     c = math.sqrt(0.5)
     t_sent = []
@@ -355,7 +354,7 @@ def test_follower_state_and_status_are_published_in_enu_flu(graph, port):
     assert t_sent == sorted(t_sent)
     assert stats["follower_states_published"] >= len(states)
 
-    status = [l["sample"] for l in lines if l.get("topic") == "autopilot_status"]
+    status = [ln["sample"] for ln in lines if ln.get("topic") == "autopilot_status"]
     assert status
     last = status[-1]
     assert (last["armed"], last["offboard_active"], last["link_alive"]) == (1, 1, 1)
@@ -373,7 +372,7 @@ def test_status_reports_the_link_lost_when_heartbeats_stop(graph, port):
     collect(m, 2.8)  # silence
     lines = feed.finish()
     svc.stop()
-    alive = [l["sample"]["link_alive"] for l in lines if l.get("topic") == "autopilot_status"]
+    alive = [ln["sample"]["link_alive"] for ln in lines if ln.get("topic") == "autopilot_status"]
     assert 1 in alive and alive[-1] == 0
 
 

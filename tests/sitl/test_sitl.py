@@ -6,10 +6,7 @@ Each flight takes 10-20 s of real time. Unique namespace per flight (remora sitl
 """
 
 import json
-import os
-import re
 import subprocess
-import tempfile
 from pathlib import Path
 
 import pytest

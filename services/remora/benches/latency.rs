@@ -21,7 +21,14 @@ fn fly(scenario: &str, tag: &str, env: &[(&str, &str)]) -> Value {
     let run_dir = std::env::temp_dir().join(&namespace);
     let out = std::process::Command::new(root().join("target/release/remora"))
         .current_dir(root())
-        .args(["sitl", "--scenario", scenario, "--json", "--namespace", &namespace])
+        .args([
+            "sitl",
+            "--scenario",
+            scenario,
+            "--json",
+            "--namespace",
+            &namespace,
+        ])
         .arg("--run-dir")
         .arg(&run_dir)
         .envs(env.iter().copied())

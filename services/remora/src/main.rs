@@ -17,10 +17,12 @@ use remora_config::{Config, Scenario};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-const SIM_USAGE: &str = "  remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+const SIM_USAGE: &str =
+    "  remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
       scenario's seed). Prints a table, or one JSON object with --json.";
-const SITL_USAGE: &str = "  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
+const SITL_USAGE: &str =
+    "  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
               [--link-proxy SIM_PORT:BRIDGE_PORT] [--json]
       Real-time SITL: the whole process graph against the simulated autopilot, supervised by
       this process; ends with the landing report of one run. Exit 0 if it landed.
@@ -369,12 +371,16 @@ fn deploy_files(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                 std::fs::create_dir_all(parent)
                     .with_context(|| format!("creating {}", parent.display()))?;
             }
-            std::fs::write(&path, &f.text).with_context(|| format!("writing {}", path.display()))?;
+            std::fs::write(&path, &f.text)
+                .with_context(|| format!("writing {}", path.display()))?;
             println!("wrote {}", path.display());
         }
     }
     if check && differ > 0 {
-        eprintln!("remora: {differ} generated file(s) differ: run `remora deploy-files {}`", dir.display());
+        eprintln!(
+            "remora: {differ} generated file(s) differ: run `remora deploy-files {}`",
+            dir.display()
+        );
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)

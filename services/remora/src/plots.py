@@ -59,7 +59,7 @@ def main(data_path, out):
     ax.plot(ex, ey, "g--", lw=1.0, label="Carrier (estimated)")
     ax.plot(tr["follower"][0], tr["follower"][1], "b-", lw=1.0, label="Follower")
     first = True
-    for t, a, b in mode_switches(g):
+    for t, _a, b in mode_switches(g):
         x, y = at(tr["t"], tr["follower"][0], t), at(tr["t"], tr["follower"][1], t)
         ax.plot(x, y, "o", ms=5, color=MODE_COLORS.get(b, "k"),
                 label="mode switch" if first else None)
@@ -92,7 +92,7 @@ def main(data_path, out):
     fig, ax = plt.subplots(figsize=(7.0, 3.6))
     dz = [f - c for f, c in zip(tr["follower"][2], tr["carrier"][2])]
     ax.plot(tr["t"], dz, "b-", lw=1.0, label="e_p3 = z_f − z_t (true)")
-    for t, a, b in mode_switches(g):
+    for t, _a, b in mode_switches(g):
         ax.axvline(t, color=MODE_COLORS.get(b, "k"), lw=0.6, alpha=0.6)
     ax.set_xlabel("time since landing start, s")
     ax.set_ylabel("height above the deck, m")

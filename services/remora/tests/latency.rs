@@ -167,6 +167,9 @@ fn a_delayed_control_stage_shows_up_in_the_control_stage_only() {
         &st["bridge_tx"],
         &r["latency_us"]["hops"]["rate_thrust"],
     ] {
-        assert!(p(other, "p50") < control, "{other} vs control_step {control} µs: {st}");
+        assert!(
+            p(other, "p50") < control,
+            "{other} vs control_step {control} µs: {st}"
+        );
     }
 }

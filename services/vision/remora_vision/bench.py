@@ -22,7 +22,6 @@ from .detector import Detector
 from .layout import Layout
 from .sources import Captured, Status
 
-
 LAYOUTS = {"single": lambda: Layout.single(0.15), "nested": lambda: Layout.nested(0.15)}
 
 
@@ -65,8 +64,9 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--layout", choices=sorted(LAYOUTS), default="single", help="the deck's markers (SITL flies nested)")
     args = ap.parse_args(argv)
-    import cv2
     import os
+
+    import cv2
 
     cv2.setNumThreads(1)  # as the service: one thread, no pool wake-ups per call
     print(f"layout {args.layout}; machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}")

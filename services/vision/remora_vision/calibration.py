@@ -61,7 +61,7 @@ class Calibration:
             )
 
     @staticmethod
-    def ideal(width_px: int, height_px: int, hfov_deg: float, distortion=None) -> "Calibration":
+    def ideal(width_px: int, height_px: int, hfov_deg: float, distortion=None) -> Calibration:
         """remora-sim's camera (geometry.camera_matrix), with `distortion` (default none)."""
         d = np.zeros(5) if distortion is None else np.asarray(distortion, dtype=np.float64).ravel()
         return Calibration(geometry.camera_matrix(width_px, height_px, hfov_deg), d, width_px, height_px, "ideal")

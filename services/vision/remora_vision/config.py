@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import copy
 import os
-import tomllib
 from dataclasses import dataclass, field
 
 import numpy as np
+import tomllib
 
 from . import geometry
 

@@ -91,7 +91,7 @@ class Cell:
     def std(self) -> np.ndarray:
         return np.std(self.errors, axis=0) if len(self.errors) > 1 else np.full(3, np.nan)
 
-    def add(self, other: "Cell") -> None:
+    def add(self, other: Cell) -> None:
         self.frames += other.frames
         self.detected += other.detected
         self.errors.extend(other.errors)
@@ -99,7 +99,7 @@ class Cell:
 
 def run_cell(renderer: Renderer, detector: Detector, rng, height_m: float, tilt_deg: float, frames: int, visible_only=True) -> Cell:
     cell = Cell()
-    for i in range(frames):
+    for _ in range(frames):
         pose = random_pose(renderer, rng, height_m, tilt_deg)
         if pose is None:
             continue

@@ -80,12 +80,12 @@ class Layout:
         return max(float(np.abs(m.deck_points()[:, :2]).max()) for m in self.markers)
 
     @staticmethod
-    def single(size_m: float = 0.15, marker_id: int = 0) -> "Layout":
+    def single(size_m: float = 0.15, marker_id: int = 0) -> Layout:
         """The paper's deck: one marker at the centre."""
         return Layout((Marker(marker_id, size_m),))
 
     @staticmethod
-    def nested(size_m: float = 0.15, small_size_m: float = 0.05, gap_m: float = 0.015) -> "Layout":
+    def nested(size_m: float = 0.15, small_size_m: float = 0.05, gap_m: float = 0.015) -> Layout:
         """Close-range layout: a small marker (id 1) at the deck centre, the big one (id 0)
         beside it towards the deck's -y, `gap_m` apart (quiet zone)."""
         return Layout(
@@ -96,7 +96,7 @@ class Layout:
         )
 
     @staticmethod
-    def from_table(table: dict, default_size_m: float) -> "Layout":
+    def from_table(table: dict, default_size_m: float) -> Layout:
         """`[vision] layout = "single" | "nested"`, or `[[vision.markers]]` with `id`, `size_m`,
         `offset_m` ([x, y], deck FLU, m); `dictionary` (default DICT_4X4_50)."""
         dictionary = table.get("dictionary", "DICT_4X4_50")

@@ -61,7 +61,7 @@ class RenderParams:
     seed: int = 1
 
     @staticmethod
-    def from_settings(s: config_mod.Settings) -> "RenderParams":
+    def from_settings(s: config_mod.Settings) -> RenderParams:
         r = s.render
         return RenderParams(
             width_px=s.resolution[0],

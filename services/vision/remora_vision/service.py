@@ -183,9 +183,7 @@ def main(argv=None) -> int:
 
     import cv2
 
-    from . import _bus
-    from . import sd_notify
-    from . import sources
+    from . import _bus, sd_notify, sources
 
     cv2.setNumThreads(1)  # small frames: a thread pool costs more than it saves (bench)
 

@@ -1,9 +1,6 @@
-import os
-import sys
 import uuid
 
 import pytest
-
 
 
 @pytest.fixture

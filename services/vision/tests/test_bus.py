@@ -10,9 +10,8 @@ import time
 
 import numpy as np
 import pytest
-
-from vision_paths import ROOT, echo_binary
 from remora_vision import _bus
+from vision_paths import ROOT, echo_binary
 
 
 def start_echo(namespace, count):

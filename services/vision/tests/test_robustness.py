@@ -1,11 +1,9 @@
 """No marker, corrupt frames, dead cameras, bad calibrations: clear status, no crash."""
 
-import os
 
 import cv2
 import numpy as np
 import pytest
-
 from remora_vision import calibration, evaluate, service, sources
 from remora_vision.calibration import Calibration, CalibrationError
 from remora_vision.detector import Detector

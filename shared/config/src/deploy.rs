@@ -220,7 +220,10 @@ TimeoutStopSec=10",
         let _ = writeln!(u, "WatchdogSec={}", p.watchdog_s);
     }
     if p.runtime == Runtime::Python {
-        let _ = writeln!(u, "Environment=PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1");
+        let _ = writeln!(
+            u,
+            "Environment=PYTHONUNBUFFERED=1 PYTHONDONTWRITEBYTECODE=1"
+        );
     }
     let _ = writeln!(u, "SyslogIdentifier=remora-{}", p.name);
     for l in service_lines {

@@ -122,7 +122,13 @@ pub fn usage(name: &str, extra: &[ExtraOption]) -> String {
     use std::fmt::Write;
     let mut u = String::new();
     if let Some(p) = crate::graph::by_binary(name) {
-        let list = |t: &[&str]| if t.is_empty() { "-".to_string() } else { t.join(", ") };
+        let list = |t: &[&str]| {
+            if t.is_empty() {
+                "-".to_string()
+            } else {
+                t.join(", ")
+            }
+        };
         let _ = writeln!(u, "{name}: {}", p.summary);
         let _ = writeln!(u, "  reads  {}", list(p.inputs));
         let _ = writeln!(u, "  writes {}", list(p.outputs));
@@ -144,7 +150,12 @@ pub fn usage(name: &str, extra: &[ExtraOption]) -> String {
   -h, --help         print this help and exit",
     );
     for o in extra {
-        let _ = write!(u, "\n  --{:<16} {}", format!("{} {}", o.key, o.value), o.help);
+        let _ = write!(
+            u,
+            "\n  --{:<16} {}",
+            format!("{} {}", o.key, o.value),
+            o.help
+        );
     }
     u
 }
@@ -241,8 +252,17 @@ mod tests {
         let u = usage("remora-recorder", &[OUTPUT]);
         assert!(u.starts_with("remora-recorder: "), "{u}");
         assert!(u.contains("reads  follower_state"), "{u}");
-        assert!(u.contains("[--output FILE]") && u.contains("--output FILE"), "{u}");
-        for key in ["--config", "--scenario", "--namespace", "--check-config", "--version"] {
+        assert!(
+            u.contains("[--output FILE]") && u.contains("--output FILE"),
+            "{u}"
+        );
+        for key in [
+            "--config",
+            "--scenario",
+            "--namespace",
+            "--check-config",
+            "--version",
+        ] {
             assert!(u.contains(key), "{key}: {u}");
         }
     }

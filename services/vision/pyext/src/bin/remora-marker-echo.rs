@@ -43,9 +43,7 @@ fn main() {
             "--count" => count = value().parse().expect("--count: an integer"),
             "--timeout-s" => timeout_s = value().parse().expect("--timeout-s: seconds"),
             other => {
-                eprintln!(
-                    "remora-marker-echo: unexpected {other}\n{USAGE}"
-                );
+                eprintln!("remora-marker-echo: unexpected {other}\n{USAGE}");
                 std::process::exit(2)
             }
         }
