@@ -75,7 +75,7 @@ def test_kill_during_the_approach_lands_or_aborts_never_crashes(tmp_path, record
 
 
 # --------------------------------------------------------------------------------------------
-# Marker loss (DESIGN.md §6: hold after supervisor.marker_hold_s = 0.5 s, abort after
+# Marker loss (docs/supervisor.md: hold after supervisor.marker_hold_s = 0.5 s, abort after
 # marker_abort_s = 3 s)
 
 

@@ -1,7 +1,7 @@
 //! Velocity layer (adaptive observer, PID baseline) and attitude layer (planner, geometric
 //! controller) (pure library).
 //!
-//! Paper section III-C/D (`shared/paper/aaal-vision-landing.md`) as fixed by DESIGN.md §4:
+//! Paper section III-C/D (*Vision-based Air-to-Air Autonomous Landing of underactuated VTOL UAVs*) as fixed by docs/control.md:
 //! [`velocity`] turns the guidance's reference into the desired acceleration u_a (ENU, gravity
 //! included) and its derivative; [`attitude`] plans R_p, ω_p from them and computes the body-rate
 //! command ω_c; [`Controller`] chains both and bounds the result (body-rate norm, tilt of u_a,

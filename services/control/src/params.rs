@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum VelocityController {
-    /// The paper's observer-based adaptive law (eqs. 21–23, sign-corrected, DESIGN.md §4).
+    /// The paper's observer-based adaptive law (eqs. 21–23, sign-corrected, docs/control.md).
     #[default]
     Adaptive,
     /// The baseline ("Old" in Table II): PID on the velocity error, no disturbance observer.
@@ -32,7 +32,7 @@ pub struct ControlParams {
     /// L: observer output-injection gain (L = l_obs·I), 1/s, > 0. Paper: 10.
     pub l_obs: f64,
     /// a_M: bound of each component of the disturbance estimate â_d, m/s², 0 < a_max < m_sat.
-    /// Not in the paper. Chosen 2.5: DESIGN.md §8 found a steady 4 m/s² disturbance never
+    /// Not in the paper. Chosen 2.5: docs/simulation.md found a steady 4 m/s² disturbance never
     /// rejected with a_M = 3 and 2 m/s² fine, so a_M must exceed the largest disturbance to be
     /// rejected (wind drag of a small multirotor ≈ 1–2 m/s², the circle's Carrier acceleration
     /// ω²r = 0.16 m/s²) — and it also caps the tilt a wrong estimate can command
@@ -44,7 +44,7 @@ pub struct ControlParams {
     /// gain (1/ε²-steep) stays well resolved at 200 Hz with Γ_d = 15.
     pub proj_eps: f64,
     /// Shift the observer state ê_v by the jump of u_v at a guidance mode switch, so that the
-    /// reference step (not a disturbance) does not disturb â_d (DESIGN.md §8: the post-switch
+    /// reference step (not a disturbance) does not disturb â_d (docs/simulation.md: the post-switch
     /// descent peak drops from 0.405 to 0.365 m/s). Not in the paper. Default true.
     pub shift_observer_on_mode_switch: bool,
 
@@ -57,11 +57,11 @@ pub struct ControlParams {
     pub mass_kg: f64,
     /// Bound of the norm of the commanded body rate, rad/s, > 0 (direction kept). Chosen 6
     /// (≈ 340°/s): above what the nominal loop asks (10 rad/s/rad × the ≤ 0.3 rad attitude
-    /// errors of a landing) and far below the 14–107 rad/s spikes DESIGN.md §8 calls faults.
+    /// errors of a landing) and far below the 14–107 rad/s spikes docs/simulation.md calls faults.
     pub max_body_rate_rad_s: f64,
     /// Bound of the tilt of u_a from the vertical, rad, in (0, 1.4]. Chosen 0.6 (≈ 34°): the
     /// saturated γ_v (M = 4.9) plus â_d (2.5) per horizontal axis asks for at most ≈ 37°, so the
-    /// bound only cuts faults (DESIGN.md §8's failing run tilted 33°), and keeps p3 × h_d well
+    /// bound only cuts faults (the failing run of docs/simulation.md tilted 33°), and keeps p3 × h_d well
     /// away from 0 in the planner.
     pub max_tilt_rad: f64,
     /// Lowest specific thrust ‖u_a‖ commanded, m/s², in (0, g). Chosen 2.0 (≈ 0.2 g): keeps the

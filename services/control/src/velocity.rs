@@ -1,10 +1,10 @@
-//! Velocity layer: the adaptive law (paper eqs. 21–23, sign-corrected as in DESIGN.md §4), the
+//! Velocity layer: the adaptive law (paper eqs. 21–23, sign-corrected as in docs/control.md), the
 //! PID baseline, and the bounds on the acceleration command.
 //!
 //! Both take the Follower velocity v_f and the guidance's [`VelocityReference`] and return the
 //! desired acceleration u_a (ENU, gravity included: hover is u_a = g e3) and its time derivative
 //! du_a for the attitude planner. du_a is computed analytically from the model and the observer,
-//! never by differencing samples, so estimator jumps are never differentiated (DESIGN.md §8).
+//! never by differencing samples, so estimator jumps are never differentiated (docs/simulation.md).
 
 use crate::params::ControlParams;
 use remora_core::{GRAVITY_M_S2, Mat3, Vec3};
@@ -14,7 +14,7 @@ use remora_guidance::{GuidanceOutput, Mode};
 /// steps of the observer unstable: L·dt ≤ 0.5 with L = 10).
 pub const MAX_INTEGRATION_STEP_S: f64 = 0.05;
 
-/// What the velocity layer needs from the guidance (DESIGN.md §4), ENU.
+/// What the velocity layer needs from the guidance (docs/control.md), ENU.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VelocityReference {
     /// u_v: commanded Follower velocity, m/s.
@@ -153,7 +153,7 @@ pub fn safe_norm(v: &Vec3) -> f64 {
     v.x.hypot(v.y).hypot(v.z)
 }
 
-/// Projection operator (paper eq. 24, DESIGN.md §4), one component: y(1 − f(θ)) when
+/// Projection operator (paper eq. 24, docs/control.md), one component: y(1 − f(θ)) when
 /// f(θ) > 0 and yθ > 0, else y, with f(θ) = (θ² − θ_M²)/(2εθ_M + ε²) (0 at |θ| = θ_M, 1 at
 /// θ_M + ε).
 pub fn proj(theta: f64, y: f64, theta_max: f64, eps: f64) -> f64 {
@@ -185,7 +185,7 @@ fn finite(v: &Vec3) -> bool {
     v.iter().all(|c| c.is_finite())
 }
 
-/// The adaptive velocity law (DESIGN.md §4):
+/// The adaptive velocity law (docs/control.md):
 ///
 /// - e_v = v_f − u_v, γ_v(e_v) = M tanh(K_v e_v / M) per axis,
 /// - u_a = g e3 − J (v_f − v_t) − γ_v(e_v) − â_d  (note e_v − γ_q = v_f − v_t; the paper's

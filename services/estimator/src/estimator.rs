@@ -1,5 +1,5 @@
 //! The Carrier estimator: a Kalman filter (paper §IV, eqs. 40–47) with latency-exact fusion,
-//! gating, re-initialisation and a track status (DESIGN §5).
+//! gating, re-initialisation and a track status (docs/estimator.md).
 //!
 //! Time: the filter state lives at the capture time of the last fused measurement. A new
 //! measurement is predicted to its own capture time and fused there, against the Follower pose
@@ -27,8 +27,8 @@ pub struct MarkerObservation {
     pub position_camera_m: Vec3,
 }
 
-/// The camera's fixed mounting on the Follower and the measurement model (paper eq. 41, DESIGN
-/// §5): y = C_bc (R_fᵀ (x_t − x_f) − b_c).
+/// The camera's fixed mounting on the Follower and the measurement model (paper eq. 41,
+/// docs/estimator.md): y = C_bc (R_fᵀ (x_t − x_f) − b_c).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraMount {
     /// C_bc: body FLU → camera OpenCV.

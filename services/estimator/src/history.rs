@@ -11,7 +11,7 @@ use std::fmt;
 /// Samples kept (≥ 1.28 s at a 200 Hz Follower state rate).
 pub const FOLLOWER_HISTORY_CAPACITY: usize = 256;
 
-/// One Follower state from its autopilot (DESIGN §3, the paper's Assumption 1.3).
+/// One Follower state from its autopilot (docs/frames.md, the paper's Assumption 1.3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FollowerSample {
     /// Time of validity (s, the host's monotonic clock).

@@ -1,4 +1,4 @@
-//! remora-estimator: the Carrier estimator (paper §IV, DESIGN.md §5) as a pure library.
+//! remora-estimator: the Carrier estimator (paper §IV, docs/estimator.md) as a pure library.
 //!
 //! A Kalman filter on the Carrier (deck) position and velocity in ENU, from ArUco marker
 //! positions measured in the Follower's camera frame. Beyond the paper:

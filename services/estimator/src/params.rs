@@ -1,6 +1,6 @@
 //! Parameters of the Carrier estimator (the `[estimator]` section of the configuration).
 //!
-//! Defaults are the paper's values (section IV) and DESIGN.md §5; the fields the paper does not
+//! Defaults are the paper's values (section IV) and docs/estimator.md; the fields the paper does not
 //! give (status timeouts, follower history, re-initialisation) are remora's choices, documented
 //! on each field.
 
@@ -200,7 +200,7 @@ pub struct EstimatorParams {
     /// Valid: finite, > 0.
     pub gate_chi2: f64,
     /// Nominal filter rate (Hz): defines the nominal step `1 / rate_hz` of `q_v` and the rate at
-    /// which the service publishes estimates. Paper/DESIGN: 100 Hz. Valid: finite, > 0.
+    /// which the service publishes estimates. Paper: 100 Hz. Valid: finite, > 0.
     pub rate_hz: f64,
     /// After this long (s) without an accepted measurement the status is `Coasting` (the
     /// estimate is a pure prediction). Valid: finite, > 0, < `lost_after_s`.

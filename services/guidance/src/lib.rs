@@ -1,14 +1,14 @@
 //! Position layer: smooth saturations and the hybrid landing automaton (pure library).
 //!
-//! Implements section III-B of the paper (`shared/paper/aaal-vision-landing.md`) as fixed by
-//! DESIGN.md §4: with e_p = x_f − x_t (Follower minus deck centre, ENU) and e⊥ = (e_p1, e_p2),
+//! Implements section III-B of the paper (*Vision-based Air-to-Air Autonomous Landing of underactuated VTOL UAVs*) as fixed by
+//! docs/control.md: with e_p = x_f − x_t (Follower minus deck centre, ENU) and e⊥ = (e_p1, e_p2),
 //!
 //! - u_v = −γ_q(e_p) + v_t,
 //! - synchronize (q = 0): γ_0 = [σ⊥(k⊥ e⊥); σ_{v_s}^{v_s}(k3 (e_p3 − h_s))],
 //! - approach (q = 1):    γ_1 = [σ⊥(k⊥ e⊥); σ_{v_s}^{v_a}(k3 e_p3)], where σ_a^b is bounded in
 //!   (−a, b): above the deck (e_p3 > 0) γ3 ∈ (0, v_a) so the descent speed −u_v3 + v_t3 is below
 //!   v_a; below it γ3 ∈ (−v_s, 0), the climb is bounded by v_s. (The OCR of eqs. 16–18 is garbled;
-//!   this is DESIGN.md's reading, and the footnote's sat_{v_a}^{v_s} uses the opposite index
+//!   this is the reading of docs/control.md, and the footnote's sat_{v_a}^{v_s} uses the opposite index
 //!   convention.)
 //! - hybrid automaton with hysteresis r_m < r_t, h_s reset on fall-back (Remark 2), terminal land.
 //!
@@ -54,7 +54,7 @@ impl Mode {
     }
 }
 
-/// Everything the velocity layer needs from one guidance step (DESIGN.md §4: the guidance
+/// Everything the velocity layer needs from one guidance step (docs/control.md: the guidance
 /// sample carries u_v, J, v_t and q so that no law is computed twice). ENU throughout.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuidanceOutput {
@@ -73,7 +73,7 @@ pub struct GuidanceOutput {
     /// h_s: current synchronisation height above the deck, m.
     pub sync_height_m: f64,
     /// Synchronize ↔ approach transitions since start (either direction, forced ones included;
-    /// the final switch to land is not counted, as in DESIGN.md §8's figures).
+    /// the final switch to land is not counted, as in docs/simulation.md's figures).
     pub mode_switches: u32,
     /// A supervisor hold is active (no descent, approach inhibited).
     pub held: bool,
@@ -218,7 +218,7 @@ impl Guidance {
         }
     }
 
-    /// Supervisor hold ("no further descent", DESIGN.md §6): force synchronize with h_s = the
+    /// Supervisor hold ("no further descent", docs/supervisor.md): force synchronize with h_s = the
     /// last known height above the deck (not below h_s_floor), and inhibit approach until
     /// [`Guidance::release`]. Before any valid update h_s is kept. No effect once landed.
     pub fn hold(&mut self) {

@@ -24,7 +24,7 @@ pub struct GuidanceParams {
     /// 0 < h_a < h_s_floor. Paper: 0.15.
     pub h_a: f64,
     /// r_m: radius of ‖e⊥‖ under which synchronize switches to approach, m, 0 < r_m < r_t.
-    /// Paper: 0.01 (circle); vision needs more (DESIGN.md §8), scenarios override it.
+    /// Paper: 0.01 (circle); vision needs more (docs/simulation.md), scenarios override it.
     pub r_m: f64,
     /// r_t: radius of ‖e⊥‖ from which approach falls back to synchronize, m. Paper: 0.015.
     pub r_t: f64,
@@ -32,7 +32,7 @@ pub struct GuidanceParams {
     /// supervisor hold may set, m, h_a < h_s_floor ≤ h_s0. Not in the paper.
     ///
     /// Chosen 0.3 m = 2·h_a: the reset turns chattering into a staircase down to this floor
-    /// (DESIGN.md §8), so it must leave a real margin above the land threshold — 0.15 m above
+    /// (docs/simulation.md), so it must leave a real margin above the land threshold — 0.15 m above
     /// h_a is more than three times the 4.5 cm vertical camera bias of Table I, and gives the
     /// planar loop ≥ 0.5 s of approach at v_a before land can fire.
     pub h_s_floor: f64,
@@ -40,7 +40,7 @@ pub struct GuidanceParams {
     /// positive); passed through to the attitude layer. Finite.
     pub heading_enu_rad: f64,
     /// Rate at which the guidance service runs the law, Hz, > 0 (the law itself is static and
-    /// takes no dt). DESIGN.md §2: 50.
+    /// takes no dt). docs/architecture.md: 50.
     pub rate_hz: f64,
 }
 

@@ -1,4 +1,4 @@
-//! Smooth saturations of the position layer (paper footnote 2, DESIGN.md §4).
+//! Smooth saturations of the position layer (paper footnote 2, docs/control.md).
 //!
 //! Every function here is finite for every finite argument (tested up to |x| = 1e300): the
 //! exponentials are only ever evaluated at non-positive arguments, norms use `hypot`, and the

@@ -1,4 +1,4 @@
-//! The landing metrics of one flight (DESIGN.md §7), accumulated from ground truth as the flight
+//! The landing metrics of one flight (docs/simulation.md), accumulated from ground truth as the flight
 //! goes. The lockstep simulator, `remora sitl` and `remora report LOG` feed the same observer, so
 //! the three report the same quantities with the same definitions.
 

@@ -1,4 +1,4 @@
-//! The latency chain of one flight, read from its flight log (DESIGN.md §2: every sample's
+//! The latency chain of one flight, read from its flight log (docs/architecture.md: every sample's
 //! header carries `stamp_ns`, `origin_ns` and `publish_ns` on CLOCK_MONOTONIC of this host).
 //!
 //! | measure | from | to | joined on |
@@ -164,18 +164,15 @@ pub struct LatencyReport {
     pub jitter: BTreeMap<&'static str, Jitter>,
 }
 
-/// The graph's topics whose hop every complete flight has (camera frames only with a camera).
-pub const GRAPH_HOP_TOPICS: [&str; 9] = [
-    remora_msgs::TOPIC_FOLLOWER_STATE,
-    remora_msgs::TOPIC_MARKER,
-    remora_msgs::TOPIC_CARRIER_ESTIMATE,
-    remora_msgs::TOPIC_VELOCITY_REFERENCE,
-    remora_msgs::TOPIC_RATE_THRUST,
-    remora_msgs::TOPIC_SUPERVISOR_COMMAND,
-    remora_msgs::TOPIC_AUTOPILOT_STATUS,
-    remora_msgs::TOPIC_GROUND_TRUTH,
-    remora_msgs::TOPIC_SETPOINT_SENT,
-];
+/// The graph's topics whose hop every complete flight has: every topic the recorder records
+/// (`graph::RECORDER.inputs`) but camera frames (only with a rendering camera).
+pub fn graph_hop_topics() -> impl Iterator<Item = &'static str> {
+    remora_config::graph::RECORDER
+        .inputs
+        .iter()
+        .copied()
+        .filter(|t| *t != remora_msgs::TOPIC_CAMERA_FRAME)
+}
 
 /// First publish time of each origin (capture) in a stream of (origin, publish) pairs.
 fn first_by_origin(pairs: impl IntoIterator<Item = (u64, u64)>) -> HashMap<u64, u64> {
@@ -318,11 +315,9 @@ impl LatencyReport {
         })
     }
 
-    /// Graph topics (of [`GRAPH_HOP_TOPICS`]) without a single hop measured.
+    /// Graph topics (of [`graph_hop_topics`]) without a single hop measured.
     pub fn missing_hops(&self) -> Vec<&'static str> {
-        GRAPH_HOP_TOPICS
-            .iter()
-            .copied()
+        graph_hop_topics()
             .filter(|t| !self.hops.contains_key(*t))
             .collect()
     }

@@ -2,7 +2,7 @@
 //!
 //! - [`lockstep`]: all layers as library calls on simulated time (Monte Carlo, regression,
 //!   tuning); deterministic for a seed.
-//! - [`report`]: the landing metrics of DESIGN.md §7, per run and over a campaign.
+//! - [`report`]: the landing metrics of docs/simulation.md, per run and over a campaign.
 //! - [`latency`], [`procstat`], [`flight`]: latency chain, CPU/memory and `remora report LOG`.
 
 pub mod estimator_metrics;

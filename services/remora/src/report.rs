@@ -1,4 +1,4 @@
-//! Landing metrics (DESIGN.md §7) of one run, and their summary over a campaign of runs.
+//! Landing metrics (docs/simulation.md) of one run, and their summary over a campaign of runs.
 //!
 //! All metrics come from ground truth, not from the estimate.
 

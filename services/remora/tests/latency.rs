@@ -14,7 +14,7 @@
 //! ends it. Needs the workspace's binaries beside this one (`cargo test --workspace --release`,
 //! as scripts/test runs) and the .venv.
 
-use remora::latency::GRAPH_HOP_TOPICS;
+use remora::latency::graph_hop_topics;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -92,11 +92,8 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     let l = &r["latency_us"];
     realtime_granted(&r);
     // every graph hop, and the camera's, measured on many samples
-    for topic in GRAPH_HOP_TOPICS
-        .iter()
-        .chain(&[remora_msgs::TOPIC_CAMERA_FRAME])
-    {
-        let h = &l["hops"][*topic];
+    for topic in graph_hop_topics().chain([remora_msgs::TOPIC_CAMERA_FRAME]) {
+        let h = &l["hops"][topic];
         assert!(h["n"].as_u64().unwrap_or(0) >= 10, "hop {topic}: {h}");
         ordered(h, topic);
     }

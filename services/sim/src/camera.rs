@@ -1,5 +1,5 @@
 //! The camera as a measurement model: what the vision process would deliver (the marker centre
-//! in camera coordinates, DESIGN §5's y), without rendering pixels.
+//! in camera coordinates, docs/estimator.md's y), without rendering pixels.
 //!
 //! Timing: frames are captured on the schedule t_k = k / `rate_hz` — at the first call of
 //! [`CameraModel::sample`] whose truth time is ≥ t_k (so, called every physics step, a capture
@@ -23,7 +23,7 @@
 //! Follower's yaw (a body- or camera-frame bias would rotate with the yaw). The sign is chosen so
 //! that the vision underestimates the Follower's height above the deck (Remark 8): the measured
 //! marker is 0.045 m less far below, so land mode fires at a true ≈0.20 m instead of 0.15 m, as
-//! DESIGN §8 reports. Noise is white (independent per frame).
+//! docs/simulation.md notes. Noise is white (independent per frame).
 //!
 //! Field of view: pinhole, square pixels, principal point at the image centre,
 //! f = (w/2)/tan(hfov/2), vertical fov from the aspect ratio. The marker (a square of side

@@ -22,7 +22,7 @@ use remora_core::check::Checker;
 use remora_core::{GRAVITY_M_S2, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-/// What the autopilot is asked for: body rates and collective thrust (DESIGN §3: sent as
+/// What the autopilot is asked for: body rates and collective thrust (docs/frames.md: sent as
 /// SET_ATTITUDE_TARGET). Non-finite components are treated as 0.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RateThrustCommand {
@@ -57,7 +57,7 @@ pub struct FollowerParams {
     /// Maximum collective thrust, N, > 0. Default 2 · m · g = 19.62 N (thrust-to-weight 2).
     pub max_thrust_n: f64,
     /// Time constant of the autopilot's body-rate loop, s, ≥ 0 (0 = perfect tracking).
-    /// Default 0.03 (the value of the prototype in DESIGN §8).
+    /// Default 0.03.
     pub rate_time_constant_s: f64,
     /// Time constant of the thrust (motor) response, s, ≥ 0. Default 0.02.
     pub thrust_time_constant_s: f64,

@@ -13,7 +13,7 @@
 //! | [`position_hold`] | the SITL autopilot's own position hold (cascaded PD → attitude P → body rates) |
 //! | [`autopilot_wire`] | the SITL autopilot's MAVLink messages (NED/FRD at the wire), pure |
 //!
-//! Frames (DESIGN §3): inertial ENU, body FLU, camera OpenCV (x right, y down, z optical axis).
+//! Frames (docs/frames.md): inertial ENU, body FLU, camera OpenCV (x right, y down, z optical axis).
 //! SI units, angles in rad.
 //!
 //! Randomness: every random source owns a `rand_chacha::ChaCha8Rng` made by [`stream_rng`] from

@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct WorldParams {
     /// Largest integration step is 1/physics_rate_hz, Hz, in [10, 100 000]. Default 500
-    /// (DESIGN §2, §8).
+    /// (docs/simulation.md).
     pub physics_rate_hz: f64,
     pub follower: FollowerParams,
     pub carrier: CarrierParams,

@@ -1,6 +1,6 @@
 //! remora-supervisor: the authority of a flight.
 //!
-//! - [`policy`]: the pure decision logic (DESIGN.md §6): engage offboard when the graph is
+//! - [`policy`]: the pure decision logic (docs/supervisor.md): engage offboard when the graph is
 //!   ready, hold on a short marker loss, abort and hand back on a long one, never descend blind
 //!   low over the deck, hand back when the autopilot leaves offboard by itself.
 //! - [`process`]: child processes of a SITL or development graph: start in dependency order,

@@ -1,6 +1,6 @@
 //! `remora-supervisor`: the supervisor as a service, for a graph that systemd runs (one unit per
 //! process, per-process restart by systemd). It does not spawn anything: it watches the inputs
-//! and decides the failsafes (DESIGN.md §6).
+//! and decides the failsafes (docs/supervisor.md).
 //!
 //! | topic | type | direction | rate / buffer |
 //! |---|---|---|---|

@@ -1,6 +1,6 @@
 """Camera geometry shared by the renderer, the detector's default calibration and the tests.
 
-Conventions (DESIGN.md section 3): ENU inertial, FLU body, camera frame OpenCV (x right, y down,
+Conventions (docs/frames.md): ENU inertial, FLU body, camera frame OpenCV (x right, y down,
 z along the optical axis); quaternions [w, x, y, z] rotating body vectors into ENU.
 
 The pinhole agrees with remora-sim's ``CameraModel``: square pixels, f = (w/2)/tan(hfov/2), and

@@ -46,7 +46,7 @@ impl VehicleConfig {
     }
 }
 
-/// The supervisor: startup, liveness, restarts, and the marker-loss policy (DESIGN.md §6).
+/// The supervisor: startup, liveness, restarts, and the marker-loss policy (docs/supervisor.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SupervisorParams {

@@ -361,6 +361,41 @@ mod tests {
         }
     }
 
+    /// docs/architecture.md's process table is the graph's, row for row.
+    #[test]
+    fn docs_table_matches_the_graph() {
+        let doc = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/architecture.md"),
+        )
+        .unwrap();
+        let list = |t: &[&str]| {
+            if t.is_empty() {
+                "-".to_string()
+            } else {
+                t.join(", ")
+            }
+        };
+        let rows: Vec<String> = graph::all_processes()
+            .iter()
+            .map(|p| {
+                format!(
+                    "| {} | {} | {} | {} |",
+                    p.name,
+                    p.binary,
+                    list(p.inputs),
+                    list(p.outputs)
+                )
+            })
+            .collect();
+        let table: Vec<&str> = doc
+            .lines()
+            .skip_while(|l| !l.starts_with("| process | binary | reads | writes |"))
+            .skip(2)
+            .take_while(|l| l.starts_with('|'))
+            .collect();
+        assert_eq!(table, rows, "docs/architecture.md's process table");
+    }
+
     #[test]
     fn units_follow_the_graph() {
         let vehicle = graph::vehicle_processes();

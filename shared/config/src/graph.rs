@@ -255,6 +255,17 @@ pub fn vehicle_processes() -> Vec<ProcessSpec> {
     ]
 }
 
+/// The processes a scenario's `[[faults]]` may kill or stall: the flight processes SITL runs
+/// (not the simulator and the camera, which stand in for the world, nor the supervisor, which
+/// is `remora sitl` itself).
+pub fn fault_processes() -> Vec<&'static str> {
+    sitl_processes(true)
+        .iter()
+        .filter(|p| p.role == Role::Flight)
+        .map(|p| p.name)
+        .collect()
+}
+
 /// Every process spec, each once (the vision name has two binaries: the real one and the
 /// SITL measurement model).
 pub fn all_processes() -> [ProcessSpec; 10] {
@@ -301,6 +312,14 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn faults_name_the_flight_processes() {
+        assert_eq!(
+            fault_processes(),
+            ["recorder", "mavlink", "vision", "estimator", "guidance", "control"]
+        );
     }
 
     #[test]

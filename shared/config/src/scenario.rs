@@ -159,24 +159,18 @@ pub struct Fault {
     pub duration_s: Option<f64>,
 }
 
-/// Processes a fault may name.
-pub const FAULT_PROCESSES: [&str; 6] = [
-    "estimator",
-    "guidance",
-    "control",
-    "mavlink",
-    "vision",
-    "recorder",
-];
 
 impl Fault {
     fn validate(&self, c: &mut Checker) {
         c.non_negative("at_s", self.at_s);
         let needs_process = matches!(self.kind, FaultKind::Kill | FaultKind::Stall);
         match (&self.process, needs_process) {
-            (Some(p), true) if !FAULT_PROCESSES.contains(&p.as_str()) => c.fail(
+            (Some(p), true) if !crate::graph::fault_processes().contains(&p.as_str()) => c.fail(
                 "process",
-                format!("must be one of {FAULT_PROCESSES:?} (got {p:?})"),
+                format!(
+                    "must be one of {:?} (got {p:?})",
+                    crate::graph::fault_processes()
+                ),
             ),
             (None, true) => c.fail("process", "is required for this kind of fault"),
             (Some(_), false) => c.fail(

@@ -7,7 +7,7 @@
 //! The layout tests in this crate pin every size and field offset, so a Python `ctypes.Structure`
 //! (or anything else) can mirror the types field for field.
 //!
-//! Conventions (DESIGN.md §3): SI units, angles in rad; inertial frame ENU, body frame FLU,
+//! Conventions (docs/frames.md): SI units, angles in rad; inertial frame ENU, body frame FLU,
 //! camera frame OpenCV (x right, y down, z along the optical axis). Quaternions are stored
 //! `[w, x, y, z]` and rotate body (FLU) vectors into ENU. Times are CLOCK_MONOTONIC nanoseconds
 //! of this host (see [`Header`]). No field of any sample may be NaN or infinite: there is no

@@ -1,4 +1,4 @@
-//! The sample types of the process graph (DESIGN.md §2).
+//! The sample types of the process graph (docs/architecture.md).
 
 use crate::{
     Header, Message, SampleError, ZeroCopySend, all_non_negative, array_wxyz, array3,
@@ -327,7 +327,7 @@ impl CarrierEstimate {
 // VelocityReference
 
 u8_enum!(
-    /// Phase of the hybrid landing logic (DESIGN.md §4); copied into the commands.
+    /// Phase of the hybrid landing logic (docs/control.md); copied into the commands.
     GuidanceMode, "mode" {
         /// Match the Carrier's velocity at the safe height h_s above the deck.
         Synchronize = 0,
@@ -493,7 +493,7 @@ impl RateThrustCommand {
 // SupervisorCommand
 
 u8_enum!(
-    /// State of the supervisor's machine (DESIGN.md §6).
+    /// State of the supervisor's machine (docs/supervisor.md).
     SupervisorState, "state" {
         /// Nothing running that could command the vehicle.
         Idle = 0,

@@ -1,5 +1,5 @@
 //! remora-control: the inner loop (adaptive velocity layer and geometric attitude layer,
-//! DESIGN.md §4) as a process of the graph.
+//! docs/control.md) as a process of the graph.
 //!
 //! | dir | topic | type | rate | buffer / gate |
 //! |---|---|---|---|---|

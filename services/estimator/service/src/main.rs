@@ -1,4 +1,4 @@
-//! remora-estimator: the Carrier estimator (paper §IV, DESIGN.md §5, latency-exact fusion) as a
+//! remora-estimator: the Carrier estimator (paper §IV, docs/estimator.md, latency-exact fusion) as a
 //! process of the graph.
 //!
 //! | dir | topic | type | rate | buffer / gate |

@@ -1,4 +1,4 @@
-//! remora-guidance: the outer loop (position layer and landing automaton, DESIGN.md §4) as a
+//! remora-guidance: the outer loop (position layer and landing automaton, docs/control.md) as a
 //! process of the graph.
 //!
 //! | dir | topic | type | rate | buffer / gate |
