@@ -155,14 +155,15 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
                 guidance.release();
             }
         }
-        if step % guidance_div == 0 && armed {
-            if let Some((x_t, v_t)) = carrier_estimate {
-                let out = guidance.update(truth.follower_position_m, x_t, v_t);
-                reference = VelocityReference::from(&out);
-                observer.guidance(t, out.mode, truth.relative_position_m());
-                if out.mode == Mode::Land {
-                    armed = false;
-                }
+        if step % guidance_div == 0
+            && armed
+            && let Some((x_t, v_t)) = carrier_estimate
+        {
+            let out = guidance.update(truth.follower_position_m, x_t, v_t);
+            reference = VelocityReference::from(&out);
+            observer.guidance(t, out.mode, truth.relative_position_m());
+            if out.mode == Mode::Land {
+                armed = false;
             }
         }
         if armed {

@@ -103,9 +103,8 @@ fn flight_logs(dir: &Path) -> Vec<PathBuf> {
 
 fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String], realtime: bool) -> ChildSpec {
     let mut args = common.to_vec();
-    match p.name {
-        "sim" => args.extend(["--state-messages".to_string(), "odometry".to_string()]),
-        _ => {}
+    if p.name == "sim" {
+        args.extend(["--state-messages".to_string(), "odometry".to_string()]);
     }
     let (program, args) = match p.runtime {
         Runtime::Rust => (bin.join(p.binary), args),

@@ -1,62 +1,27 @@
-"""Settings of both processes, read from the graph's TOML config and the scenario.
+"""Settings of both vision processes (`python -m remora_vision`, `python -m remora_vision.render`).
 
-Sources, in order of precedence (later wins):
-  defaults below < config file [vision] < scenario [config.vision] < scenario [camera]
-  (geometry: the simulated camera is the scenario's) < command-line options.
+The graph's one configuration loader (Rust, `remora_config`: the configuration file, the
+scenario's ``[config]`` overrides, ``--namespace``; every key validated with its name and range)
+loads them; the extension module hands the result over as JSON (``_bus.load_settings``). This
+module parses no TOML and holds no default of its own: it picks out what the vision processes
+use.
 
-From the shared files this reads: ``vehicle.namespace``, ``estimator.camera_rotation_body``,
-``estimator.camera_offset_body_m`` (the mount, also from the scenario's ``[config.estimator]``),
-the scenario's ``[camera]`` (model, resolution, rate_hz, latency_s, fov_deg, marker_size_m),
-``carrier.deck_radius`` and ``[[faults]]`` of kind ``marker_loss``. Its own table is
-``[vision]`` (keys in ``VISION_DEFAULTS``; an unknown key is refused with its name). Until the
-Rust ``Config`` knows ``[vision]`` (deny_unknown_fields), keep the defaults or use the CLI.
+From the configuration: ``vehicle.namespace``, ``estimator.camera_rotation_body`` and
+``camera_offset_body_m`` (the mount), ``[vision]`` (shared/config/src/vision.rs). From the
+scenario: ``[camera]`` (model, resolution, rate_hz, latency_s, fov_deg, marker_size_m: the
+simulated camera is the scenario's), ``carrier.deck_radius`` and the ``[[faults]]`` of kind
+``marker_loss``. Command-line options are applied over these by the processes.
 """
 
 from __future__ import annotations
 
-import copy
+import json
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
-import tomllib
 
 from . import geometry
-
-#: `[vision]`: every key, with its default. Units in the names.
-VISION_DEFAULTS = {
-    # "auto" (= "shm" when a scenario is given, else "v4l2"), "shm", "v4l2", "video", "images"
-    "source": "auto",
-    "device": "/dev/video0",  # v4l2: device path or index
-    "path": "",  # video file or image folder
-    "calibration": "",  # OpenCV YAML/JSON; "" = the ideal camera (+ render distortion for shm)
-    "layout": "single",  # "single" | "nested"; or [[vision.markers]]
-    "small_marker_size_m": 0.05,  # nested layout: the centre marker's side
-    "dictionary": "DICT_4X4_50",
-    "markers": None,  # [[vision.markers]] id, size_m, offset_m = [x, y]
-    "roi": True,  # search around the last detection first
-    "resolution": [320, 240],  # px (the vehicle's camera; a scenario's [camera] overrides)
-    "rate_hz": 30.0,
-    "fov_deg": 60.0,
-    "marker_size_m": 0.15,
-    "exposure_s": 0.0,  # v4l2 manual exposure, s; 0 = the driver's auto exposure
-    "frame_timeout_s": 0.5,  # no frame for this long: status "camera dead" (detected = 0 samples)
-    "render": None,  # [vision.render], see RENDER_DEFAULTS
-}
-
-#: `[vision.render]`: the SITL camera's image formation.
-RENDER_DEFAULTS = {
-    "distortion": [-0.08, 0.02, 0.0, 0.0, 0.0],  # k1 k2 p1 p2 k3 (OpenCV); the detector is told
-    "blur_sigma_px": 0.5,  # optics, Gaussian sigma, px at the output resolution
-    "motion_blur": True,  # smear by the image motion during the exposure
-    "noise_std": 2.0,  # sensor noise, grey levels (0..255)
-    "exposure_s": 0.008,
-    "exposure_variation": 0.25,  # relative amplitude of the auto-exposure swing
-    "exposure_period_s": 9.0,
-    "supersample": 2,  # render at k x resolution, then area-average (anti-aliasing)
-    "texture_px_per_m": 2000.0,
-    "seed": 1,
-}
 
 
 class SettingsError(ValueError):
@@ -66,8 +31,8 @@ class SettingsError(ValueError):
 @dataclass
 class Settings:
     namespace: str = "follower"
-    vision: dict = field(default_factory=lambda: copy.deepcopy(VISION_DEFAULTS))
-    render: dict = field(default_factory=lambda: copy.deepcopy(RENDER_DEFAULTS))
+    vision: dict = field(default_factory=lambda: vision_defaults())
+    render: dict = field(default_factory=lambda: vision_defaults()["render"])
     camera_model: str = "measurement"
     resolution: tuple[int, int] = (320, 240)
     rate_hz: float = 30.0
@@ -86,106 +51,50 @@ class Settings:
         return s
 
 
-def _read(path: str) -> dict:
+def _loaded(config_path: str | None, scenario_path: str | None, namespace: str | None) -> dict:
+    """{"config": ..., "scenario": ... | None} from the Rust loader; SettingsError on a bad file."""
+    from . import _bus
+
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise SettingsError(f"{path}: file not found") from None
-    except tomllib.TOMLDecodeError as e:
-        raise SettingsError(f"{path}: invalid TOML: {e}") from None
+        return json.loads(_bus.load_settings(config_path, scenario_path, namespace))
+    except ValueError as e:
+        raise SettingsError(str(e)) from None
 
 
-def _merge_table(dst: dict, src: dict, defaults: dict, where: str) -> None:
-    for k, v in src.items():
-        if k not in defaults:
-            raise SettingsError(f"{where}.{k}: unknown key (known: {', '.join(sorted(defaults))})")
-        if k == "render":
-            if not isinstance(v, dict):
-                raise SettingsError(f"{where}.render: expected a table")
-            cur = dst.get("render") or {}
-            for rk in v:
-                if rk not in RENDER_DEFAULTS:
-                    raise SettingsError(f"{where}.render.{rk}: unknown key (known: {', '.join(sorted(RENDER_DEFAULTS))})")
-            cur.update(v)
-            dst["render"] = cur
-        else:
-            dst[k] = v
+def vision_defaults() -> dict:
+    """`[vision]` with every default (`render` included), as the Rust loader has them."""
+    return _loaded(None, None, None)["config"]["vision"]
 
 
 def load(config_path: str | None, scenario_path: str | None, namespace: str | None = None) -> Settings:
-    s = Settings()
-    tables = []
-    if config_path:
-        cfg = _read(config_path)
-        tables.append((cfg, config_path))
-    scen = None
-    if scenario_path:
-        scen = _read(scenario_path)
-        tables.append((scen.get("config", {}), f"{scenario_path}: config"))
-        s.has_scenario = True
-    for t, where in tables:
-        ns = t.get("vehicle", {}).get("namespace")
-        if ns is not None:
-            s.namespace = str(ns)
-        est = t.get("estimator", {})
-        if "camera_rotation_body" in est or "camera_offset_body_m" in est:
-            rot = np.asarray(est.get("camera_rotation_body", s.mount.rotation_body_to_camera), float)
-            off = np.asarray(est.get("camera_offset_body_m", s.mount.offset_body_m), float)
-            if rot.shape != (3, 3) or off.shape != (3,):
-                raise SettingsError(f"{where}: estimator.camera_rotation_body must be 3x3 and camera_offset_body_m [x, y, z]")
-            s.mount = geometry.Mount(rot, off)
-        if "vision" in t:
-            _merge_table(s.vision, t["vision"], VISION_DEFAULTS, f"{where}: vision")
-    v = s.vision
-    s.resolution = tuple(int(x) for x in v["resolution"])
-    s.rate_hz = float(v["rate_hz"])
-    s.fov_deg = float(v["fov_deg"])
-    s.marker_size_m = float(v["marker_size_m"])
+    loaded = _loaded(config_path, scenario_path, namespace)
+    cfg, scen = loaded["config"], loaded["scenario"]
+    v = cfg["vision"]
+    est = cfg["estimator"]
+    s = Settings(
+        namespace=cfg["vehicle"]["namespace"],
+        vision=v,
+        render=v["render"],
+        resolution=tuple(int(x) for x in v["resolution"]),
+        rate_hz=float(v["rate_hz"]),
+        fov_deg=float(v["fov_deg"]),
+        marker_size_m=float(v["marker_size_m"]),
+        mount=geometry.Mount(np.asarray(est["camera_rotation_body"], float),
+                             np.asarray(est["camera_offset_body_m"], float)),
+    )
     if scen is not None:
-        cam = scen.get("camera", {})
-        s.camera_model = cam.get("model", "measurement")
-        if "resolution" in cam:
+        s.has_scenario = True
+        cam = scen["camera"]
+        s.camera_model = cam["model"]
+        if cam.get("resolution") is not None:
             s.resolution = tuple(int(x) for x in cam["resolution"])
-        s.rate_hz = float(cam.get("rate_hz", s.rate_hz))
-        s.latency_s = float(cam.get("latency_s", s.latency_s))
-        s.fov_deg = float(cam.get("fov_deg", s.fov_deg))
-        s.marker_size_m = float(cam.get("marker_size_m", s.marker_size_m))
-        s.deck_radius_m = float(scen.get("carrier", {}).get("deck_radius", s.deck_radius_m))
-        for f in scen.get("faults", []):
-            if f.get("kind") == "marker_loss":
-                s.marker_loss.append((float(f.get("at_s", 0.0)), float(f.get("duration_s", 0.0))))
-    if namespace is not None:
-        s.namespace = namespace
-    r = copy.deepcopy(RENDER_DEFAULTS)
-    r.update(v.get("render") or {})
-    s.render = r
-    _check(s)
+        for key in ("rate_hz", "latency_s", "fov_deg", "marker_size_m"):
+            if cam.get(key) is not None:
+                setattr(s, key, float(cam[key]))
+        s.deck_radius_m = float(scen["carrier"].get("deck_radius", s.deck_radius_m))
+        s.marker_loss = [(float(f["at_s"]), float(f.get("duration_s") or 0.0))
+                         for f in scen.get("faults", []) if f["kind"] == "marker_loss"]
     return s
-
-
-def _check(s: Settings) -> None:
-    w, h = s.resolution
-    if not (16 <= w <= 8192 and 16 <= h <= 8192):
-        raise SettingsError(f"camera resolution: each side must be in [16, 8192] px (got {w}x{h})")
-    if not (0.1 <= s.rate_hz <= 1000):
-        raise SettingsError(f"camera rate_hz must be in [0.1, 1000] (got {s.rate_hz})")
-    if not (1 <= s.fov_deg <= 179):
-        raise SettingsError(f"camera fov_deg must be in [1, 179] (got {s.fov_deg})")
-    if not s.marker_size_m > 0:
-        raise SettingsError(f"marker_size_m must be > 0 (got {s.marker_size_m})")
-    if s.vision["source"] not in ("auto", "shm", "v4l2", "video", "images"):
-        raise SettingsError(f'vision.source: expected "auto", "shm", "v4l2", "video" or "images" (got {s.vision["source"]!r})')
-    if not float(s.vision["frame_timeout_s"]) > 0:
-        raise SettingsError("vision.frame_timeout_s must be > 0")
-    ns = s.namespace
-    if not (0 < len(ns) <= 32 and all(c.islower() or c.isdigit() or c in "_-" for c in ns)):
-        raise SettingsError(f"vehicle.namespace: must be 1-32 of [a-z0-9_-] (got {ns!r})")
-    d = s.render["distortion"]
-    if len(d) not in (4, 5, 8):
-        raise SettingsError(f"vision.render.distortion: 4, 5 or 8 coefficients (got {len(d)})")
-    if int(s.render["supersample"]) < 1:
-        raise SettingsError("vision.render.supersample must be >= 1")
 
 
 def add_common_arguments(parser) -> None:

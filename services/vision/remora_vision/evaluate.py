@@ -7,7 +7,7 @@ Each frame: a level deck, the Follower's camera ``height`` above it, tilted by `
 random horizontal axis, random yaw, the deck centre at a random point of the central half of
 the image (redrawn until every marker corner is in the image; a cell where the layout cannot fit
 is reported as n/a). Default render: distortion, blur, noise and exposure swing of
-``config.RENDER_DEFAULTS``; the detector is given the matching calibration. Error = measured −
+``[vision.render]``'s defaults (``config.vision_defaults()``); the detector is given the matching calibration. Error = measured −
 true deck centre, camera frame (x right, y down, z along the optical axis), m.
 """
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import geometry
-from .config import RENDER_DEFAULTS
+from .config import vision_defaults
 from .detector import Detector
 from .layout import Layout
 from .render import Renderer, RenderParams
@@ -31,7 +31,7 @@ RESOLUTIONS = ((160, 120), (320, 240), (640, 480))
 
 
 def render_params(width: int, height: int, seed: int = 1, **over) -> RenderParams:
-    r = RENDER_DEFAULTS
+    r = vision_defaults()["render"]
     p = RenderParams(
         width_px=width,
         height_px=height,

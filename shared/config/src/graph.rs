@@ -318,7 +318,14 @@ mod tests {
     fn faults_name_the_flight_processes() {
         assert_eq!(
             fault_processes(),
-            ["recorder", "mavlink", "vision", "estimator", "guidance", "control"]
+            [
+                "recorder",
+                "mavlink",
+                "vision",
+                "estimator",
+                "guidance",
+                "control"
+            ]
         );
     }
 

@@ -159,7 +159,6 @@ pub struct Fault {
     pub duration_s: Option<f64>,
 }
 
-
 impl Fault {
     fn validate(&self, c: &mut Checker) {
         c.non_negative("at_s", self.at_s);

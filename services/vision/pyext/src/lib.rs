@@ -12,12 +12,14 @@
 //! | `Bus.frame_publisher(max_frame_bytes)` | writes camera frames (`[u8]` + `FrameHeader`) | `camera_frame` |
 //! | `Bus.frame_subscriber()` | reads frames; a `Frame` is a numpy-compatible read-only view on the sample (`__array_interface__`, zero copy) | `camera_frame` |
 //! | `now_ns()` | CLOCK_MONOTONIC ns (= `time.monotonic_ns()`), the clock of every stamp | |
+//! | `load_settings(config, scenario, namespace)` | the graph's configuration (and scenario) loaded and validated by `remora_config`, as JSON (`ValueError` naming the key on a bad file) | |
 //!
 //! Without feature `python` this crate is pure Rust (what `cargo test --workspace` builds): the
 //! field-by-field conversions shared with the module, and the `remora-marker-echo` binary that
 //! the cross-language test uses as the Rust subscriber.
 
 pub mod convert;
+pub mod settings;
 
 #[cfg(feature = "python")]
 mod python;

@@ -685,6 +685,19 @@ fn now_ns() -> u64 {
     remora_bus::now_ns()
 }
 
+/// The configuration file, the scenario (its `[config]` overrides) and the namespace override,
+/// loaded and validated by the graph's one loader (remora_config), as JSON; `ValueError` with
+/// the loader's message (the key and its allowed range) on a bad file.
+#[pyfunction]
+#[pyo3(signature = (config=None, scenario=None, namespace=None))]
+fn load_settings(
+    config: Option<&str>,
+    scenario: Option<&str>,
+    namespace: Option<&str>,
+) -> PyResult<String> {
+    crate::settings::load_settings_json(config, scenario, namespace).map_err(PyValueError::new_err)
+}
+
 /// remora's shared-memory ports for Python (iceoryx2 via remora-bus; types from remora-msgs).
 #[pymodule]
 fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -697,6 +710,7 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<FrameSubscriber>()?;
     m.add_class::<Frame>()?;
     m.add_function(wrap_pyfunction!(now_ns, m)?)?;
+    m.add_function(wrap_pyfunction!(load_settings, m)?)?;
     m.add("BusError", m.py().get_type::<BusError>())?;
     m.add("ClosedError", m.py().get_type::<ClosedError>())?;
     m.add("MARKER_FLAG_SUBPIXEL", remora_msgs::MARKER_FLAG_SUBPIXEL)?;
