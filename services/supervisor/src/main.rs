@@ -1,6 +1,6 @@
 //! `remora-supervisor`: the supervisor as a service, for a graph that systemd runs (one unit per
 //! process, per-process restart by systemd). It does not spawn anything: it watches the inputs
-//! and decides the failsafes (DESIGN.md §6).
+//! and decides the failsafes (docs/supervisor.md).
 //!
 //! | topic | type | direction | rate / buffer |
 //! |---|---|---|---|
@@ -70,7 +70,11 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
         "{NAME}: ready: namespace {}, {} Hz",
         config.vehicle.namespace, config.supervisor.rate_hz
     );
+    // systemd (Type=notify): ready once the ports are open; WatchdogSec=: pinged from the tick.
+    remora_bus::sd_notify::ready();
+    let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
     loop {
+        watchdog.kick();
         let wake = waiter.wait()?;
         if wake.shutdown_requested() {
             break;
