@@ -1,6 +1,6 @@
 //! `remora-supervisor`: the supervisor as a service, for a graph that systemd runs (one unit per
 //! process, per-process restart by systemd). It does not spawn anything: it watches the inputs
-//! and decides the failsafes with the one supervisor loop
+//! and decides the failsafes (docs/supervisor.md) with the one supervisor loop
 //! ([`remora_supervisor::supervisor::Supervisor`], shared with `remora sitl` and the lockstep).
 //!
 //! | topic | type | direction | rate / buffer |
@@ -127,6 +127,7 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
         "{NAME}: ready: namespace {}, {} Hz, waiting for {:?}",
         config.vehicle.namespace, config.supervisor.rate_hz, awaited
     );
+    // systemd (Type=notify): ready once the ports are open; WatchdogSec=: pinged from the tick.
     remora_bus::sd_notify::ready();
     let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
     loop {
