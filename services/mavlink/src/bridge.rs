@@ -780,7 +780,7 @@ mod tests {
                 },
             custom_mode,
             offboard_active: custom_mode == 4,
-            hold_active: custom_mode == 5,
+            hold_active: custom_mode == 17,
             last_heartbeat_ns: Some(now_ns),
             ..AutopilotStatusIn::default()
         }

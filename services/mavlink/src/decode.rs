@@ -78,7 +78,7 @@ pub struct AutopilotStatusIn {
     pub custom_mode: u32,
     /// The autopilot follows remora's setpoints (PX4 OFFBOARD / ArduCopter GUIDED).
     pub offboard_active: bool,
-    /// The autopilot is in remora's hold mode (PX4 AUTO.LOITER / ArduCopter LOITER).
+    /// The autopilot is in remora's hold mode (PX4 AUTO.LOITER / ArduCopter BRAKE).
     pub hold_active: bool,
     /// Last EXTENDED_SYS_STATE.landed_state.
     pub landed: LandedState,

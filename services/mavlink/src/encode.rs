@@ -49,8 +49,10 @@ pub mod ardupilot {
     /// GUIDED: follows SET_ATTITUDE_TARGET (body rates + thrust); no message for GUID_TIMEOUT
     /// (3 s) → levels and holds altitude.
     pub const GUIDED: u32 = 4;
-    /// LOITER: position hold.
+    /// LOITER: position hold that follows the RC sticks (a low throttle stick descends).
     pub const LOITER: u32 = 5;
+    /// BRAKE: stops and holds position, ignoring the sticks.
+    pub const BRAKE: u32 = 17;
     /// LAND: descends at LAND_SPEED, its land detector disarms on touchdown.
     pub const LAND: u32 = 9;
 }
@@ -161,9 +163,10 @@ pub fn heartbeat() -> HEARTBEAT_DATA {
 pub enum FlightMode {
     /// The autopilot follows remora's setpoints: PX4 OFFBOARD, ArduCopter GUIDED.
     Offboard,
-    /// The autopilot holds position on its own: PX4 AUTO.LOITER ("Hold"), ArduCopter LOITER.
-    /// PX4 POSCTL was not chosen: it follows the RC sticks and is refused (or fails safe)
-    /// without RC, which a companion-driven landing cannot assume.
+    /// The autopilot holds position on its own: PX4 AUTO.LOITER ("Hold"), ArduCopter BRAKE.
+    /// PX4 POSCTL and ArduCopter LOITER were not chosen: they follow the RC sticks (LOITER
+    /// descends at full rate with the throttle stick low, as in SITL without RC) and a
+    /// companion-driven landing cannot assume a pilot holding them centred.
     Hold,
     /// The autopilot lands on its own and its land detector disarms: PX4 AUTO.LAND, ArduCopter
     /// LAND. Requested by the bridge after remora's land decision with an ArduPilot autopilot
@@ -183,7 +186,7 @@ impl FlightMode {
                 px4::custom_mode(px4::MAIN_AUTO, px4::SUB_AUTO_LAND)
             }
             (AutopilotKind::Ardupilot, FlightMode::Offboard) => ardupilot::GUIDED,
-            (AutopilotKind::Ardupilot, FlightMode::Hold) => ardupilot::LOITER,
+            (AutopilotKind::Ardupilot, FlightMode::Hold) => ardupilot::BRAKE,
             (AutopilotKind::Ardupilot, FlightMode::Land) => ardupilot::LAND,
         }
     }
@@ -445,7 +448,8 @@ mod tests {
         let off = set_mode(FlightMode::Offboard, &p, 0);
         assert_eq!((off.param1, off.param2), (1.0, 4.0));
         assert_eq!(set_mode(FlightMode::Land, &p, 0).param2, 9.0);
-        assert!(FlightMode::Hold.is_active(AutopilotKind::Ardupilot, 5));
+        assert!(FlightMode::Hold.is_active(AutopilotKind::Ardupilot, 17));
+        assert!(!FlightMode::Hold.is_active(AutopilotKind::Ardupilot, 5));
         assert!(FlightMode::Land.is_active(AutopilotKind::Ardupilot, 9));
         assert!(!FlightMode::Offboard.is_active(AutopilotKind::Ardupilot, 20));
     }

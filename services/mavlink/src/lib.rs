@@ -32,5 +32,7 @@ pub use decode::{
 };
 pub use encode::{EncodeError, FlightMode, RateThrustIn};
 pub use link::{Link, LinkCounters, LinkError};
+pub use mavlink;
+pub use mavlink::MavHeader;
 pub use mavlink::dialects::common::MavMessage;
 pub use params::{AutopilotKind, Endpoint, MavlinkParams, SigningParams};

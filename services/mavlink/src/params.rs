@@ -14,7 +14,7 @@ pub enum AutopilotKind {
     /// PX4: custom_mode = main mode << 16 | sub mode << 24. Offboard = main 6; hold = AUTO (4)
     /// sub LOITER (3).
     Px4,
-    /// ArduCopter: custom_mode = mode number. Offboard = GUIDED (4); hold = LOITER (5); after
+    /// ArduCopter: custom_mode = mode number. Offboard = GUIDED (4); hold = BRAKE (17); after
     /// remora's land decision LAND (9), whose land detector disarms (no disarm command is
     /// sent). The state streams (LOCAL_POSITION_NED, ATTITUDE_QUATERNION, EXTENDED_SYS_STATE)
     /// are requested with SET_MESSAGE_INTERVAL. Thrust: ArduCopter with `GUID_OPTIONS` bit 3

@@ -5,6 +5,7 @@
 //! - [`report`]: the landing metrics of DESIGN.md §7, per run and over a campaign.
 //! - [`latency`], [`procstat`], [`flight`]: latency chain, CPU/memory and `remora report LOG`.
 
+pub mod ardupilot;
 pub mod estimator_metrics;
 pub mod flight;
 pub mod landing;

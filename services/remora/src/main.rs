@@ -18,9 +18,12 @@ const USAGE: &str = "usage:
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
       scenario's seed). Prints a table, or one JSON object with --json.
   remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
-              [--link-proxy SIM_PORT:BRIDGE_PORT] [--json]
+              [--link-proxy SIM_PORT:BRIDGE_PORT] [--autopilot builtin|ardupilot] [--json]
       Real-time SITL: the whole process graph against the simulated autopilot, supervised by
       this process; ends with the landing report of one run. Exit 0 if it landed.
+      --autopilot ardupilot: ArduCopter SITL (scripts/ardupilot-sitl finds it) flies the
+      Follower and its ship (SIM_SHIP_*) is the Carrier, on the scenario's circle (default:
+      builtin, remora's PX4-like simulator).
       --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
       127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
   remora report LOG [--scenario FILE] [--json] [--plots DIR]
@@ -223,6 +226,7 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         namespace: None,
         run_dir: None,
         link_proxy: None,
+        ardupilot: false,
     };
     let mut json = false;
     let mut scenario = None;
@@ -239,6 +243,14 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                     .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
                     .with_context(|| format!("--link-proxy SIM_PORT:BRIDGE_PORT (got {v:?})"))?;
                 opts.link_proxy = Some(ports);
+            }
+            Long("autopilot") => {
+                let v = parser.value()?.string()?;
+                opts.ardupilot = match v.as_str() {
+                    "builtin" => false,
+                    "ardupilot" => true,
+                    _ => bail!("--autopilot: must be \"builtin\" or \"ardupilot\" (got {v:?})"),
+                };
             }
             Long("json") => json = true,
             other => bail!("{}\n{USAGE}", other.unexpected()),

@@ -50,6 +50,9 @@ pub struct SitlOptions {
     /// bridge listens on 127.0.0.1:bridge_port, so that a proxy forwarding between the two sees
     /// every message on the link (the fault suite's pymavlink listener). Default: one port.
     pub link_proxy: Option<(u16, u16)>,
+    /// ArduCopter SITL as the autopilot and its ship as the Carrier ([`crate::ardupilot`]);
+    /// false: remora's simulated autopilot and world (`remora-sim`).
+    pub ardupilot: bool,
 }
 
 /// The result of one SITL flight.
@@ -153,6 +156,18 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     let run_dir = run_dir.canonicalize()?;
     config.recorder.directory = run_dir.clone();
+    let ardupilot = if opts.ardupilot {
+        let root = repo_root(&binary_dir()?);
+        Some(crate::ardupilot::start(
+            &scenario,
+            &mut config,
+            &run_dir,
+            &root,
+            sim_port,
+        )?)
+    } else {
+        None
+    };
     config
         .validate()
         .map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
@@ -275,7 +290,19 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     // Start in dependency order, each ready before the next.
     let started_at = Instant::now();
     for p in &graph {
-        let pid = procs.start(child_spec(p, &bin, &common, config.sitl.realtime))?;
+        let spec = match &ardupilot {
+            Some(a) if p.name == "sim" => a.world_spec(
+                &bin,
+                &common,
+                if config.sitl.realtime {
+                    p.realtime_priority
+                } else {
+                    0
+                },
+            ),
+            _ => child_spec(p, &bin, &common, config.sitl.realtime),
+        };
+        let pid = procs.start(spec)?;
         eprintln!("remora sitl: starting {:<10} pid {pid}", p.name);
         let deadline = Instant::now() + Duration::from_secs_f64(sp.ready_timeout_s);
         loop {
@@ -544,6 +571,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         }
     });
     crate::latency::add_to_sitl_report(&mut extra, &flight_logs(&run_dir), &procstat, &graph);
+    if let (Some(a), Some(o)) = (ardupilot, extra.as_object_mut()) {
+        o.insert("ardupilot".into(), a.finish());
+    }
     Ok(SitlResult {
         report,
         extra,

@@ -5,6 +5,10 @@
 //!   they stop coming (see its documentation for the stale-supervisor policy).
 //! - [`StatusSchedule`]: when an AutopilotStatus sample is due (on change, and at a minimum rate).
 //! - Conversions between remora-msgs samples and the bridge's inputs/outputs.
+//! - [`ardupilot_world`]: the world of an ArduCopter SITL flight (binary
+//!   `remora-ardupilot-world`).
+
+pub mod ardupilot_world;
 
 use remora_core::Vec3;
 use remora_mavlink::{
