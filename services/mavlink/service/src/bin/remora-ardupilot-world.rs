@@ -207,11 +207,11 @@ fn run(
                     eprintln!("{NAME}: GUIDED and armed: world time starts, ship started");
                 }
             }
-            MavMessage::PARAM_VALUE(p) => {
-                if p.param_id.to_str().is_ok_and(|n| n == "SIM_SHIP_ENABLE") && p.param_value == 1.0
-                {
-                    ship_enabled_echo = true;
-                }
+            MavMessage::PARAM_VALUE(p)
+                if p.param_id.to_str().is_ok_and(|n| n == "SIM_SHIP_ENABLE")
+                    && p.param_value == 1.0 =>
+            {
+                ship_enabled_echo = true;
             }
             MavMessage::SIM_STATE(s) => {
                 last_sim_state_ns = now;
