@@ -33,8 +33,15 @@ use std::time::{Duration, Instant};
 
 /// The project's parameter file for ArduCopter SITL (loaded with `--defaults`).
 pub const PARAMETERS: &str = include_str!("../ardupilot-sitl.parm");
-/// The SITL home, `LAT,LON,ALT,YAW` (ArduPilot's CMAC field, facing north).
-pub const HOME: &str = "-35.363262,149.165237,584,0";
+/// The SITL home's latitude, longitude (deg) and altitude (m): ArduPilot's CMAC field.
+pub const HOME: &str = "-35.363262,149.165237,584";
+
+/// `arducopter --home LAT,LON,ALT,HEADING`: the Follower starts facing the scenario's
+/// `follower.yaw` (ENU, rad, 0 = east), as compass heading (deg, 0 = north, clockwise).
+pub fn home_with_heading(follower_yaw_enu_rad: f64) -> String {
+    let heading = (90.0 - follower_yaw_enu_rad.to_degrees()).rem_euclid(360.0);
+    format!("{HOME},{heading}")
+}
 /// How long ArduCopter may take to arm (its EKF needs ≈ 40 s for a position estimate), s.
 const ARM_TIMEOUT_S: f64 = 150.0;
 const TAKEOFF_TIMEOUT_S: f64 = 30.0;
@@ -48,6 +55,7 @@ pub struct ArdupilotSitl {
     stop: Arc<AtomicBool>,
     events: Arc<Mutex<Vec<String>>>,
     world_port: u16,
+    home: String,
     ship: ShipParams,
     summary: serde_json::Value,
     started: Instant,
@@ -268,7 +276,7 @@ pub fn start(
         "--speedup".into(),
         "1".into(),
         "--home".into(),
-        HOME.into(),
+        home_with_heading(scenario.follower.yaw),
         "--defaults".into(),
         parm.display().to_string(),
         "-I0".into(),
@@ -307,6 +315,7 @@ pub fn start(
         stop: Arc::new(AtomicBool::new(false)),
         events: Arc::new(Mutex::new(Vec::new())),
         world_port,
+        home: home_with_heading(scenario.follower.yaw),
         ship,
         summary: json!({}),
         started,
@@ -478,7 +487,7 @@ impl ArdupilotSitl {
             "--link".to_string(),
             format!("udpin:127.0.0.1:{}", self.world_port),
             "--home".to_string(),
-            HOME.to_string(),
+            self.home.clone(),
         ]);
         ChildSpec {
             name: "sim".to_string(),
@@ -527,6 +536,29 @@ impl ArdupilotSitl {
             let _ = self.child.kill();
         }
         let _ = self.child.wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_start_heading_is_the_scenario_yaw_as_a_compass_heading() {
+        assert_eq!(home_with_heading(0.0), format!("{HOME},90"));
+        assert_eq!(
+            home_with_heading(std::f64::consts::FRAC_PI_2),
+            format!("{HOME},0")
+        );
+        // West (ENU yaw π) is heading 270; south-east (−π/4) is 135.
+        assert_eq!(
+            home_with_heading(std::f64::consts::PI),
+            format!("{HOME},270")
+        );
+        assert_eq!(
+            home_with_heading(-std::f64::consts::FRAC_PI_4),
+            format!("{HOME},135")
+        );
     }
 }
 
