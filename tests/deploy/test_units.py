@@ -24,7 +24,8 @@ def unit_files():
 
 
 def vehicle(graph):
-    return {p["name"]: p for p in graph["vehicle"]}
+    """Every process with a unit: the target's and the optional ones (the viewer)."""
+    return {p["name"]: p for p in graph["vehicle"] + graph.get("vehicle_optional", [])}
 
 
 def test_systemd_analyze_verify_passes_on_every_installed_unit(installed, tmp_path_factory):
@@ -70,7 +71,9 @@ def test_one_unit_per_vehicle_process_and_the_target_wants_them_all(graph):
     names = set(vehicle(graph))
     assert {f.name for f in unit_files()} == {f"remora-{n}.service" for n in names}
     target = parse_unit(UNITS / "remora.target")
-    assert set(words(target, "Unit", "Wants")) == {f"remora-{n}.service" for n in names}
+    wanted = {p["name"] for p in graph["vehicle"]}
+    assert set(words(target, "Unit", "Wants")) == {f"remora-{n}.service" for n in wanted}
+    assert "viewer" in names - wanted  # installed, not enabled
     assert one(target, "Install", "WantedBy") == "multi-user.target"
 
 
@@ -114,20 +117,25 @@ def rust_main_sources() -> dict:
             if "bin" in t["kind"]}
 
 
-def test_type_notify_and_watchdog_only_where_the_process_reports_them(graph):
+def test_type_notify_and_watchdog_where_the_graph_says_and_the_process_reports_them(graph):
+    """Every unit is Type=notify; WatchdogSec= is the graph's watchdog_s, and the process's main
+    source both notifies readiness and pings the watchdog from its loop."""
     sources = rust_main_sources()
     for name, p in vehicle(graph).items():
         unit = parse_unit(UNITS / f"remora-{name}.service")
-        kind = one(unit, "Service", "Type")
         if p["runtime"] == "rust":
             src = sources[p["binary"]].read_text()
             ready, kicks = "sd_notify::ready()" in src, "watchdog.kick()" in src
-        else:  # the vision process (Python) does not speak sd_notify yet
-            ready = kicks = False
-        assert kind == ("notify" if ready else "exec"), f"{name}: Type={kind}, sd_notify {ready}"
-        assert (one(unit, "Service", "WatchdogSec") is not None) == kicks, name
-        if ready:
-            assert one(unit, "Service", "NotifyAccess") == "main", name
+        else:
+            src = (ROOT / "services/vision" / p["binary"] / "service.py").read_text()
+            ready, kicks = 'sd_notify.notify("READY=1")' in src, "alive=watchdog.kick" in src
+        assert one(unit, "Service", "Type") == "notify" and ready, name
+        assert one(unit, "Service", "NotifyAccess") == "main", name
+        watchdog = one(unit, "Service", "WatchdogSec")
+        if p["watchdog_s"] > 0:
+            assert kicks and float(watchdog) == p["watchdog_s"], (name, watchdog)
+        else:
+            assert watchdog is None, name
 
 
 def test_restart_policy_and_start_limits():
@@ -181,7 +189,7 @@ def test_realtime_drop_ins_match_the_graphs_priorities(graph):
         # a reset on fork would drop the priority of every thread the process starts
         assert one(conf, "Service", "CPUSchedulingResetOnFork") == "no", name
     install = (DEPLOY / "install.sh").read_text()
-    line = next(l for l in install.splitlines() if l.startswith("realtime_units="))
+    line = next(ln for ln in install.splitlines() if ln.startswith("realtime_units="))
     assert set(line.split("=(")[1].rstrip(")").split()) == {f"remora-{n}" for n in wanted}
     for f in unit_files():  # RestrictRealtime=yes would forbid the drop-ins' policy
         assert one(parse_unit(f), "Service", "RestrictRealtime") in (None, "no"), f.name

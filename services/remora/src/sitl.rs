@@ -53,6 +53,9 @@ pub struct SitlOptions {
     /// ArduCopter SITL as the autopilot and its ship as the Carrier ([`crate::ardupilot`]);
     /// false: remora's simulated autopilot and world (`remora-sim`).
     pub ardupilot: bool,
+    /// `IP:PORT`: also run the live Foxglove view (`remora-viewer`) there, last, ready when
+    /// its port accepts connections. Default: no viewer.
+    pub viewer: Option<String>,
 }
 
 /// The result of one SITL flight.
@@ -104,11 +107,17 @@ fn flight_logs(dir: &Path) -> Vec<PathBuf> {
     logs
 }
 
+/// Whether the viewer's port accepts a TCP connection (closed at once, before any handshake).
+fn viewer_accepts(listen: &str) -> bool {
+    listen.parse().is_ok_and(|addr| {
+        std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(100)).is_ok()
+    })
+}
+
 fn child_spec(p: &ProcessSpec, bin: &Path, common: &[String], realtime: bool) -> ChildSpec {
     let mut args = common.to_vec();
-    match p.name {
-        "sim" => args.extend(["--state-messages".to_string(), "odometry".to_string()]),
-        _ => {}
+    if p.name == "sim" {
+        args.extend(["--state-messages".to_string(), "odometry".to_string()]);
     }
     let (program, args) = match p.runtime {
         Runtime::Rust => (bin.join(p.binary), args),
@@ -168,6 +177,9 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     } else {
         None
     };
+    if let Some(listen) = &opts.viewer {
+        config.viewer.listen = listen.clone();
+    }
     config
         .validate()
         .map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
@@ -209,7 +221,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     )?;
     let bin = binary_dir()?;
     let render = scenario.camera.model == CameraKind::Render;
-    let graph = graph::sitl_processes(render);
+    let mut graph = graph::sitl_processes(render);
+    if opts.viewer.is_some() {
+        graph.push(graph::VIEWER);
+    }
 
     let mut truth = Latest::<GroundTruth>::default();
     let mut inputs = Inputs::default();
@@ -309,6 +324,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
             publish_decision(&mut commands, &policy)?;
             drain!();
             let ready = match p.outputs.first().copied() {
+                None if p.name == graph::VIEWER.name => viewer_accepts(&config.viewer.listen),
                 None => !flight_logs(&run_dir).is_empty(),
                 Some(remora_msgs::TOPIC_GROUND_TRUTH) => truth.count > 0,
                 Some(remora_msgs::TOPIC_FOLLOWER_STATE) => {

@@ -9,6 +9,7 @@
 //! configuration it is run with and validated the same way.
 
 mod config;
+pub mod deploy;
 pub mod graph;
 mod scenario;
 pub mod service;
@@ -17,6 +18,7 @@ pub mod vision;
 
 pub use config::{
     Config, ConfigError, InputLimits, RecorderParams, SitlParams, SupervisorParams, VehicleConfig,
+    ViewerParams,
 };
 pub use scenario::{
     CameraKind, CameraSpec, CarrierSpec, Fault, FaultKind, FollowerSpec, Scenario, ScenarioError,
