@@ -52,3 +52,33 @@ mod tests {
         assert_eq!(clamp_norm(Vec3::new(0.1, 0.0, 0.0), 1.0).x, 0.1);
     }
 }
+
+/// Parses `"x,y,z"` (three finite numbers, spaces allowed) into a vector: the form command-line
+/// options take vectors in.
+pub fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("wants x,y,z numbers (got {s:?})"))?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(x, y, z)),
+        _ => Err(format!("wants exactly 3 finite numbers x,y,z (got {s:?})")),
+    }
+}
+
+#[cfg(test)]
+mod parse_tests {
+    use super::*;
+
+    #[test]
+    fn vectors_from_the_command_line() {
+        assert_eq!(
+            parse_vec3("0, -0.3,1e1").unwrap(),
+            Vec3::new(0.0, -0.3, 10.0)
+        );
+        for bad in ["1,2", "1,2,3,4", "a,b,c", "1,nan,2", ""] {
+            assert!(parse_vec3(bad).is_err(), "{bad}");
+        }
+    }
+}

@@ -57,15 +57,7 @@ struct Script {
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("--rate-flu wants x,y,z numbers (got {s:?})"))?;
-    if v.len() != 3 {
-        bail!("--rate-flu wants exactly 3 numbers x,y,z (got {s:?})");
-    }
-    Ok(Vec3::new(v[0], v[1], v[2]))
+    remora_core::math::parse_vec3(s).map_err(|e| anyhow::anyhow!("--rate-flu {e}"))
 }
 
 fn parse_args() -> Result<(MavlinkParams, Script)> {

@@ -19,7 +19,7 @@
 //! them), until `--supervisor-stop-s`. Paced by a WaitSet (no sleeping loop); stops at
 //! `--duration-s` or on SIGINT/SIGTERM, exit 0.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use remora_bus::{Bus, SubscriberOptions, WaitSet, now_ns};
 use remora_core::Vec3;
 use remora_msgs::{
@@ -55,15 +55,7 @@ struct Script {
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("--rate-flu wants x,y,z numbers (got {s:?})"))?;
-    if v.len() != 3 {
-        bail!("--rate-flu wants exactly 3 numbers x,y,z (got {s:?})");
-    }
-    Ok(Vec3::new(v[0], v[1], v[2]))
+    remora_core::math::parse_vec3(s).map_err(|e| anyhow::anyhow!("--rate-flu {e}"))
 }
 
 fn parse_args() -> Result<Script> {
