@@ -43,6 +43,7 @@ pub fn vehicle_binaries() -> Vec<&'static str> {
     b.extend(
         graph::vehicle_processes()
             .iter()
+            .chain(graph::optional_vehicle_processes().iter())
             .filter(|p| p.runtime == Runtime::Rust)
             .map(|p| p.binary),
     );
@@ -53,8 +54,9 @@ pub fn vehicle_binaries() -> Vec<&'static str> {
 /// replaced). Errors when install.sh has no (or a broken) generated block.
 pub fn generated_files(install_sh: &str) -> Result<Vec<GeneratedFile>, String> {
     let vehicle = graph::vehicle_processes();
+    let optional = graph::optional_vehicle_processes();
     let mut out = Vec::new();
-    for p in &vehicle {
+    for p in vehicle.iter().chain(optional.iter()) {
         out.push(GeneratedFile {
             path: PathBuf::from("systemd").join(unit_name(p)),
             text: unit(p, &vehicle),
@@ -299,11 +301,14 @@ pub fn install_sh_with_lists(install_sh: &str, vehicle: &[ProcessSpec]) -> Resul
     let block = format!(
         "{INSTALL_BEGIN}\n\
          units=({})\n\
+         # installed, not wanted by remora.target (graph::optional_vehicle_processes): started by hand\n\
+         optional_units=({})\n\
          # the processes with a realtime_priority (their drop-ins in systemd/realtime)\n\
          realtime_units=({})\n\
          # the bundle's bin/ (scripts/build-aarch64 reads this line)\n\
          binaries=({})\n",
         names(&mut vehicle.iter()),
+        names(&mut graph::optional_vehicle_processes().iter()),
         names(&mut vehicle.iter().filter(|p| p.realtime_priority > 0)),
         vehicle_binaries().join(" ")
     );

@@ -213,6 +213,33 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
     watchdog_s: WATCHDOG_S,
 };
 
+/// The live Foxglove WebSocket view (`[viewer] listen`): every topic, read only while a client
+/// is connected. Optional: its unit is installed, not enabled (not wanted by remora.target);
+/// `remora sitl --viewer ADDR` starts it in SITL, last, ready when its port accepts.
+pub const VIEWER: ProcessSpec = ProcessSpec {
+    name: "viewer",
+    summary: "live view: the Foxglove channels over Foxglove WebSocket on [viewer] listen (default 127.0.0.1:8765)",
+    binary: "remora-viewer",
+    runtime: Runtime::Rust,
+    role: Role::Flight,
+    inputs: &[
+        FOLLOWER_STATE,
+        MARKER,
+        CARRIER_ESTIMATE,
+        VELOCITY_REFERENCE,
+        RATE_THRUST,
+        SUPERVISOR_COMMAND,
+        AUTOPILOT_STATUS,
+        GROUND_TRUTH,
+        CAMERA_FRAME,
+    ],
+    outputs: &[],
+    after: &[],
+    rate_hz: 0.0,
+    realtime_priority: 0,
+    watchdog_s: WATCHDOG_S,
+};
+
 /// The supervisor (under systemd: monitor and failsafes only).
 pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     name: "supervisor",
@@ -220,12 +247,16 @@ pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     summary: "supervisor (systemd mode): watches the inputs, decides the failsafes, spawns nothing",
     runtime: Runtime::Rust,
     role: Role::Flight,
+    // The first output of every flight process (ready = first sample out): the policy reads
+    // the first four; marker and rate_thrust tell vision and control ready and alive
+    // (`remora_supervisor::supervisor`).
     inputs: &[
         CARRIER_ESTIMATE,
         AUTOPILOT_STATUS,
         FOLLOWER_STATE,
         VELOCITY_REFERENCE,
         MARKER,
+        RATE_THRUST,
     ],
     outputs: &[SUPERVISOR_COMMAND],
     after: &["mavlink"],
@@ -246,6 +277,12 @@ pub fn sitl_processes(render: bool) -> Vec<ProcessSpec> {
     }
     p.extend([ESTIMATOR, GUIDANCE, CONTROL]);
     p
+}
+
+/// Processes with a unit on the vehicle that is installed but not enabled (not wanted by
+/// remora.target): started by hand (`systemctl start remora-viewer`).
+pub fn optional_vehicle_processes() -> Vec<ProcessSpec> {
+    vec![VIEWER]
 }
 
 /// The processes on the vehicle (systemd units), the supervisor included.
