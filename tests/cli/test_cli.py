@@ -37,7 +37,7 @@ def graph_commands():
     """argv prefix and name of every process binary of the graph, each once."""
     seen = {}
     g = graph()
-    for p in g["vehicle"] + g["sitl"] + g["sitl_render"]:
+    for p in g["vehicle"] + g.get("vehicle_optional", []) + g["sitl"] + g["sitl_render"]:
         if p["runtime"] == "rust":
             seen[p["binary"]] = [release_binary(p["binary"])]
         else:

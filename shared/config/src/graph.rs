@@ -305,7 +305,7 @@ pub fn fault_processes() -> Vec<&'static str> {
 
 /// Every process spec, each once (the vision name has two binaries: the real one and the
 /// SITL measurement model).
-pub fn all_processes() -> [ProcessSpec; 10] {
+pub fn all_processes() -> [ProcessSpec; 11] {
     [
         SIM,
         MAVLINK,
@@ -317,6 +317,7 @@ pub fn all_processes() -> [ProcessSpec; 10] {
         CONTROL,
         RECORDER,
         SUPERVISOR,
+        VIEWER,
     ]
 }
 
