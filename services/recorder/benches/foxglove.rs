@@ -124,7 +124,11 @@ fn one_second(view: &mut FoxgloveView, s: u64) -> usize {
             }
             .feed("supervisor_command", view, &mut out);
         }
-        for (topic, n) in [("follower_state", 1), ("ground_truth", 1), ("setpoint_sent", 1)] {
+        for (topic, n) in [
+            ("follower_state", 1),
+            ("ground_truth", 1),
+            ("setpoint_sent", 1),
+        ] {
             view.received(topic, n, ns, &mut out);
         }
         bytes += out.iter().map(|o| o.json.len()).sum::<usize>();
@@ -145,7 +149,9 @@ fn main() {
     let mut view = FoxgloveView::new(params);
     one_second(&mut view, 0); // warm-up
     let mut bytes = 0;
-    let t = time_each(30, |s| bytes = black_box(one_second(&mut view, s as u64 + 1)));
+    let t = time_each(30, |s| {
+        bytes = black_box(one_second(&mut view, s as u64 + 1))
+    });
     let ms: Vec<f64> = t.iter().map(|ns| ns * 1e-6).collect();
     print("view, per flight-second", Distribution::of(ms), "ms");
     println!("  JSON produced per flight-second: {bytes} B (images excluded)");
@@ -154,7 +160,9 @@ fn main() {
     let pixels: Vec<u8> = (0..320 * 240 * 3).map(|i| ((i * 7) % 251) as u8).collect();
     let mut size = 0;
     let t = time_each(100, |_| {
-        size = black_box(image_message(&frame, &pixels).unwrap()).json.len()
+        size = black_box(image_message(&frame, &pixels).unwrap())
+            .json
+            .len()
     });
     let ms: Vec<f64> = t.iter().map(|ns| ns * 1e-6).collect();
     let d = Distribution::of(ms);

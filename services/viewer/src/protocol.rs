@@ -212,7 +212,7 @@ impl Client {
             }
         }
         loop {
-            match self.decoder.next() {
+            match self.decoder.next_message() {
                 Ok(None) => break,
                 Ok(Some(Incoming::Text(t))) => match parse(&t) {
                     Ok(Some(Request::Subscribe(pairs))) => {

@@ -117,7 +117,7 @@ impl Decoder {
 
     /// The next complete message, `Ok(None)` if more bytes are needed; an error ends the
     /// connection (unmasked or oversized frame, invalid UTF-8, unknown opcode).
-    pub fn next(&mut self) -> Result<Option<Incoming>, String> {
+    pub fn next_message(&mut self) -> Result<Option<Incoming>, String> {
         loop {
             let b = &self.buf;
             if b.len() < 2 {
@@ -267,25 +267,31 @@ mod tests {
             let m = masked(0x80 | BINARY, &vec![7u8; n]);
             d.push(&m[..m.len() / 2]);
             if n > 0 {
-                assert_eq!(d.next().unwrap(), None, "half a frame");
+                assert_eq!(d.next_message().unwrap(), None, "half a frame");
             }
             d.push(&m[m.len() / 2..]);
-            assert_eq!(d.next().unwrap(), Some(Incoming::Binary(vec![7u8; n])));
+            assert_eq!(
+                d.next_message().unwrap(),
+                Some(Incoming::Binary(vec![7u8; n]))
+            );
         }
         let mut d = Decoder::default();
         d.push(&masked(TEXT, b"{\"op\":"));
         d.push(&masked(0x80 | PING, b"p"));
         d.push(&masked(0x80, b"\"subscribe\"}"));
         d.push(&masked(0x80 | CLOSE, b""));
-        assert_eq!(d.next().unwrap(), Some(Incoming::Ping(b"p".to_vec())));
         assert_eq!(
-            d.next().unwrap(),
+            d.next_message().unwrap(),
+            Some(Incoming::Ping(b"p".to_vec()))
+        );
+        assert_eq!(
+            d.next_message().unwrap(),
             Some(Incoming::Text("{\"op\":\"subscribe\"}".into()))
         );
-        assert_eq!(d.next().unwrap(), Some(Incoming::Close));
-        assert_eq!(d.next().unwrap(), None);
+        assert_eq!(d.next_message().unwrap(), Some(Incoming::Close));
+        assert_eq!(d.next_message().unwrap(), None);
         let mut d = Decoder::default();
         d.push(&frame(TEXT, b"unmasked"));
-        assert!(d.next().is_err());
+        assert!(d.next_message().is_err());
     }
 }
