@@ -4,7 +4,7 @@
 //! | reads (iceoryx2, `remora/<namespace>/…`)   | buffer              | writes |
 //! |---|---|---|
 //! | every topic of [`RECORDED_TOPICS`] (all of `ALL_TOPICS`) | `lossless(64)` | one MCAP file |
-//! | `camera_frame`: the [`remora_msgs::FrameHeader`] only, no pixels | 4 (the frame maximum) | |
+//! | `camera_frame`: the [`remora_msgs::FrameHeader`] (pixels only of the frames due on `/camera/image`) | 4 (the frame maximum) | |
 //!
 //! ## The log
 //! An [MCAP](https://mcap.dev) file, uncompressed chunks, one channel per topic (named by its
@@ -13,6 +13,11 @@
 //! by its iceoryx2 type name (`remora.FollowerState.v1`), so Foxglove and the `mcap` CLI open it.
 //! Per message: `log_time` = receive time at the recorder, `publish_time` = `header.publish_ns`
 //! (both CLOCK_MONOTONIC ns of this host), `sequence` = low 32 bits of `header.seq`.
+//! Beside those, Foxglove's well-known channels (`/tf`, `/scene`, `/camera/image`,
+//! `/camera/annotations`, `/events`, `/metrics`), derived from the samples by [`foxglove`]
+//! (the JPEG images on a thread of their own, at `recorder.image_rate_hz`): log time = receive
+//! time of the sample they were derived from (monotonic per channel), publish time = the
+//! message's own timestamp.
 //! Metadata: `remora.recording` at the start (namespace, recorder version, start time in unix
 //! seconds and monotonic ns), `remora.stats` at the end ([`RecorderStats`] as JSON under the key
 //! `json`, plus one readable line per topic and publisher).

@@ -6,7 +6,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header only) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap` |
+//! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header, and the pixels of those due on `/camera/image`) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap`: the `remora.*` channels and the Foxglove ones (`remora_recorder::foxglove`) |
 //!
 //! Opens every subscriber, then creates the file with its channels (an existing `--output` file
 //! is refused; a default name already taken gets `-1`, `-2`, … appended), then prints one line
