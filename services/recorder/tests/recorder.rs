@@ -344,9 +344,14 @@ fn every_sample_is_recorded_field_for_field_in_order() {
     }
     assert_eq!(log.stats().unwrap().lost(TOPIC_CAMERA_FRAME), 0);
 
-    assert_eq!(log.len(), 5 * N + FRAMES);
-    let times: Vec<u64> = log.records().map(|r| r.log_time_ns).collect();
+    // the samples, and beside them the Foxglove channels derived from them (topics "/…")
+    let samples = || log.records().filter(|r| !r.topic.starts_with('/'));
+    assert_eq!(samples().count(), 5 * N + FRAMES);
+    let times: Vec<u64> = samples().map(|r| r.log_time_ns).collect();
     assert!(times.windows(2).all(|w| w[0] <= w[1]), "log-time order");
+    for topic in ["/tf", "/metrics", "/scene", "/camera/annotations", "/events"] {
+        assert!(log.records().any(|r| r.topic == topic), "{topic}");
+    }
     let (topic, _, _, value) = log
         .iter()
         .find(|(t, ..)| *t == TOPIC_FOLLOWER_STATE)
@@ -474,7 +479,8 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
 
     // the mcap crate's strict readers accept it: magic at both ends, summary, indexes
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
-    assert_eq!(summary.channels.len(), remora_msgs::ALL_TOPICS.len());
+    let foxglove = remora_recorder::foxglove::CHANNELS.len();
+    assert_eq!(summary.channels.len(), remora_msgs::ALL_TOPICS.len() + foxglove);
     let names: Vec<&str> = summary
         .metadata_indexes
         .iter()
@@ -482,12 +488,19 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
         .collect();
     assert!(names.contains(&"remora.stats") && names.contains(&"remora.recording"));
     let stats = summary.stats.as_ref().unwrap();
-    assert_eq!(stats.message_count, 8);
-    assert_eq!(stats.channel_count as usize, remora_msgs::ALL_TOPICS.len());
+    assert_eq!(
+        stats.channel_count as usize,
+        remora_msgs::ALL_TOPICS.len() + foxglove
+    );
     let mut topics = Vec::new();
+    let mut derived = 0;
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         let channel = &message.channel;
+        if channel.topic.starts_with('/') {
+            derived += 1; // the Foxglove channels: tests in src/foxglove.rs and tests/foxglove
+            continue;
+        }
         assert_eq!(channel.message_encoding, "json");
         let schema = channel.schema.as_ref().expect("every channel has a schema");
         assert_eq!(schema.encoding, "jsonschema");
@@ -516,6 +529,7 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
         .collect();
     expected.sort();
     assert_eq!(topics, expected, "one message on each sample channel");
+    assert_eq!(stats.message_count, 8 + derived);
 
     let log = FlightLog::open(&path).unwrap();
     for topic in remora_msgs::ALL_TOPICS {
