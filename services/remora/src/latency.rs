@@ -202,7 +202,8 @@ impl LatencyReport {
     /// Reads every measure off the log.
     pub fn from_log(log: &FlightLog) -> anyhow::Result<Self> {
         let mut hops = BTreeMap::new();
-        for topic in log.topics() {
+        // the sample topics; the Foxglove channels ("/tf", …) are derived, not transported
+        for topic in log.topics().into_iter().filter(|t| !t.starts_with('/')) {
             let d = Dist::from_ns_pairs(
                 log.topic(topic)
                     .filter(|r| r.publish_time_ns > 0)
