@@ -349,7 +349,13 @@ fn every_sample_is_recorded_field_for_field_in_order() {
     assert_eq!(samples().count(), 5 * N + FRAMES);
     let times: Vec<u64> = samples().map(|r| r.log_time_ns).collect();
     assert!(times.windows(2).all(|w| w[0] <= w[1]), "log-time order");
-    for topic in ["/tf", "/metrics", "/scene", "/camera/annotations", "/events"] {
+    for topic in [
+        "/tf",
+        "/metrics",
+        "/scene",
+        "/camera/annotations",
+        "/events",
+    ] {
         assert!(log.records().any(|r| r.topic == topic), "{topic}");
     }
     let (topic, _, _, value) = log
@@ -480,7 +486,10 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
     // the mcap crate's strict readers accept it: magic at both ends, summary, indexes
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
     let foxglove = remora_recorder::foxglove::CHANNELS.len();
-    assert_eq!(summary.channels.len(), remora_msgs::ALL_TOPICS.len() + foxglove);
+    assert_eq!(
+        summary.channels.len(),
+        remora_msgs::ALL_TOPICS.len() + foxglove
+    );
     let names: Vec<&str> = summary
         .metadata_indexes
         .iter()
