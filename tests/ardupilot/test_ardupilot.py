@@ -54,6 +54,24 @@ def test_bad_autopilot_choices_are_refused_with_the_key(tmp_path):
     assert not (tmp_path / "run" / "arducopter.log").exists(), "ArduPilot started anyway"
 
 
+def test_the_world_binary_answers_help_version_and_refuses_bad_input():
+    world = release_binary("remora-ardupilot-world")
+    for flag in ("--help", "-h"):
+        p = subprocess.run([world, flag], capture_output=True, text=True, timeout=30)
+        assert p.returncode == 0 and "usage" in p.stdout and "--config" in p.stdout, p.stdout
+    p = subprocess.run([world, "--version"], capture_output=True, text=True, timeout=30)
+    assert p.returncode == 0 and p.stdout.startswith("remora-ardupilot-world "), p.stdout
+    p = subprocess.run([world, "--no-such-option"], capture_output=True, text=True, timeout=30)
+    assert p.returncode != 0 and p.stdout == "" and "no-such-option" in p.stderr, p.stderr
+    scenario = str(SCENARIOS / "ship-025.toml")
+    for args, key in ((["--scenario", scenario, "--link", "udpin:127.0.0.1:0"], "--home"),
+                      (["--scenario", scenario, "--link", "udpin:127.0.0.1:0", "--home", "95,0,0"],
+                       "--home"),
+                      (["--link", "udpin:127.0.0.1:0", "--home", "-35,149,584"], "--scenario")):
+        p = subprocess.run([world, *args], capture_output=True, text=True, timeout=30)
+        assert p.returncode != 0 and key in p.stderr, (args, p.stderr)
+
+
 class SocketWatch:
     """Samples `ss` while a flight runs: every socket arducopter or a remora process binds."""
 

@@ -26,6 +26,7 @@
 
 use anyhow::{Context, Result, anyhow};
 use remora_bus::{Bus, now_ns};
+use remora_config::service::ExtraOption;
 use remora_core::Quat;
 use remora_mavlink::{Link, MavHeader, MavMessage, MavlinkParams};
 use remora_mavlink_service::ardupilot_world::{
@@ -69,20 +70,31 @@ fn install_signal_handlers() -> std::io::Result<()> {
     Ok(())
 }
 
-const HELP: &str = "remora-ardupilot-world --link udpin:127.0.0.1:PORT --home LAT,LON,ALT[,YAW] \
-[--ship-listen 127.0.0.1:5762] [--sim-state-hz 100] [--config FILE] [--scenario FILE] \
-[--namespace NS] [--check-config] [--version]\n\
-The world of an ArduCopter SITL flight: GroundTruth from ArduPilot's SIM_STATE and its ship \
-(SIM_SHIP_*). Started by `remora sitl --autopilot ardupilot`.";
+const OPTIONS: &[ExtraOption] = &[
+    ExtraOption {
+        key: "link",
+        value: "udpin:127.0.0.1:PORT",
+        help: "the ArduPilot serial port this process reads (required)",
+    },
+    ExtraOption {
+        key: "home",
+        value: "LAT,LON,ALT[,HEADING]",
+        help: "the SITL home, as given to arducopter --home: the ENU origin (required)",
+    },
+    ExtraOption {
+        key: "ship-listen",
+        value: "IP:PORT",
+        help: "where ArduPilot's ship simulator connects (default 127.0.0.1:5762, fixed in ArduPilot)",
+    },
+    ExtraOption {
+        key: "sim-state-hz",
+        value: "HZ",
+        help: "SIM_STATE rate asked of ArduPilot, [10, 400] (default 100)",
+    },
+];
 
 fn main() -> ExitCode {
-    if std::env::args().any(|a| a == "--help" || a == "-h") {
-        println!("{HELP}");
-        return ExitCode::SUCCESS;
-    }
-    let Some((args, setup)) =
-        remora_config::service::start(NAME, &["link", "home", "ship-listen", "sim-state-hz"])
-    else {
+    let Some((args, setup)) = remora_config::service::start(NAME, OPTIONS) else {
         return ExitCode::SUCCESS;
     };
     let run = || -> Result<()> {
