@@ -84,7 +84,15 @@ impl Frame {
         let header = Header::stamped(t_ns, t_ns);
         match self.detection {
             Some(m) if !marker_lost(faults, self.capture_t_s) && m.marker_camera_m.z > 0.0 => {
-                MarkerMeasurement::detection(header, 0, &m.marker_camera_m, 0.0, 0.0, 0)
+                MarkerMeasurement::detection(
+                    header,
+                    0,
+                    &m.marker_camera_m,
+                    &m.covariance_camera_m2,
+                    0.0,
+                    0.0,
+                    0,
+                )
             }
             _ => MarkerMeasurement::no_detection(header),
         }

@@ -60,6 +60,7 @@ fn main() {
             let _ = f.fuse(&MarkerObservation {
                 capture_s: capture,
                 position_camera_m: y,
+                covariance_camera_m2: remora_core::Mat3::zeros(),
             });
             k += 1;
             black_box(f.estimate_at(t));

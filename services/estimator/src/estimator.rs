@@ -25,6 +25,25 @@ pub struct MarkerObservation {
     /// Position of the marker (deck centre) in the camera frame (m, OpenCV: x right, y down,
     /// z along the optical axis).
     pub position_camera_m: Vec3,
+    /// Covariance of `position_camera_m` as the vision process estimated it (m², camera frame;
+    /// zeros = not estimated). The update's R is this with every eigenvalue raised to at least
+    /// `r_meas` ([`measurement_noise`]).
+    pub covariance_camera_m2: Mat3,
+}
+
+/// The R of the update for a measurement of covariance `covariance` (m², symmetric PSD, camera
+/// frame): the same principal axes, every variance raised to at least `floor` (m², > 0). A zero
+/// (not estimated) covariance gives `floor · I`, the paper's R = r_meas I. The floor stands for
+/// what the vision's own model does not know (calibration, mounting, Follower attitude and time
+/// errors). `None` if `covariance` is not finite.
+pub fn measurement_noise(covariance: &Mat3, floor: f64) -> Option<Mat3> {
+    if !covariance.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let sym = (covariance + covariance.transpose()) * 0.5;
+    let eig = sym.symmetric_eigen();
+    let clamped = eig.eigenvalues.map(|l| l.max(floor));
+    Some(eig.eigenvectors * Mat3::from_diagonal(&clamped) * eig.eigenvectors.transpose())
 }
 
 /// The camera's fixed mounting on the Follower and the measurement model (paper eq. 41, DESIGN
@@ -340,6 +359,9 @@ impl<F: TrackFilter> Estimator<F> {
         if !m.capture_s.is_finite() || !y.iter().all(|v| v.is_finite()) {
             return Err(Rejection::NonFinite);
         }
+        let Some(r) = measurement_noise(&m.covariance_camera_m2, self.params.r_meas) else {
+            return Err(Rejection::NonFinite);
+        };
         if let Some(track) = &self.track
             && m.capture_s < track.t_s
         {
@@ -389,7 +411,7 @@ impl<F: TrackFilter> Estimator<F> {
             y,
             h: self.camera.jacobian_position(&follower),
             offset: self.camera.measure(&follower, &Vec3::zeros()),
-            r: Mat3::identity() * self.params.r_meas,
+            r,
         };
         // Gate (eq. 47) on the normalised innovation squared zᵀ Z⁻¹ z.
         let Some(nis) = self.filter.nis(&predicted, &measurement) else {
@@ -518,6 +540,7 @@ mod tests {
         MarkerObservation {
             capture_s: t,
             position_camera_m: est.camera().measure(&follower_at(t), &carrier_at(t).0) + noise,
+            covariance_camera_m2: Mat3::zeros(),
         }
     }
 
@@ -648,6 +671,131 @@ mod tests {
         assert!((e.position_enu_m - p).norm() < 0.08, "{e:?}");
         assert!((e.velocity_enu_m_s - v).norm() < 0.1, "{e:?}");
         assert_eq!(e.initialisations, 1);
+    }
+
+    /// 30 Hz measurements for `duration_s` (latency 50 ms, 200 Hz Follower states) whose noise
+    /// is drawn from the covariance `cov(k)` of measurement k (camera frame), published with
+    /// that covariance if `publish_covariance`; measurement k is displaced by `outlier(k)`.
+    /// Returns (k, was an outlier, result) per measurement.
+    fn run_with_covariance(
+        est: &mut CarrierEstimator,
+        duration_s: f64,
+        cov: impl Fn(usize) -> Mat3,
+        outlier: impl Fn(usize) -> Option<Vec3>,
+        publish_covariance: bool,
+    ) -> Vec<(usize, bool, Result<Fused, Rejection>)> {
+        let mut rng = Rng(5);
+        let capture = |k: usize| 0.0123 + k as f64 / 30.0;
+        let (mut k, mut i, mut out) = (0, 0, Vec::new());
+        while follower_time(i) <= duration_s {
+            let now = follower_time(i);
+            est.push_follower(follower_at(now)).unwrap();
+            while capture(k) + 0.05 <= now {
+                let c = cov(k);
+                let l = c.cholesky().expect("positive definite").l();
+                let mut m = observe(est, capture(k), l * rng.normal3(1.0));
+                let bad = outlier(k);
+                if let Some(d) = bad {
+                    m.position_camera_m += d;
+                }
+                if publish_covariance {
+                    m.covariance_camera_m2 = c;
+                }
+                out.push((k, bad.is_some(), est.fuse(&m)));
+                k += 1;
+            }
+            i += 1;
+        }
+        out
+    }
+
+    #[test]
+    fn the_gate_uses_each_measurements_covariance() {
+        // GIVEN measurements as the vision makes them: a few mm across the optical axis, cm
+        // along it, the scale changing from frame to frame (range), drawn from the covariance
+        // each one carries; every 9th displaced 6 cm sideways (a corner mislocated), and a
+        // floor r_meas (1e-6 m², σ 1 mm) below the vision's noise
+        let cov = |k: usize| {
+            let s = [1.0, 2.0, 3.0][k % 3];
+            Mat3::from_diagonal(&Vec3::new(0.003, 0.003, 0.02).map(|v| (s * v) * (s * v)))
+        };
+        let outlier = |k: usize| (k > 30 && k.is_multiple_of(9)).then(|| Vec3::new(0.06, 0.0, 0.0));
+        let params = EstimatorParams {
+            r_meas: 1e-6,
+            ..EstimatorParams::default()
+        };
+        // WHEN fused with their covariances
+        let mut est = CarrierEstimator::new(params.clone()).unwrap();
+        let results = run_with_covariance(&mut est, 20.0, cov, outlier, true);
+        // THEN every outlier is gated out
+        let outliers: Vec<_> = results.iter().filter(|r| r.1).collect();
+        assert!(outliers.len() > 50);
+        for (k, _, r) in &outliers {
+            assert!(matches!(r, Err(Rejection::Gated { .. })), "{k}: {r:?}");
+        }
+        // AND of the good ones only the χ²(3) tail is (0.95 gate: ≈ 5 %), with the big z noise
+        let good: Vec<_> = results.iter().filter(|r| !r.1).collect();
+        let false_rejections = good.iter().filter(|r| r.2.is_err()).count();
+        let rate = false_rejections as f64 / good.len() as f64;
+        assert!(
+            rate < 0.09,
+            "{false_rejections} of {} good gated out",
+            good.len()
+        );
+        assert!(
+            good.iter()
+                .all(|r| matches!(r.2, Ok(_) | Err(Rejection::Gated { .. })))
+        );
+        let e = est.estimate_at(20.0);
+        assert!(
+            (e.position_enu_m - carrier_at(20.0).0).norm() < 0.02,
+            "{e:?}"
+        );
+
+        // AND without the covariance, the paper's fixed R (σ 0.1 m) lets the outliers in
+        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let fixed = run_with_covariance(&mut est, 20.0, cov, outlier, false);
+        let admitted = fixed.iter().filter(|r| r.1 && r.2.is_ok()).count();
+        assert!(
+            admitted * 2 > outliers.len(),
+            "{admitted} of {}",
+            outliers.len()
+        );
+        // AND a fixed R small enough to catch them (σ 3 mm) gates out good measurements too
+        let mut est = CarrierEstimator::new(EstimatorParams {
+            r_meas: 0.003f64.powi(2),
+            ..EstimatorParams::default()
+        })
+        .unwrap();
+        let tight = run_with_covariance(&mut est, 20.0, cov, outlier, false);
+        let lost = tight.iter().filter(|r| !r.1 && r.2.is_err()).count();
+        assert!(
+            lost as f64 > 0.3 * good.len() as f64,
+            "{lost} of {}",
+            good.len()
+        );
+    }
+
+    #[test]
+    fn measurement_noise_floors_each_principal_variance() {
+        // GIVEN a covariance with principal variances 1e-6, 4e-4 and 0 along rotated axes
+        let r = Quat::from_euler_angles(0.3, -0.2, 1.0)
+            .to_rotation_matrix()
+            .into_inner();
+        let c = r * Mat3::from_diagonal(&Vec3::new(1e-6, 4e-4, 0.0)) * r.transpose();
+        // WHEN floored at 1e-4
+        let n = measurement_noise(&c, 1e-4).unwrap();
+        // THEN the axes are kept, the small variances raised to the floor, the large one kept
+        let expected = r * Mat3::from_diagonal(&Vec3::new(1e-4, 4e-4, 1e-4)) * r.transpose();
+        assert!((n - expected).abs().max() < 1e-15, "{n}");
+        // AND zeros (no covariance) give the paper's r_meas I; a NaN gives None
+        assert_eq!(
+            measurement_noise(&Mat3::zeros(), 1e-2).unwrap(),
+            Mat3::identity() * 1e-2
+        );
+        let mut bad = c;
+        bad[(1, 2)] = f64::NAN;
+        assert!(measurement_noise(&bad, 1e-4).is_none());
     }
 
     /// Fuses the 30 Hz measurements captured up to `last_capture_s`, each `latency_s` after
@@ -937,6 +1085,7 @@ mod tests {
         let m = MarkerObservation {
             capture_s: 0.1,
             position_camera_m: Vec3::new(0.0, 0.0, 2.0),
+            covariance_camera_m2: Mat3::zeros(),
         };
         // THEN a measurement is rejected
         assert_eq!(

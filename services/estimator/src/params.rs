@@ -192,7 +192,10 @@ pub struct EstimatorParams {
     /// `1 / rate_hz` seconds), the paper's Q = diag(0, q_v I). For a step of `dt` seconds it is
     /// scaled by `dt · rate_hz`. Paper: 1e-4. Valid: finite, > 0.
     pub q_v: f64,
-    /// Measurement noise variance per camera axis (m²), the paper's R = r_meas I. Paper: 1e-2
+    /// Floor of the measurement noise variance (m²): the update's R is the measurement's own
+    /// covariance (`MarkerMeasurement::covariance_camera_m2`) with every principal variance
+    /// raised to at least `r_meas`; a measurement without a covariance gets the paper's
+    /// R = r_meas I. Also the position variance of a (re-)initialisation. Paper: 1e-2
     /// (σ = 0.1 m). Valid: finite, > 0.
     pub r_meas: f64,
     /// Innovation gate: a measurement whose normalised innovation squared zᵀ Z⁻¹ z exceeds this

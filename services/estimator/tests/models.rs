@@ -142,6 +142,7 @@ fn run(
             let r = f.fuse(&MarkerObservation {
                 capture_s: t,
                 position_camera_m: y,
+                covariance_camera_m2: remora_core::Mat3::zeros(),
             });
             if outlier(k).is_some() && !matches!(r, Err(Rejection::Gated { .. })) {
                 outliers_fused += 1;
@@ -312,6 +313,7 @@ fn imm_mode_probabilities_move_to_the_right_model() {
         f.fuse(&MarkerObservation {
             capture_s: t,
             position_camera_m: y,
+            covariance_camera_m2: remora_core::Mat3::zeros(),
         })
         .unwrap();
         if t > 10.0 {

@@ -66,6 +66,7 @@ fn no_model_allocates_per_step() {
             let _ = f.fuse(&MarkerObservation {
                 capture_s: c,
                 position_camera_m: y,
+                covariance_camera_m2: remora_core::Mat3::zeros(),
             });
             std::hint::black_box(f.estimate_at(t));
             std::hint::black_box(f.mode_probabilities());

@@ -152,6 +152,7 @@ fn marker(i: usize) -> MarkerMeasurement {
     MarkerMeasurement {
         header: Header::stamped(now_ns(), 1_000 + i as u64),
         position_camera_m: [0.01 * i as f64, -0.02, 1.5],
+        covariance_camera_m2: [1e-6, 2e-7, 0.0, 2e-7, 1e-6, 0.0, 0.0, 0.0, 4e-5],
         reprojection_error_px: 0.25,
         quality: 0.5,
         marker_id: 7,
@@ -497,7 +498,13 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
             "{}",
             channel.topic
         );
-        assert!(schema.name.starts_with("remora.") && schema.name.ends_with(".v1"));
+        let version = schema.name.rsplit_once(".v").map(|(_, v)| v);
+        assert!(
+            schema.name.starts_with("remora.")
+                && version.is_some_and(|v| v.parse::<u32>().is_ok_and(|n| n >= 1)),
+            "{} is a versioned type name",
+            schema.name
+        );
         let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
         assert_eq!(schema["type"], "object");

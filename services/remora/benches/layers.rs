@@ -51,6 +51,7 @@ fn main() {
     let marker = |t: f64| MarkerObservation {
         capture_s: t,
         position_camera_m: Vec3::new(0.0, 0.0, 1.5 + 0.001 * (t * 7.0).sin()),
+        covariance_camera_m2: remora_core::Mat3::zeros(),
     };
     for i in 0..10 {
         est.push_follower(pose(i as f64 * 0.004)).unwrap();

@@ -99,6 +99,7 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
             let _ = estimator.fuse(&MarkerObservation {
                 capture_s: m.capture_t_s,
                 position_camera_m: m.marker_camera_m,
+                covariance_camera_m2: m.covariance_camera_m2,
             });
         }
         if step % estimator_div == 0 {

@@ -23,7 +23,9 @@
 //! Follower's yaw (a body- or camera-frame bias would rotate with the yaw). The sign is chosen so
 //! that the vision underestimates the Follower's height above the deck (Remark 8): the measured
 //! marker is 0.045 m less far below, so land mode fires at a true ≈0.20 m instead of 0.15 m, as
-//! DESIGN §8 reports. Noise is white (independent per frame).
+//! DESIGN §8 reports. Noise is white (independent per frame). Each measurement carries the
+//! covariance of the noise drawn, C diag(σ²) Cᵀ (C = C_bc R_fᵀ), the bias excluded: the
+//! estimator is told the noise, not the bias (a real detector does not know its bias either).
 //!
 //! Field of view: pinhole, square pixels, principal point at the image centre,
 //! f = (w/2)/tan(hfov/2), vertical fov from the aspect ratio. The marker (a square of side
@@ -196,6 +198,9 @@ pub struct CameraMeasurement {
     pub deliver_t_s: f64,
     /// Measured marker centre in the camera frame (OpenCV), m: bias and noise included.
     pub marker_camera_m: Vec3,
+    /// Covariance of the noise drawn on `marker_camera_m` (the bias excluded), camera frame,
+    /// m²: C diag(σ²) Cᵀ with C = C_bc R_fᵀ the capture's ENU → camera rotation.
+    pub covariance_camera_m2: Mat3,
     /// The true marker centre in the camera frame at capture, m (for error statistics).
     pub truth_marker_camera_m: Vec3,
 }
@@ -366,6 +371,9 @@ impl CameraModel {
             capture_t_s: truth.time_s,
             deliver_t_s: truth.time_s + self.params.latency_s,
             marker_camera_m: enu_to_cam * measured,
+            covariance_camera_m2: enu_to_cam
+                * Mat3::from_diagonal(&self.std.component_mul(&self.std))
+                * enu_to_cam.transpose(),
             truth_marker_camera_m: enu_to_cam * rel,
         });
     }
@@ -526,6 +534,26 @@ mod tests {
             .sum::<Vec3>()
             / (n - 1) as f64;
         let std = var.map(f64::sqrt);
+        // AND every measurement's covariance is that noise, turned into the camera frame
+        // (checked on the sample covariance of the camera-frame errors, off-diagonals included)
+        let enu_to_cam = down_camera_from_body() * q.to_rotation_matrix().into_inner().transpose();
+        let cam_errs: Vec<Vec3> = errs.iter().map(|e| enu_to_cam * (e - mean)).collect();
+        let sample_cov = cam_errs.iter().map(|e| e * e.transpose()).sum::<Mat3>() / (n - 1) as f64;
+        let published = CameraModel::new(&zero_latency(CameraModelParams::default()), 11)
+            .sample(&truth(
+                0.0,
+                Vec3::new(0.1, -0.1, 2.5),
+                q,
+                Vec3::new(0.0, 0.0, 1.0),
+            ))
+            .unwrap()
+            .covariance_camera_m2;
+        // within 4 standard errors of each entry (≈ σ_i σ_j √(2/n) ≤ 0.077² · 0.01)
+        assert!(
+            (sample_cov - published).abs().max() < 4.0 * 0.077 * 0.077 * 0.01,
+            "{sample_cov} vs {published}"
+        );
+        assert!((published - published.transpose()).abs().max() < 1e-15);
         // THEN μ within 4 standard errors (σ/√n ≤ 0.00055 m), σ within 3 %
         let mu = Vec3::new(0.042, 0.014, 0.045);
         let sigma = Vec3::new(0.042, 0.035, 0.077);

@@ -57,7 +57,7 @@ def test_marker_from_python_arrives_in_rust_field_for_field(namespace):
     got = [json.loads(line) for line in out.splitlines()]
     assert len(got) == 2
     a, b = got
-    assert a["type"] == "remora.MarkerMeasurement.v1"
+    assert a["type"] == "remora.MarkerMeasurement.v2"
     assert a["header"]["seq"] == 1 and b["header"]["seq"] == 2
     assert a["header"]["stamp_ns"] == sent[0]["stamp_ns"] and a["header"]["origin_ns"] == sent[0]["origin_ns"]
     assert before <= a["header"]["publish_ns"] <= b["header"]["publish_ns"] <= after

@@ -192,6 +192,38 @@ pub(crate) fn finite(field: &'static str, values: &[f64]) -> Result<(), SampleEr
     }
 }
 
+/// Relative tolerance of the covariance checks: |a_ij − a_ji| and the most negative eigenvalue
+/// may reach this fraction of the largest |a_ij| (rounding of a computed covariance).
+pub const COVARIANCE_TOLERANCE: f64 = 1e-9;
+
+/// A row-major 3 × 3 covariance: finite, symmetric and positive semi-definite within
+/// [`COVARIANCE_TOLERANCE`].
+pub(crate) fn covariance(field: &'static str, a: &[f64; 9]) -> Result<(), SampleError> {
+    finite(field, a)?;
+    let scale = a.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    let tol = COVARIANCE_TOLERANCE * scale;
+    let asym = [(0, 1), (0, 2), (1, 2)]
+        .iter()
+        .map(|&(i, j)| (a[3 * i + j] - a[3 * j + i]).abs())
+        .fold(0.0_f64, f64::max);
+    if asym > tol {
+        return Err(SampleError::OutOfRange {
+            field,
+            value: asym,
+            expected: "a symmetric matrix (this is the largest |a_ij - a_ji|)",
+        });
+    }
+    let min_eig = mat3(a).symmetric_eigenvalues().min();
+    if min_eig < -tol {
+        return Err(SampleError::OutOfRange {
+            field,
+            value: min_eig,
+            expected: "positive semi-definite (this is the smallest eigenvalue)",
+        });
+    }
+    Ok(())
+}
+
 pub(crate) fn non_negative(field: &'static str, value: f64) -> Result<(), SampleError> {
     finite(field, &[value])?;
     if value >= 0.0 {

@@ -2,7 +2,7 @@
 
 use crate::{
     Header, Message, SampleError, ZeroCopySend, all_non_negative, array_wxyz, array3,
-    array9_row_major, boolean, finite, in_range, mat3, non_negative, quat, u8_enum,
+    array9_row_major, boolean, covariance, finite, in_range, mat3, non_negative, quat, u8_enum,
     unit_quaternion, vec3,
 };
 use remora_core::{Mat3, Quat, Vec3};
@@ -115,11 +115,11 @@ pub const MARKER_FLAG_AT_BORDER: u32 = 1 << 2;
 pub const MARKER_FLAGS_KNOWN: u32 =
     MARKER_FLAG_SUBPIXEL | MARKER_FLAG_AMBIGUOUS | MARKER_FLAG_AT_BORDER;
 
-/// One processed camera frame: where the deck marker is, in the camera frame.
+/// One processed camera frame: where the deck marker is, in the camera frame, and how well.
 /// Published by vision on [`crate::TOPIC_MARKER`] once per processed frame, detected or not,
 /// so that a missing marker and a dead vision process can be told apart.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("remora.MarkerMeasurement.v1")]
+#[type_name("remora.MarkerMeasurement.v2")]
 #[repr(C)]
 pub struct MarkerMeasurement {
     /// Common header; `stamp_ns` = `origin_ns` = capture time of the processed frame.
@@ -127,6 +127,12 @@ pub struct MarkerMeasurement {
     /// Deck centre in the camera frame (OpenCV: x right, y down, z along the optical axis), m.
     /// `[0, 0, 0]` when `detected == 0`; z > 0 when detected.
     pub position_camera_m: [f64; 3],
+    /// Covariance of `position_camera_m`, camera frame, m², row-major 3 × 3: symmetric,
+    /// finite, positive semi-definite (checked by `validate`). The producer's own error model
+    /// (vision: the PnP Jacobian and the corner noise; the statistical camera: the noise it
+    /// draws). All zeros = not estimated (consumers then use their own floor); zeros when
+    /// `detected == 0`.
+    pub covariance_camera_m2: [f64; 9],
     /// RMS reprojection error of the marker corners under the estimated pose, px (≥ 0);
     /// 0 when `detected == 0`.
     pub reprojection_error_px: f64,
@@ -144,16 +150,19 @@ pub struct MarkerMeasurement {
 }
 impl_message!(
     MarkerMeasurement,
-    "remora.MarkerMeasurement.v1",
+    "remora.MarkerMeasurement.v2",
     crate::TOPIC_MARKER
 );
 
 impl MarkerMeasurement {
-    /// A detection of `marker_id` at `position_camera` (camera frame, m).
+    /// A detection of `marker_id` at `position_camera` (camera frame, m) with the covariance
+    /// `covariance_camera` of that position (camera frame, m²; zeros = not estimated).
+    #[allow(clippy::too_many_arguments)]
     pub fn detection(
         header: Header,
         marker_id: u32,
         position_camera: &Vec3,
+        covariance_camera: &Mat3,
         reprojection_error_px: f64,
         quality: f64,
         flags: u32,
@@ -161,6 +170,7 @@ impl MarkerMeasurement {
         Self {
             header,
             position_camera_m: array3(position_camera),
+            covariance_camera_m2: array9_row_major(covariance_camera),
             reprojection_error_px,
             quality,
             marker_id,
@@ -174,6 +184,7 @@ impl MarkerMeasurement {
         Self {
             header,
             position_camera_m: [0.0; 3],
+            covariance_camera_m2: [0.0; 9],
             reprojection_error_px: 0.0,
             quality: 0.0,
             marker_id: 0,
@@ -186,12 +197,18 @@ impl MarkerMeasurement {
     pub fn position_camera(&self) -> Option<Vec3> {
         (self.detected == 1).then(|| vec3(&self.position_camera_m))
     }
+    /// `Some(covariance of the position, camera frame, m²)` if detected (zeros = not
+    /// estimated).
+    pub fn covariance_camera(&self) -> Option<Mat3> {
+        (self.detected == 1).then(|| mat3(&self.covariance_camera_m2))
+    }
     /// Whether a marker was detected.
     pub fn is_detected(&self) -> bool {
         self.detected == 1
     }
     fn check(&self) -> Result<(), SampleError> {
         finite("position_camera_m", &self.position_camera_m)?;
+        covariance("covariance_camera_m2", &self.covariance_camera_m2)?;
         non_negative("reprojection_error_px", self.reprojection_error_px)?;
         in_range("quality", self.quality, 0.0, 1.0, "[0, 1]")?;
         boolean("detected", self.detected)?;

@@ -32,9 +32,10 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         attitude_enu_flu: [f64; 4],
         body_rate_flu_rad_s: [f64; 3],
     });
-    assert_layout!(MarkerMeasurement, size = 88, {
+    assert_layout!(MarkerMeasurement, size = 160, {
         header: Header,
         position_camera_m: [f64; 3],
+        covariance_camera_m2: [f64; 9],
         reprojection_error_px: f64,
         quality: f64,
         marker_id: u32,
@@ -125,8 +126,8 @@ fn iceoryx_type_name<T: ZeroCopySend>() -> &'static str {
     unsafe { <T as ZeroCopySend>::type_name() }
 }
 
-fn check_names<T: Message>(name: &str, topic: &str) {
-    assert_eq!(T::TYPE_NAME, format!("remora.{name}.v1"));
+fn check_names<T: Message>(name: &str, version: u32, topic: &str) {
+    assert_eq!(T::TYPE_NAME, format!("remora.{name}.v{version}"));
     assert_eq!(
         iceoryx_type_name::<T>(),
         T::TYPE_NAME,
@@ -137,14 +138,14 @@ fn check_names<T: Message>(name: &str, topic: &str) {
 
 #[test]
 fn type_names_are_versioned_and_match_the_iceoryx2_attribute() {
-    check_names::<FollowerState>("FollowerState", "follower_state");
-    check_names::<MarkerMeasurement>("MarkerMeasurement", "marker");
-    check_names::<CarrierEstimate>("CarrierEstimate", "carrier_estimate");
-    check_names::<VelocityReference>("VelocityReference", "velocity_reference");
-    check_names::<RateThrustCommand>("RateThrustCommand", "rate_thrust");
-    check_names::<SupervisorCommand>("SupervisorCommand", "supervisor_command");
-    check_names::<AutopilotStatus>("AutopilotStatus", "autopilot_status");
-    check_names::<GroundTruth>("GroundTruth", "ground_truth");
+    check_names::<FollowerState>("FollowerState", 1, "follower_state");
+    check_names::<MarkerMeasurement>("MarkerMeasurement", 2, "marker");
+    check_names::<CarrierEstimate>("CarrierEstimate", 1, "carrier_estimate");
+    check_names::<VelocityReference>("VelocityReference", 1, "velocity_reference");
+    check_names::<RateThrustCommand>("RateThrustCommand", 1, "rate_thrust");
+    check_names::<SupervisorCommand>("SupervisorCommand", 1, "supervisor_command");
+    check_names::<AutopilotStatus>("AutopilotStatus", 1, "autopilot_status");
+    check_names::<GroundTruth>("GroundTruth", 1, "ground_truth");
     assert_eq!(iceoryx_type_name::<FrameHeader>(), "remora.FrameHeader.v1");
     assert_eq!(TOPIC_CAMERA_FRAME, "camera_frame");
     let mut topics = ALL_TOPICS.to_vec();
@@ -179,10 +180,17 @@ fn marker() -> MarkerMeasurement {
         hdr(),
         7,
         &Vec3::new(0.1, -0.2, 1.5),
+        &marker_covariance(),
         0.4,
         0.9,
         MARKER_FLAG_SUBPIXEL,
     )
+}
+
+/// A covariance with correlations: A Aᵀ, camera frame, m².
+fn marker_covariance() -> Mat3 {
+    let a = Mat3::new(0.003, 0.0, 0.0, 0.001, 0.002, 0.0, 0.004, -0.002, 0.02);
+    a * a.transpose()
 }
 
 fn estimate() -> CarrierEstimate {
@@ -323,6 +331,11 @@ fn validate_rejects_nan_and_inf_in_every_float_group() {
         "reprojection_error_px",
     );
     rejects_nonfinite(marker(), |s, v| s.quality = v, "quality");
+    rejects_nonfinite(
+        marker(),
+        |s, v| s.covariance_camera_m2[4] = v,
+        "covariance_camera_m2",
+    );
     rejects_nonfinite(estimate(), |s, v| s.position_enu_m[0] = v, "position_enu_m");
     rejects_nonfinite(
         estimate(),
@@ -454,6 +467,41 @@ fn validate_rejects_out_of_range_values_and_undefined_enums() {
     let mut m = marker();
     m.position_camera_m[2] = -1.0;
     assert_out_of_range(m, "position_camera_m[2]");
+}
+
+/// GIVEN a detection's covariance WHEN it is made asymmetric or indefinite THEN validate names
+/// the field; rounding-level asymmetry, a rank-deficient (semi-definite) matrix and zeros pass.
+#[test]
+fn marker_covariance_must_be_symmetric_positive_semi_definite() {
+    let mut m = marker();
+    m.covariance_camera_m2[1] += 1e-4; // a_01 != a_10
+    assert_out_of_range(m, "covariance_camera_m2");
+    let mut m = marker();
+    // symmetric, eigenvalues 3e-4 and -1e-4: indefinite
+    m.covariance_camera_m2 = [1e-4, 2e-4, 0.0, 2e-4, 1e-4, 0.0, 0.0, 0.0, 1e-4];
+    assert_out_of_range(m, "covariance_camera_m2");
+    let mut m = marker();
+    m.covariance_camera_m2[8] = -1e-6; // a negative variance
+    assert_out_of_range(m, "covariance_camera_m2");
+
+    let mut m = marker();
+    m.covariance_camera_m2[1] *= 1.0 + 1e-12; // rounding
+    m.validate().unwrap();
+    let v = Vec3::new(0.01, 0.02, 0.1); // rank 1: v vᵀ
+    m.covariance_camera_m2 = array9_row_major(&(v * v.transpose()));
+    m.validate().unwrap();
+    m.covariance_camera_m2 = [0.0; 9];
+    m.validate().unwrap();
+    assert_eq!(
+        marker().covariance_camera().unwrap(),
+        marker_covariance(),
+        "stored row-major, read back"
+    );
+    assert!(
+        MarkerMeasurement::no_detection(hdr())
+            .covariance_camera()
+            .is_none()
+    );
 
     let mut e = estimate();
     e.status = 4;

@@ -97,6 +97,7 @@ impl EstimatorService {
         match self.filter.fuse(&MarkerObservation {
             capture_s: seconds(capture_ns),
             position_camera_m,
+            covariance_camera_m2: m.covariance_camera().unwrap_or_default(),
         }) {
             Ok(f) => {
                 self.origin_ns = if m.header.origin_ns != 0 {
@@ -145,7 +146,7 @@ impl EstimatorService {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use remora_core::{Quat, Vec3};
+    use remora_core::{Mat3, Quat, Vec3};
     use remora_estimator::CameraMount;
 
     const MS: u64 = 1_000_000;
@@ -191,6 +192,7 @@ mod tests {
                     Header::stamped(capture, capture),
                     0,
                     &y,
+                    &Mat3::zeros(),
                     0.0,
                     0.0,
                     0,
@@ -218,6 +220,7 @@ mod tests {
             Header::stamped(now + 10_000 * MS, now + 10_000 * MS),
             0,
             &Vec3::new(0.0, 0.0, 1.5),
+            &Mat3::zeros(),
             0.0,
             0.0,
             0,

@@ -4,7 +4,7 @@
 //! the capture time of a fused frame; SIGTERM → exit 0.
 
 use remora_bus::{Bus, SubscriberOptions, now_ns};
-use remora_core::{Quat, Vec3};
+use remora_core::{Mat3, Quat, Vec3};
 use remora_estimator::{CameraMount, EstimatorParams, FollowerSample};
 use remora_msgs::{CarrierEstimate, CarrierStatus, FollowerState, Header, MarkerMeasurement};
 use remora_testkit::{Service, namespace};
@@ -80,6 +80,8 @@ fn a_consistent_marker_and_state_stream_gives_the_carrier() {
                     Header::stamped(capture, capture),
                     0,
                     &y,
+                    // 1 mm across, 2 mm along the axis (below the r_meas floor)
+                    &Mat3::from_diagonal(&Vec3::new(1e-6, 1e-6, 4e-6)),
                     0.0,
                     0.0,
                     0,

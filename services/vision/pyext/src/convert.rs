@@ -14,6 +14,8 @@ pub struct MarkerFields {
     pub detected: bool,
     /// Deck centre in the camera frame (OpenCV), m.
     pub position_camera_m: [f64; 3],
+    /// Its covariance, camera frame, m², row-major 3 × 3 (zeros = not estimated).
+    pub covariance_camera_m2: [f64; 9],
     pub reprojection_error_px: f64,
     pub quality: f64,
     pub marker_id: u32,
@@ -22,13 +24,15 @@ pub struct MarkerFields {
 
 impl MarkerFields {
     /// The sample, validated ([`MarkerMeasurement::validate`]: finite, ranges, flags, z > 0 when
-    /// detected). A non-detection must carry zero measurement fields.
+    /// detected, a symmetric positive semi-definite covariance). A non-detection must carry
+    /// zero measurement fields.
     pub fn to_sample(&self) -> Result<MarkerMeasurement, SampleError> {
         let header = Header::stamped(self.stamp_ns, self.origin_ns);
         let m = if self.detected {
             MarkerMeasurement {
                 header,
                 position_camera_m: self.position_camera_m,
+                covariance_camera_m2: self.covariance_camera_m2,
                 reprojection_error_px: self.reprojection_error_px,
                 quality: self.quality,
                 marker_id: self.marker_id,
@@ -42,6 +46,7 @@ impl MarkerFields {
             // rather than silently dropping what the caller meant to send
             let given = MarkerMeasurement {
                 position_camera_m: self.position_camera_m,
+                covariance_camera_m2: self.covariance_camera_m2,
                 reprojection_error_px: self.reprojection_error_px,
                 quality: self.quality,
                 marker_id: self.marker_id,
@@ -71,9 +76,10 @@ fn header_json(h: &Header) -> Value {
 /// JSON reader gets the identical f64).
 pub fn marker_json(m: &MarkerMeasurement) -> Value {
     json!({
-        "type": "remora.MarkerMeasurement.v1",
+        "type": <MarkerMeasurement as remora_msgs::Message>::TYPE_NAME,
         "header": header_json(&m.header),
         "position_camera_m": m.position_camera_m,
+        "covariance_camera_m2": m.covariance_camera_m2,
         "reprojection_error_px": m.reprojection_error_px,
         "quality": m.quality,
         "marker_id": m.marker_id,
@@ -113,6 +119,7 @@ mod tests {
             origin_ns: 10,
             detected: true,
             position_camera_m: [0.1, -0.2, 1.5],
+            covariance_camera_m2: [4e-6, 1e-6, 0.0, 1e-6, 4e-6, 0.0, 0.0, 0.0, 1e-4],
             reprojection_error_px: 0.3,
             quality: 0.9,
             marker_id: 7,
@@ -124,6 +131,7 @@ mod tests {
     fn a_detection_converts_field_for_field() {
         let m = detection().to_sample().unwrap();
         assert_eq!(m.position_camera_m, [0.1, -0.2, 1.5]);
+        assert_eq!(m.covariance_camera_m2, detection().covariance_camera_m2);
         assert_eq!((m.marker_id, m.flags, m.detected), (7, 1, 1));
         assert_eq!(
             (m.header.stamp_ns, m.header.origin_ns, m.header.seq),
@@ -143,6 +151,7 @@ mod tests {
             let mut f = detection();
             f.detected = false;
             f.position_camera_m = [0.0, 0.0, bad];
+            f.covariance_camera_m2 = [0.0; 9];
             f.reprojection_error_px = 0.0;
             f.quality = 0.0;
             f.marker_id = 0;
@@ -159,6 +168,7 @@ mod tests {
         let f = MarkerFields {
             detected: false,
             position_camera_m: [0.0; 3],
+            covariance_camera_m2: [0.0; 9],
             reprojection_error_px: 0.0,
             quality: 0.0,
             marker_id: 0,
@@ -166,6 +176,25 @@ mod tests {
             ..detection()
         };
         assert_eq!(f.to_sample().unwrap().detected, 0);
+    }
+
+    #[test]
+    fn an_asymmetric_or_indefinite_covariance_is_refused() {
+        let mut f = detection();
+        f.covariance_camera_m2[1] = 2e-6; // a_01 != a_10
+        assert!(matches!(
+            f.to_sample(),
+            Err(SampleError::OutOfRange {
+                field: "covariance_camera_m2",
+                ..
+            })
+        ));
+        let mut f = detection();
+        f.covariance_camera_m2[8] = -1e-4;
+        assert!(f.to_sample().is_err());
+        let mut f = detection();
+        f.covariance_camera_m2[4] = f64::NAN;
+        assert!(f.to_sample().is_err());
     }
 
     #[test]

@@ -217,15 +217,19 @@ impl MarkerPublisher {
     /// Validates and publishes one processed frame; returns the sequence number given.
     /// `stamp_ns` = capture time of the frame (CLOCK_MONOTONIC ns); `origin_ns` defaults to it.
     /// Raises ValueError (and publishes nothing) on a non-finite value, a value out of range,
-    /// undefined flags, z ≤ 0 for a detection, or non-zero fields for a non-detection.
+    /// undefined flags, z ≤ 0 for a detection, a covariance that is not 9 numbers (row-major
+    /// 3 × 3, camera frame, m²) or not symmetric positive semi-definite, or non-zero fields for a
+    /// non-detection.
     #[pyo3(signature = (*, stamp_ns, detected, position_camera_m = (0.0, 0.0, 0.0),
-        reprojection_error_px = 0.0, quality = 0.0, marker_id = 0, flags = 0, origin_ns = None))]
+        covariance_camera_m2 = None, reprojection_error_px = 0.0, quality = 0.0, marker_id = 0,
+        flags = 0, origin_ns = None))]
     #[allow(clippy::too_many_arguments)]
     fn publish(
         &mut self,
         stamp_ns: u64,
         detected: bool,
         position_camera_m: (f64, f64, f64),
+        covariance_camera_m2: Option<Vec<f64>>,
         reprojection_error_px: f64,
         quality: f64,
         marker_id: u32,
@@ -237,11 +241,22 @@ impl MarkerPublisher {
             .as_mut()
             .ok_or_else(|| closed("marker publisher"))?;
         let (x, y, z) = position_camera_m;
+        let covariance: [f64; 9] = match covariance_camera_m2 {
+            None => [0.0; 9],
+            Some(v) => v.try_into().map_err(|v: Vec<f64>| {
+                PyValueError::new_err(format!(
+                    "MarkerMeasurement not published: covariance_camera_m2 must be 9 numbers \
+                     (row-major 3 x 3, m^2), got {}",
+                    v.len()
+                ))
+            })?,
+        };
         let sample = MarkerFields {
             stamp_ns,
             origin_ns: origin_ns.unwrap_or(stamp_ns),
             detected,
             position_camera_m: [x, y, z],
+            covariance_camera_m2: covariance,
             reprojection_error_px,
             quality,
             marker_id,
@@ -275,6 +290,7 @@ fn marker_dict<'py>(
     header_dict(&d, &m.header)?;
     d.set_item("received_ns", received_ns)?;
     d.set_item("position_camera_m", m.position_camera_m.to_vec())?;
+    d.set_item("covariance_camera_m2", m.covariance_camera_m2.to_vec())?;
     d.set_item("reprojection_error_px", m.reprojection_error_px)?;
     d.set_item("quality", m.quality)?;
     d.set_item("marker_id", m.marker_id)?;
