@@ -2,21 +2,37 @@
 
 Pure: no clock, no port. ``Detector.detect(gray)`` returns a ``Detection`` or None.
 
-- ``cv2.aruco.ArucoDetector`` with ``CORNER_REFINE_SUBPIX`` (without it the range is biased
-  2-8 cm long, NOTES-APIS).
+- ``cv2.aruco.ArucoDetector`` with ``CORNER_REFINE_SUBPIX`` and ``minDistanceToBorder = 0``
+  (OpenCV's default 3 px drops every marker with a corner within 3 px of the image border,
+  though fully in view: the misses at 0.3–0.5 m of the evaluation grid). Corners are then
+  re-located from the marker's edges (``corners.edge_corners``): ArUco's sub-pixel corners lie
+  ≈ 0.2–0.4 px inside the true ones (range biased long, up to +12 cm at 3 m QVGA); ArUco's
+  corners are kept when an edge cannot be located.
 - Region of interest: the last detection's bounding box, grown by ``roi_margin`` times its size
   (at least ``roi_min_px``), is searched first; a miss there falls back to the full frame in the
   same call, and a miss in the full frame clears the ROI.
-- Corners are undistorted (``cv2.undistortPoints`` with P = K) before the pose, so the pose
-  sees an ideal pinhole.
+- Corners are undistorted (the edge points, or ``cv2.undistortPoints`` with P = K) before the
+  pose, so the pose sees an ideal pinhole.
 - Pose: ``solvePnPGeneric(..., SOLVEPNP_IPPE_SQUARE)`` per detected marker of the layout (both
   planar solutions, the better kept). With several layout markers visible, a joint
   ``SOLVEPNP_ITERATIVE`` refinement over all their corners starts from the best single-marker
   pose. The deck centre is R (-offset) + t of the marker's pose.
+- Ambiguity (a planar target seen nearly frontally: IPPE's two solutions mirror the tilt).
+  Given the deck normal expected in the camera frame (``expected_normal_camera``: from the
+  Follower's attitude and the deck's expected orientation, level by default), the solution whose
+  deck normal is closer to it is taken; a solution further than ``max_normal_error_deg`` from it
+  is refused (a false pose); both within it and reprojecting alike = AMBIGUOUS. Without a prior
+  the better-reprojecting solution is taken, AMBIGUOUS when the other reprojects nearly as well
+  (e2 < 1.5 e1 + 0.05 px). An AMBIGUOUS pose's covariance is widened by the two solutions'
+  spread (d dᵀ, d = the difference of their deck centres): it is never fused as a confident one.
+- Covariance of the deck centre: the pose's Gauss–Newton covariance σ² (JᵀJ)⁻¹ (J: the
+  Jacobian of the corners' projections in undistorted pixels with respect to rotation and
+  translation, ``cv2.projectPoints``), its translation block; σ² = σ₀² + the corners' own
+  variance (from the scatter of the edge points about their lines: blur, noise, contrast), σ₀ =
+  ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ.
 - Reported: the RMS reprojection error of the used corners (px), the id of the marker the pose
-  came from (the one with the most pixels), flags (SUBPIXEL; AMBIGUOUS when IPPE's second
-  solution reprojects nearly as well: e2 < 1.5 e1 + 0.05 px; AT_BORDER when a corner lies within
-  2 px of the image border) and a quality in [0, 1]: exp(-reprojection_error / 1 px).
+  came from (the one with the most pixels), flags (SUBPIXEL; AMBIGUOUS; AT_BORDER when a corner
+  lies within 2 px of the image border) and a quality in [0, 1]: exp(-reprojection_error / 1 px).
 """
 
 from __future__ import annotations
@@ -28,6 +44,7 @@ import cv2
 import numpy as np
 
 from .calibration import Calibration
+from .corners import edge_corners
 from .layout import Layout
 
 FLAG_SUBPIXEL = 1 << 0
@@ -38,6 +55,7 @@ FLAG_AT_BORDER = 1 << 2
 @dataclass
 class Detection:
     position_camera_m: np.ndarray  # deck centre, camera frame, m
+    covariance_camera_m2: np.ndarray  # (3, 3) of position_camera_m, camera frame, m²
     rotation_deck_to_camera: np.ndarray  # 3x3
     reprojection_error_px: float
     quality: float
@@ -59,6 +77,13 @@ class DetectorStats:
 
 # Shortest candidate perimeter, as a fraction of the frame's larger side (OpenCV's default: 0.03).
 MIN_PERIMETER_RATE = 0.02
+#: Corner noise floor (px, per coordinate) of the covariance, added to the corners' own scatter
+#: (the edge fit's): what that scatter does not see — the corner bias a saturated white leaves
+#: (≈ 0.05 px, see corners.py), blur and noise beyond the fit's. Chosen on the tuning seeds'
+#: NEES (clean renders ≈ 0.5, harsh ones ≈ 6: conservative where it can be), not the held-out grid's.
+CORNER_SIGMA_PX = 0.1
+#: Deck normal further than this from the expected one: the solution is refused (deg).
+MAX_NORMAL_ERROR_DEG = 25.0
 
 
 @dataclass
@@ -76,7 +101,14 @@ class Detector:
         params.cornerRefinementWinSize = 3
         # small markers far away in QQVGA: allow short perimeters (default 0.03 of the image)
         params.minMarkerPerimeterRate = MIN_PERIMETER_RATE
+        # fully visible markers with a corner within 3 px of the border were dropped (default 3)
+        params.minDistanceToBorder = 0
+        # bits read from 8 px per cell with 30 % of each cell's margin ignored (defaults 4 and
+        # 0.13): small blurred markers (QVGA beyond 2 m) decode (tuning grid 38 -> 63 of 90)
+        params.perspectiveRemovePixelPerCell = 8
+        params.perspectiveRemoveIgnoredMarginPerCell = 0.3
         self._params = params
+        self._cells = self.layout.aruco_dictionary().markerSize + 2
         self._aruco = cv2.aruco.ArucoDetector(self.layout.aruco_dictionary(), params)
         self._roi = None  # (x0, y0, x1, y1)
         self._k = self.calibration.camera_matrix
@@ -107,8 +139,10 @@ class Detector:
             corners = tuple(c + off for c in corners)
         return corners, ids
 
-    def detect(self, gray: np.ndarray) -> Detection | None:
-        """Finds the layout's markers in a GRAY8 frame (h, w) and returns the deck pose."""
+    def detect(self, gray: np.ndarray, expected_normal_camera=None) -> Detection | None:
+        """Finds the layout's markers in a GRAY8 frame (h, w) and returns the deck pose.
+        `expected_normal_camera`: the deck's normal (unit, camera frame) expected from the
+        Follower's attitude, or None (no prior)."""
         self.stats.frames += 1
         h, w = gray.shape[:2]
         used_roi = False
@@ -128,7 +162,7 @@ class Detector:
         if not found:
             self._roi = None
             return None
-        det = self._pose(found, w, h, used_roi)
+        det = self._pose(gray, found, w, h, used_roi, expected_normal_camera)
         if det is None:
             self._roi = None
             return None
@@ -160,44 +194,49 @@ class Detector:
             return pts
         return cv2.undistortPoints(pts.reshape(-1, 1, 2), self._k, self._d, P=self._k).reshape(-1, 2)
 
-    def _pose(self, found, w: int, h: int, used_roi: bool) -> Detection | None:
+    def _corners(self, gray: np.ndarray, img: np.ndarray):
+        """(undistorted corners of one marker, their σ per coordinate in px or None): from its
+        edges, else ArUco's undistorted (σ then from the pose's residuals)."""
+        found = edge_corners(gray, img, self._cells, self._k, self._d)
+        return found if found is not None else (self._undistort(img), None)
+
+    def _pose(self, gray, found, w: int, h: int, used_roi: bool, expected_normal) -> Detection | None:
         best = None
+        und_of = {}
         for marker_id, img in found:
             marker = self._ids[marker_id]
-            und = self._undistort(img)
+            und, sigma = self._corners(gray, img)
+            area = cv2.contourArea(img.astype(np.float32))
+            if marker_id not in und_of or area > und_of[marker_id][0]:
+                und_of[marker_id] = (area, img, und, sigma)
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
                 marker.object_points(), und, self._k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
             if n == 0:
                 continue
             errs = np.asarray(errs).ravel()
-            order = np.argsort(errs)
-            i = int(order[0])
-            area = cv2.contourArea(img.astype(np.float32))
-            ambiguous = n > 1 and errs[int(order[1])] < 1.5 * errs[i] + 0.05
-            cand = (area, marker_id, rvecs[i], tvecs[i], float(errs[i]), ambiguous)
+            sols = [(float(errs[j]), rvecs[j], tvecs[j]) for j in range(n)]
+            choice = _choose(sols, expected_normal)
+            if choice is None:
+                continue
+            i, ambiguous = choice
+            other = sols[1 - i][2].reshape(3) if n > 1 else None
+            cand = (area, marker_id, sols[i][1], sols[i][2], sols[i][0], ambiguous, other)
             if best is None or area > best[0]:
                 best = cand
         if best is None:
             return None
-        area, marker_id, rvec, tvec, err, ambiguous = best
+        area, marker_id, rvec, tvec, err, ambiguous, other_t = best
         marker = self._ids[marker_id]
         r, _ = cv2.Rodrigues(rvec)
         t = tvec.reshape(3)
         # marker frame -> deck frame: same axes, marker centre at offset
         off = np.array([marker.offset_m[0], marker.offset_m[1], 0.0])
         t_deck = t - r @ off
-        used = [(mid, img) for mid, img in found if mid in self._ids]
-        # every detected layout marker once (a marker id seen twice: keep the larger)
-        uniq = {}
-        for mid, img in used:
-            a = cv2.contourArea(img.astype(np.float32))
-            if mid not in uniq or a > uniq[mid][0]:
-                uniq[mid] = (a, img)
-        ids_used = tuple(sorted(uniq))
+        ids_used = tuple(sorted(und_of))
         obj = np.concatenate([self._ids[mid].deck_points() for mid in ids_used])
-        img_pts = np.concatenate([uniq[mid][1] for mid in ids_used])
-        und = self._undistort(img_pts)
+        img_pts = np.concatenate([und_of[mid][1] for mid in ids_used])
+        und = np.concatenate([und_of[mid][2] for mid in ids_used])
         rvec_d, _ = cv2.Rodrigues(r)
         tvec_d = t_deck.reshape(3, 1).copy()
         if len(ids_used) > 1:
@@ -207,24 +246,78 @@ class Detector:
             if not ok:
                 return None
             r, _ = cv2.Rodrigues(rvec_d)
-        proj, _ = cv2.projectPoints(obj, rvec_d, tvec_d, self._k, None)
-        rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - und) ** 2, axis=1))))
+        proj, jac = cv2.projectPoints(obj, rvec_d, tvec_d, self._k, None)
+        res = proj.reshape(-1, 2) - und
+        rms = float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
         pos = tvec_d.reshape(3).astype(np.float64)
         if not (np.all(np.isfinite(pos)) and pos[2] > 0 and math.isfinite(rms)):
+            return None
+        sigmas = [und_of[mid][3] for mid in ids_used]
+        edge_sigma = None if any(x is None for x in sigmas) else float(np.sqrt(np.mean(np.square(sigmas))))
+        cov = pose_covariance(jac[:, :6], res, edge_sigma)
+        if cov is None:
             return None
         flags = FLAG_SUBPIXEL
         if ambiguous and len(ids_used) == 1:
             flags |= FLAG_AMBIGUOUS
+            if other_t is not None:
+                d = (other_t - t).reshape(3, 1)
+                cov = cov + d @ d.T
         if np.any(img_pts[:, 0] < 2) or np.any(img_pts[:, 1] < 2) or np.any(img_pts[:, 0] > w - 3) or np.any(img_pts[:, 1] > h - 3):
             flags |= FLAG_AT_BORDER
         return Detection(
             position_camera_m=pos,
+            covariance_camera_m2=cov,
             rotation_deck_to_camera=r,
             reprojection_error_px=rms,
             quality=float(math.exp(-rms / 1.0)),
             marker_id=marker_id,
             flags=flags,
             marker_ids=ids_used,
-            corners_px=np.stack([uniq[mid][1] for mid in ids_used]),
+            corners_px=np.stack([und_of[mid][1] for mid in ids_used]),
             used_roi=used_roi,
         )
+
+
+def pose_covariance(jac_pose: np.ndarray, residuals_px: np.ndarray, edge_sigma_px: float | None, sigma0_px: float = CORNER_SIGMA_PX) -> np.ndarray | None:
+    """Covariance (3, 3, m²) of the translation of a pose solved on 2N corner coordinates:
+    σ² (JᵀJ)⁻¹, translation block. `jac_pose`: (2N, 6) derivatives of the projections (px) by
+    rotation vector and translation. σ² = σ₀² + the corners' own variance: `edge_sigma_px`² from
+    the edge fit, or, without it (ArUco's corners), Σ residual² / (2N − 6) when 2N > 6. None if
+    JᵀJ is singular."""
+    j = np.asarray(jac_pose, np.float64)
+    dof = j.shape[0] - 6
+    if edge_sigma_px is not None:
+        own = edge_sigma_px**2
+    else:
+        own = float(np.sum(np.square(residuals_px))) / dof if dof > 0 else 0.0
+    var = sigma0_px**2 + own
+    info = j.T @ j
+    if not np.all(np.isfinite(info)) or np.linalg.cond(info) > 1e14:
+        return None
+    cov = var * np.linalg.inv(info)[3:6, 3:6]
+    return 0.5 * (cov + cov.T)
+
+
+def _choose(sols, expected_normal):
+    """(index of the solution to use, ambiguous) among IPPE's (error, rvec, tvec), or None when
+    no solution agrees with the expected deck normal."""
+    order = sorted(range(len(sols)), key=lambda j: sols[j][0])
+    alike = len(sols) > 1 and sols[order[1]][0] < 1.5 * sols[order[0]][0] + 0.05
+    if expected_normal is None:
+        return order[0], alike
+    n = np.asarray(expected_normal, np.float64)
+    n = n / np.linalg.norm(n)
+    cos_max = math.cos(math.radians(MAX_NORMAL_ERROR_DEG))
+    cos = []
+    for _, rvec, _ in sols:
+        r, _ = cv2.Rodrigues(rvec)
+        cos.append(float(r[:, 2] @ n))  # deck z axis (its normal) in the camera frame
+    agree = [j for j in range(len(sols)) if cos[j] >= cos_max]
+    if not agree:
+        return None
+    if len(agree) == 1:
+        return agree[0], False
+    # both agree with the prior: the better-reprojecting one, ambiguous if they score alike
+    i = min(agree, key=lambda j: sols[j][0])
+    return i, alike

@@ -2,6 +2,7 @@
 resolutions), used by the tests and to regenerate the table of services/vision/README.md:
 
     .venv/bin/python -m remora_vision.evaluate [--frames N] [--markdown]
+    .venv/bin/python -m remora_vision.evaluate --held-out [--frames N] [--seed S]
 
 Each frame: a level deck, the Follower's camera ``height`` above it, tilted by ``tilt`` about a
 random horizontal axis, random yaw, the deck centre at a random point of the central half of
@@ -9,6 +10,14 @@ the image (redrawn until every marker corner is in the image; a cell where the l
 is reported as n/a). Default render: distortion, blur, noise and exposure swing of
 ``config.RENDER_DEFAULTS``; the detector is given the matching calibration. Error = measured −
 true deck centre, camera frame (x right, y down, z along the optical axis), m.
+
+``--held-out``: the grid the detector was never tuned on (``held_out_grid``): seeds from 1000,
+and per frame a sensor noise σ in [1, 5] grey levels, optics blur σ in [0.3, 1.1] px, motion
+blur up to 2 px, exposure gain in [0.6, 1.35] (dark to saturated), background grey level in
+[20, 230]; heights 0.3–3 m, tilts 0–30°; the deck-normal prior is the true one turned by up to
+8° (Follower attitude error, deck tilt). Reports detection, false poses (not flagged AMBIGUOUS, and position
+error > max(10 cm, 10 % of the range) or orientation error > 10°), μ/σ per axis and height band, and
+the NEES eᵀ Σ⁻¹ e of the published covariance (3 if consistent).
 """
 
 from __future__ import annotations
@@ -81,6 +90,9 @@ class Cell:
     frames: int = 0
     detected: int = 0
     errors: list = field(default_factory=list)  # (3,) per detection
+    nees: list = field(default_factory=list)  # eᵀ Σ⁻¹ e per detection
+    false_poses: int = 0
+    ambiguous: int = 0
 
     def rate(self) -> float:
         return self.detected / self.frames if self.frames else float("nan")
@@ -95,6 +107,9 @@ class Cell:
         self.frames += other.frames
         self.detected += other.detected
         self.errors.extend(other.errors)
+        self.nees.extend(other.nees)
+        self.false_poses += other.false_poses
+        self.ambiguous += other.ambiguous
 
 
 def run_cell(renderer: Renderer, detector: Detector, rng, height_m: float, tilt_deg: float, frames: int, visible_only=True) -> Cell:
@@ -171,12 +186,97 @@ def markdown(result: dict) -> str:
     return out + "\n".join(rows) + "\n"
 
 
+HELD_OUT_HEIGHTS_M = (0.3, 0.4, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0)
+HELD_OUT_BANDS_M = ((0.3, 0.5), (0.75, 1.0), (1.25, 1.5), (1.75, 2.0), (2.5, 3.0))
+HELD_OUT_SEED = 1000
+
+
+def _turned(v: np.ndarray, rng, max_deg: float) -> np.ndarray:
+    """`v` turned by a random angle up to `max_deg` about a random axis normal to it."""
+    a = rng.normal(size=3)
+    a -= (a @ v) * v
+    return geometry.axis_angle(a, math.radians(rng.uniform(0, max_deg))) @ v
+
+
+def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, tilt_deg: float, frames: int, prior: bool = True) -> Cell:
+    """One (height, tilt) cell of the held-out grid (conditions in the module doc)."""
+    from .detector import FLAG_AMBIGUOUS
+
+    cell = Cell()
+    p = renderer.p
+    for _ in range(frames):
+        pose = random_pose(renderer, rng, height_m, tilt_deg)
+        if pose is None:
+            continue
+        p.noise_std = rng.uniform(1.0, 5.0)
+        p.blur_sigma_px = rng.uniform(0.3, 1.1)
+        p.ground_level = int(rng.uniform(20, 230))
+        motion = tuple(rng.uniform(-1.0, 1.0, 2) * rng.uniform(0.0, 2.0) / math.sqrt(2))
+        img, _ = renderer.render(pose, image_motion_px=motion, gain=rng.uniform(0.6, 1.35))
+        normal = pose.rotation_deck_to_camera[:, 2]
+        detector.reset()
+        det = detector.detect(img, _turned(normal, rng, 8.0) if prior else None)
+        cell.frames += 1
+        if det is None:
+            continue
+        cell.detected += 1
+        e = det.position_camera_m - pose.deck_centre_camera_m
+        rng_m = float(np.linalg.norm(pose.deck_centre_camera_m))
+        r_err = det.rotation_deck_to_camera @ pose.rotation_deck_to_camera.T
+        ang = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(r_err) - 1) / 2))))
+        if det.flags & FLAG_AMBIGUOUS:
+            cell.ambiguous += 1
+            continue  # flagged (and widened): not a confident pose, kept out of the statistics
+        if np.linalg.norm(e) > max(0.10, 0.1 * rng_m) or ang > 10.0:
+            cell.false_poses += 1  # reported as a confident pose, and wrong
+        cell.errors.append(e)
+        cell.nees.append(float(e @ np.linalg.solve(det.covariance_camera_m2, e)))
+    return cell
+
+
+def held_out_grid(frames: int = 10, resolutions=((320, 240), (640, 480)), heights=HELD_OUT_HEIGHTS_M, tilts=TILTS_DEG, layout: Layout | None = None, seed: int = HELD_OUT_SEED, prior: bool = True):
+    """{(w, h): {(height, tilt): Cell}} on the held-out conditions."""
+    layout = layout or Layout.single(0.15)
+    out = {}
+    for k, (w, h) in enumerate(resolutions):
+        renderer = Renderer(render_params(w, h, seed + k, exposure_variation=0.0), layout)
+        detector = Detector(renderer.calibration(), layout)
+        rng = np.random.default_rng(seed + k)
+        out[(w, h)] = {(hm, t): held_out_cell(renderer, detector, rng, hm, t, frames, prior) for hm in heights for t in tilts}
+    return out
+
+
+def held_out_markdown(result: dict, bands=HELD_OUT_BANDS_M) -> str:
+    """The Table I analog: μ, σ per axis and height band, per resolution, plus detection, false
+    poses, ambiguous flags and the NEES."""
+    names = {320: "QVGA", 640: "VGA"}
+    lines = ["| resolution | heights [m] | frames | detected | false poses | ambiguous | μ_x, σ_x [cm] | μ_y, σ_y [cm] | μ_z, σ_z [cm] | NEES (3 = consistent) |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for (w, h), cells in result.items():
+        for lo, hi in list(bands) + [(min(hm for hm, _ in cells), max(hm for hm, _ in cells))]:
+            c = Cell()
+            for (hm, _t), cc in cells.items():
+                if lo <= hm <= hi:
+                    c.add(cc)
+            mu, sd = 100 * c.mean(), 100 * c.std()
+            axes = " | ".join(f"{mu[i]:+.2f}, {sd[i]:.2f}" for i in range(3))
+            nees = float(np.mean(c.nees)) if c.nees else float("nan")
+            lines.append(f"| {names.get(w, f'{w}×{h}')} {w}×{h} | {lo:g}–{hi:g} | {c.frames} | {100 * c.rate():.1f} % | {c.false_poses} | {c.ambiguous} | {axes} | {nees:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m remora_vision.evaluate")
     ap.add_argument("--frames", type=int, default=12, help="frames per (height, tilt) cell")
-    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--seed", type=int, default=None, help="first seed (default 7; held out: 1000)")
+    ap.add_argument("--held-out", action="store_true", help="the held-out grid (module doc) instead of the default renders")
+    ap.add_argument("--no-prior", action="store_true", help="held out: no deck-normal prior (IPPE ambiguity unresolved)")
     args = ap.parse_args(argv)
-    print(markdown(grid(args.frames, seed=args.seed)))
+    if args.held_out:
+        seed = HELD_OUT_SEED if args.seed is None else args.seed
+        print(held_out_markdown(held_out_grid(args.frames, seed=seed, prior=not args.no_prior)))
+        return 0
+    print(markdown(grid(args.frames, seed=7 if args.seed is None else args.seed)))
     return 0
 
 

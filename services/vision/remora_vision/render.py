@@ -160,9 +160,11 @@ class Renderer:
         t_s: float = 0.0,
         image_motion_px: tuple[float, float] = (0.0, 0.0),
         markers_hidden: bool = False,
+        gain: float | None = None,
     ) -> tuple[np.ndarray, float]:
         """GRAY8 (h, w) frame and the exposure used, s. `image_motion_px`: image displacement
-        during the exposure (for motion blur)."""
+        during the exposure (for motion blur); `gain`: the exposure gain (default: the
+        auto-exposure swing at `t_s`)."""
         p = self.p
         o, r_cd = pose.camera_in_deck()
         sh, sw = self.ss_shape
@@ -204,7 +206,7 @@ class Renderer:
                 img = cv2.filter2D(img, -1, kern, borderType=cv2.BORDER_REPLICATE)
         if p.blur_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), p.blur_sigma_px)
-        g = self.gain(t_s)
+        g = self.gain(t_s) if gain is None else float(gain)
         img = img * np.float32(g)
         if p.noise_std > 0:
             img = img + self.rng.normal(0.0, p.noise_std, img.shape).astype(np.float32)

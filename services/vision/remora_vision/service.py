@@ -74,6 +74,7 @@ def process(captured: Captured, detector: Detector, calib: Calibration, stats: L
                 stamp_ns=captured.capture_ns,
                 detected=True,
                 position_camera_m=(x, y, z),
+                covariance_camera_m2=[float(v) for v in det.covariance_camera_m2.ravel()],
                 reprojection_error_px=det.reprojection_error_px,
                 quality=det.quality,
                 marker_id=det.marker_id,

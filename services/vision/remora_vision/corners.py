@@ -1,0 +1,124 @@
+"""Sub-pixel marker corners from the marker's four edges (a corner model without the inward bias
+of a corner detector).
+
+Pure: a GRAY8 frame and ArUco's four corners of one marker in, four corners out.
+
+ArUco's CORNER_REFINE_SUBPIX (cv2.cornerSubPix) places the corners of a blurred black square
+≈ 0.2–0.3 px inside the true ones (measured on the renders: the marker looks smaller, the range
+long, the error growing with the distance). Here every side is located instead: along the middle
+of each side, the grey-level profile across it is sampled (bilinear) and the point where it
+crosses half-way between the marker's black border and the white quiet zone is the edge point
+(for a straight edge and any symmetric blur that is the true edge); the points are undistorted,
+a line is fitted to each side (total least squares) and adjacent lines intersect at the corners.
+The result is in undistorted pixels (the pinhole the pose is solved on).
+
+Known limit: a saturated white (clipped at 255) moves the half-way level down and the edge
+points ≈ 0.05 px inward (measured on renders with a +25 % gain: the corners 0.03–0.06 px inside
+against 0.00 unsaturated); the covariance's floor ``detector.CORNER_SIGMA_PX`` covers it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+#: Part of each side used (fractions of its length from its first corner): away from the corners,
+#: where the profile across the side also sees the other side.
+SIDE_SPAN = (0.18, 0.82)
+#: Profile half-length across a side: this fraction of one marker cell (the black border is one
+#: cell wide), at most MAX_HALF_PX.
+HALF_CELL_FRACTION = 0.45
+MAX_HALF_PX = 3.0
+#: Samples along a profile.
+PROFILE_SAMPLES = 25
+
+
+
+def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2):
+    """(corners (4, 2) in undistorted pixels (camera matrix `k`), same order as `corners_px`;
+    their standard deviation per coordinate, px), or None if an edge cannot be located (too
+    small, no contrast, a side leaving the image). `corners_px`: distorted image corners of one
+    marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits). The
+    profiles of the first pass are centred on ArUco's sides (≈ 0.2–0.4 px inside), those of the
+    next passes on the sides found before. The standard deviation comes from the scatter of the
+    edge points about their lines (rms r over n points, extrapolated from the middle of a side
+    to its ends: r √(8.3 / n)), averaged over the sides."""
+    c = np.asarray(corners_px, np.float64).reshape(4, 2)
+    for _ in range(passes):
+        found = _edges(gray, c, cells, k, dist)
+        if found is None:
+            return None
+        und, sigma = found
+        c = _distort(und, k, dist)
+    return und, sigma
+
+
+def _distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
+    """Undistorted pixels -> distorted pixels."""
+    if dist is None or not np.any(dist):
+        return und
+    norm = np.column_stack([(und[:, 0] - k[0, 2]) / k[0, 0], (und[:, 1] - k[1, 2]) / k[1, 1], np.ones(len(und))])
+    img, _ = cv2.projectPoints(norm, np.zeros(3), np.zeros(3), k, dist)
+    return img.reshape(-1, 2)
+
+
+def _edges(gray, c, cells, k, dist):
+    h, w = gray.shape[:2]
+    centre = c.mean(axis=0)
+    lines = []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        side = b - a
+        length = float(np.hypot(*side))
+        if length < 8.0:
+            return None
+        d = side / length
+        n = np.array([d[1], -d[0]])
+        if np.dot(n, (a + b) / 2 - centre) < 0:
+            n = -n  # outward
+        cell = length / cells
+        inner = min(MAX_HALF_PX, HALF_CELL_FRACTION * cell)  # inside: the one-cell black border
+        outer = min(MAX_HALF_PX, max(2.0, cell))  # outside: the white quiet zone
+        m = max(4, int(length * (SIDE_SPAN[1] - SIDE_SPAN[0]) / 1.5))
+        s = np.linspace(SIDE_SPAN[0], SIDE_SPAN[1], m) * length
+        o = np.linspace(-inner, outer, PROFILE_SAMPLES)
+        pts = a[None, None, :] + s[:, None, None] * d + o[None, :, None] * n  # (m, samples, 2)
+        if pts[..., 0].min() < 0 or pts[..., 1].min() < 0 or pts[..., 0].max() > w - 1 or pts[..., 1].max() > h - 1:
+            return None
+        prof = cv2.remap(gray, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR).astype(np.float64)
+        # the black and white levels of this side: the profiles' extremes (at far range a
+        # profile is barely longer than the blur, its own ends are not yet at the plateaus)
+        dark = np.percentile(prof[:, : PROFILE_SAMPLES // 4], 10)
+        light = np.percentile(prof[:, -(PROFILE_SAMPLES // 4) :], 90)
+        if light - dark < 20.0:
+            return None
+        f = (prof - dark) / (light - dark) - 0.5  # < 0 inside, > 0 outside
+        edge = []
+        for j, row in enumerate(f):
+            idx = np.flatnonzero((row[:-1] < 0) & (row[1:] >= 0))
+            if len(idx) != 1:  # no single crossing: noise or a bit of the pattern
+                continue
+            t = idx[0] + row[idx[0]] / (row[idx[0]] - row[idx[0] + 1])
+            off = o[0] + t * (o[1] - o[0])
+            edge.append(a + s[j] * d + off * n)
+        if len(edge) < 3:
+            return None
+        e = np.asarray(edge)
+        if dist is not None and np.any(dist):
+            e = cv2.undistortPoints(e.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
+        mean = e.mean(axis=0)
+        _, _, vt = np.linalg.svd(e - mean)
+        normal = vt[1]
+        resid = (e - mean) @ normal
+        var_end = 8.3 * float(np.mean(resid**2)) * len(e) / max(1, len(e) - 2) / len(e)
+        lines.append((normal, float(normal @ mean), var_end))
+    out = np.empty((4, 2))
+    sigma = float(np.sqrt(np.mean([v for _, _, v in lines])))
+    for i in range(4):
+        # corner i is where side i-1 (c[i-1] -> c[i]) meets side i (c[i] -> c[i+1])
+        (n1, d1, _), (n2, d2, _) = lines[(i - 1) % 4], lines[i]
+        a_mat = np.array([n1, n2])
+        if abs(np.linalg.det(a_mat)) < 1e-3:
+            return None
+        out[i] = np.linalg.solve(a_mat, [d1, d2])
+    return out, sigma

@@ -1,0 +1,148 @@
+"""The corner model, the covariance and the ambiguity resolution on real OpenCV and rendered
+pixels (issue 16). The held-out grid's figures are in the README
+(python -m remora_vision.evaluate --held-out); these are small, fast cases of the same claims.
+"""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from remora_vision import evaluate, geometry
+from remora_vision.corners import edge_corners
+from remora_vision.detector import FLAG_AT_BORDER, Detector
+from remora_vision.layout import Layout
+
+LAYOUT = Layout.single(0.15)
+
+
+def _setup(w=320, h=240, seed=21, **over):
+    r = evaluate.Renderer(evaluate.render_params(w, h, seed, exposure_variation=0.0, **over), LAYOUT)
+    return r, Detector(r.calibration(), LAYOUT), np.random.default_rng(seed)
+
+
+def _radial(c, truth):
+    """Signed offsets of corners `c` from `truth` along the diagonals (> 0: outward), px."""
+    centre = truth.mean(axis=0)
+    u = (truth - centre) / np.linalg.norm(truth - centre, axis=1, keepdims=True)
+    return np.sum((c - truth) * u, axis=1)
+
+
+def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
+    # GIVEN renders at 0.5-2 m, tilts up to 30 deg, QVGA
+    r, det, rng = _setup()
+    k, dist = r.k, r.dist
+    aruco, edges = [], []
+    for hm in (0.5, 1.0, 1.5, 2.0):
+        for _ in range(6):
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose)
+            corners, ids = det._find(img, None)
+            assert ids is not None and len(ids) == 1
+            c = corners[0].reshape(4, 2).astype(np.float64)
+            truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
+            # WHEN ArUco's sub-pixel corners and the edge-line corners are compared with the truth
+            aruco.extend(_radial(cv2.undistortPoints(c.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2), truth))
+            found = edge_corners(img, c, 6, k, dist)
+            assert found is not None
+            edges.extend(_radial(found[0], truth))
+    # THEN ArUco's lie inside (the bias the issue measured), the edge corners do not
+    assert np.mean(aruco) < -0.12, np.mean(aruco)
+    assert abs(np.mean(edges)) < 0.03, np.mean(edges)
+    assert np.std(edges) < np.std(aruco)
+
+
+def test_range_is_unbiased_within_a_centimetre():
+    # GIVEN 1-2 m QVGA renders WHEN detected THEN the mean range error is within 1 cm
+    r, det, rng = _setup(seed=22)
+    err = []
+    for hm in (1.0, 1.5, 2.0):
+        for _ in range(10):
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose)
+            det.reset()
+            d = det.detect(img)
+            assert d is not None
+            err.append(d.position_camera_m - pose.deck_centre_camera_m)
+    mu = np.mean(err, axis=0)
+    assert np.all(np.abs(mu) < 0.01), mu
+
+
+def test_a_marker_touching_the_border_is_still_detected():
+    # GIVEN a fully visible marker with a corner 1-2 px from the image border (OpenCV's default
+    # minDistanceToBorder = 3 px dropped these)
+    r, det, rng = _setup(seed=23)
+    for _ in range(200):
+        pose = evaluate.random_pose(r, rng, 0.3, 0.0, centre_fraction=1.0)
+        c = r.marker_corners_px(pose)[0]
+        margin = min(c[:, 0].min() + 0.5, c[:, 1].min() + 0.5, 319.5 - c[:, 0].max(), 239.5 - c[:, 1].max())
+        if 1.0 <= margin < 2.0:
+            break
+    else:
+        pytest.fail("no pose near the border")
+    img, _ = r.render(pose)
+    # WHEN detected THEN the pose is found and flagged at the border
+    d = det.detect(img)
+    assert d is not None
+    assert d.flags & FLAG_AT_BORDER
+    assert np.linalg.norm(d.position_camera_m - pose.deck_centre_camera_m) < 0.01
+
+
+def _level_pose(r, height_m, tilt_deg=0.0):
+    rng = np.random.default_rng(5)
+    return evaluate.random_pose(r, rng, height_m, tilt_deg, centre_fraction=0.1)
+
+
+def test_covariance_grows_with_range_and_is_longest_along_the_view():
+    r, det, _ = _setup(seed=24)
+    covs = {}
+    for hm in (0.75, 2.0):
+        pose = _level_pose(r, hm)
+        img, _ = r.render(pose)
+        det.reset()
+        d = det.detect(img)
+        assert d is not None
+        c = d.covariance_camera_m2
+        assert np.allclose(c, c.T) and np.all(np.linalg.eigvalsh(c) > 0)
+        covs[hm] = c
+    # THEN the range is less certain farther away (≈ z⁴: σ_z ∝ z² / marker size), and at 2 m
+    # it is by far the worst axis (the marker is 21 px across: its size, not its place, is hard)
+    assert covs[2.0][2, 2] > 4 * covs[0.75][2, 2]
+    c = covs[2.0]
+    assert c[2, 2] > 10 * max(c[0, 0], c[1, 1])
+
+
+def test_covariance_is_consistent_with_the_errors():
+    # GIVEN 36 clean renders at 1-2 m with sensor noise WHEN detected THEN the mean NEES
+    # e^T S^-1 e (3 if exact) shows a covariance neither overconfident (> 7: the gate would
+    # refuse good fixes) nor uselessly wide (< 0.1); the floor CORNER_SIGMA_PX makes it
+    # conservative on clean frames (≈ 0.3), consistent on harsh ones (README, held-out grid)
+    r, det, rng = _setup(seed=25, noise_std=3.0)
+    nees = []
+    for hm in (1.0, 1.5, 2.0):
+        for _ in range(12):
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose)
+            det.reset()
+            d = det.detect(img)
+            assert d is not None
+            e = d.position_camera_m - pose.deck_centre_camera_m
+            nees.append(e @ np.linalg.solve(d.covariance_camera_m2, e))
+    assert 0.1 < np.mean(nees) < 7.0, np.mean(nees)
+
+
+def test_the_attitude_prior_picks_the_solution_and_refuses_a_contradicted_one():
+    # GIVEN a nearly frontal view (where IPPE's two solutions mirror the tilt)
+    r, det, _ = _setup(seed=26)
+    pose = _level_pose(r, 1.5, 3.0)
+    img, _ = r.render(pose)
+    normal = pose.rotation_deck_to_camera[:, 2]
+    # WHEN the prior is the true normal THEN the pose's normal agrees with it
+    d = det.detect(img, normal)
+    assert d is not None
+    assert math.degrees(math.acos(min(1.0, d.rotation_deck_to_camera[:, 2] @ normal))) < 10.0
+    # AND WHEN the prior contradicts every solution (60 deg away) THEN no pose is reported
+    det.reset()
+    wrong = geometry.axis_angle(np.cross(normal, [1.0, 0.0, 0.0]), math.radians(60.0)) @ normal
+    assert det.detect(img, wrong) is None
