@@ -1,5 +1,5 @@
 //! The camera as a measurement model: what the vision process would deliver (the marker centre
-//! in camera coordinates, DESIGN §5's y), without rendering pixels.
+//! in camera coordinates, docs/estimator.md's y), without rendering pixels.
 //!
 //! Timing: frames are captured on the schedule t_k = k / `rate_hz` — at the first call of
 //! [`CameraModel::sample`] whose truth time is ≥ t_k (so, called every physics step, a capture
@@ -23,8 +23,8 @@
 //! Follower's yaw (a body- or camera-frame bias would rotate with the yaw). The sign is chosen so
 //! that the vision underestimates the Follower's height above the deck (Remark 8): the measured
 //! marker is 0.045 m less far below, so land mode fires at a true ≈0.20 m instead of 0.15 m, as
-//! DESIGN §8 reports. Noise is white (independent per frame). Each measurement carries the
-//! covariance of the noise drawn, C diag(σ²) Cᵀ (C = C_bc R_fᵀ), the bias excluded: the
+//! docs/simulation.md notes. Noise is white (independent per frame). Each measurement carries
+//! the covariance of the noise drawn, C diag(σ²) Cᵀ (C = C_bc R_fᵀ), the bias excluded: the
 //! estimator is told the noise, not the bias (a real detector does not know its bias either).
 //!
 //! Field of view: pinhole, square pixels, principal point at the image centre,
