@@ -106,6 +106,7 @@ fn one_second(view: &mut FoxgloveView, s: u64) -> usize {
                 header(i / 7 + 1, ns),
                 0,
                 &remora_core::Vec3::new(0.05, 0.0, 1.0),
+                &remora_core::Mat3::from_diagonal(&remora_core::Vec3::new(1e-6, 1e-6, 1e-4)),
                 0.3,
                 0.9,
                 0,
