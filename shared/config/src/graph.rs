@@ -227,7 +227,7 @@ pub const VIEWER: ProcessSpec = ProcessSpec {
         MARKER,
         CARRIER_ESTIMATE,
         VELOCITY_REFERENCE,
-        RATE_THRUST,
+        SETPOINT_SENT,
         SUPERVISOR_COMMAND,
         AUTOPILOT_STATUS,
         GROUND_TRUTH,
