@@ -15,7 +15,7 @@ import subprocess
 import threading
 import time
 from collections import defaultdict
-from datetime import UTC, datetime
+from datetime import datetime, timezone
 from pathlib import Path
 
 import cv2
@@ -58,7 +58,7 @@ def to_protobuf_json(value, key=None):
         if set(value) == {"sec", "nsec"}:
             if key == "lifetime":
                 return f"{value['sec'] + value['nsec'] * 1e-9:.9f}s"
-            t = datetime.fromtimestamp(value["sec"], tz=UTC)
+            t = datetime.fromtimestamp(value["sec"], tz=timezone.utc)
             return t.strftime("%Y-%m-%dT%H:%M:%S") + f".{value['nsec']:09d}Z"
         return {k: to_protobuf_json(v, k) for k, v in value.items()}
     if isinstance(value, list):
