@@ -1,6 +1,6 @@
 //! Parameters of the Carrier estimator (the `[estimator]` section of the configuration).
 //!
-//! Defaults are the paper's values (section IV) and DESIGN.md §5; the fields the paper does not
+//! Defaults are the paper's values (section IV) and docs/estimator.md; the fields the paper does not
 //! give (status timeouts, follower history, re-initialisation) are remora's choices, documented
 //! on each field.
 
@@ -192,7 +192,10 @@ pub struct EstimatorParams {
     /// `1 / rate_hz` seconds), the paper's Q = diag(0, q_v I). For a step of `dt` seconds it is
     /// scaled by `dt · rate_hz`. Paper: 1e-4. Valid: finite, > 0.
     pub q_v: f64,
-    /// Measurement noise variance per camera axis (m²), the paper's R = r_meas I. Paper: 1e-2
+    /// Floor of the measurement noise variance (m²): the update's R is the measurement's own
+    /// covariance (`MarkerMeasurement::covariance_camera_m2`) with every principal variance
+    /// raised to at least `r_meas`; a measurement without a covariance gets the paper's
+    /// R = r_meas I. Also the position variance of a (re-)initialisation. Paper: 1e-2
     /// (σ = 0.1 m). Valid: finite, > 0.
     pub r_meas: f64,
     /// Innovation gate: a measurement whose normalised innovation squared zᵀ Z⁻¹ z exceeds this
@@ -200,7 +203,7 @@ pub struct EstimatorParams {
     /// Valid: finite, > 0.
     pub gate_chi2: f64,
     /// Nominal filter rate (Hz): defines the nominal step `1 / rate_hz` of `q_v` and the rate at
-    /// which the service publishes estimates. Paper/DESIGN: 100 Hz. Valid: finite, > 0.
+    /// which the service publishes estimates. Paper: 100 Hz. Valid: finite, > 0.
     pub rate_hz: f64,
     /// After this long (s) without an accepted measurement the status is `Coasting` (the
     /// estimate is a pure prediction). Valid: finite, > 0, < `lost_after_s`.

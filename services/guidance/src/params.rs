@@ -44,7 +44,7 @@ pub struct GuidanceParams {
     /// axis (it leaves the image below 0.17 m centred and level, ≈ 0.3 m off-centre or tilted),
     /// so the landing resumes instead of coasting to `Lost`. 4 Hz camera class (50 runs):
     /// 0.62 landed with 0.3 m, 0.96 with 0.5 m. The paper preset keeps 0.3 m = 2·h_a (the
-    /// staircase of DESIGN.md §8 with the nested marker).
+    /// staircase of docs/simulation.md with the nested marker).
     pub h_s_floor: f64,
     /// Commit radius of the land decision, m, > 0 (not in the paper): below h_a, land mode
     /// (disarm) is entered only if the estimated ‖e⊥‖ plus 3σ of the estimated horizontal
@@ -60,7 +60,7 @@ pub struct GuidanceParams {
     /// positive); passed through to the attitude layer. Finite.
     pub heading_enu_rad: f64,
     /// Rate at which the guidance service runs the law, Hz, > 0 (the law itself is static and
-    /// takes no dt). DESIGN.md §2: 50.
+    /// takes no dt). docs/architecture.md: 50.
     pub rate_hz: f64,
 }
 

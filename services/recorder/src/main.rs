@@ -6,7 +6,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header only) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap` |
+//! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header, and the pixels of those due on `/camera/image`) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap`: the `remora.*` channels and the Foxglove ones (`remora_recorder::foxglove`) |
 //!
 //! Opens every subscriber, then creates the file with its channels (an existing `--output` file
 //! is refused; a default name already taken gets `-1`, `-2`, … appended), then prints one line
@@ -37,8 +37,14 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 const NAME: &str = "remora-recorder";
 
+const OUTPUT_OPTION: remora_config::service::ExtraOption = remora_config::service::ExtraOption {
+    key: "output",
+    value: "FILE",
+    help: "the flight log to write (default: a new file under recorder.directory)",
+};
+
 fn main() -> ExitCode {
-    let Some((args, setup)) = remora_config::service::start(NAME, &["output"]) else {
+    let Some((args, setup)) = remora_config::service::start(NAME, &[OUTPUT_OPTION]) else {
         return ExitCode::SUCCESS;
     };
     let output = args.extra("output").map(PathBuf::from);

@@ -79,7 +79,7 @@ pub struct Cell {
     pub ttl_s_median: Option<f64>,
     /// m, p95 of the touchdown offset over the runs that touched the deck (None if none did).
     pub touchdown_p95_m: Option<f64>,
-    pub outcome_reasons: BTreeMap<String, usize>,
+    pub outcome_reasons: BTreeMap<&'static str, usize>,
 }
 
 /// The map: `envelope.json`.

@@ -1,4 +1,4 @@
-//! The landing metrics of one flight (DESIGN.md §7), accumulated from ground truth as the flight
+//! The landing metrics of one flight (docs/simulation.md), accumulated from ground truth as the flight
 //! goes. The lockstep simulator, `remora sitl` and `remora report LOG` feed the same observer, so
 //! the three report the same quantities with the same definitions.
 
@@ -29,7 +29,8 @@ pub struct LandingObserver {
     max_descent: f64,
     contact: Option<(f64, Contact)>,
     aborted: bool,
-    abort_reason: Option<String>,
+    /// The supervisor's reason for ending the flight (`Reason::name`), if it gave one.
+    reason: Option<&'static str>,
     end_time_s: f64,
     estimator: EstimatorMetrics,
     estimator_used: bool,
@@ -49,7 +50,7 @@ impl LandingObserver {
             max_descent: 0.0,
             contact: None,
             aborted: false,
-            abort_reason: None,
+            reason: None,
             end_time_s: 0.0,
             estimator: EstimatorMetrics::new(estimator_period_s, duration_s),
             estimator_used: false,
@@ -183,17 +184,12 @@ impl LandingObserver {
         }
     }
 
-    /// The supervisor aborted the landing (and handed back), reason unknown ("aborted").
-    pub fn aborted(&mut self, t_s: f64) {
+    /// The supervisor aborted the landing (and handed back), for `reason` (`Reason::name`,
+    /// e.g. "marker_lost", "not_acquired"; None if it gave none).
+    pub fn aborted(&mut self, t_s: f64, reason: Option<&'static str>) {
         self.aborted = true;
+        self.reason = self.reason.or(reason);
         self.end_time_s = self.end_time_s.max(t_s);
-    }
-
-    /// The supervisor aborted the landing for `reason` (a `remora_supervisor::policy::Reason`;
-    /// reported by [`crate::report::reason_name`]).
-    pub fn aborted_because(&mut self, t_s: f64, reason: &impl std::fmt::Debug) {
-        self.abort_reason = Some(crate::report::reason_name(reason));
-        self.aborted(t_s);
     }
 
     /// The time the flight was observed to, s.
@@ -213,25 +209,27 @@ impl LandingObserver {
     /// on the deck; crashed = any other contact; aborted = handed back without contact;
     /// timeout = none of these.
     pub fn finish(&self, seed: u64) -> RunMetrics {
-        let (outcome, reason, touchdown_offset_m) = match self.contact {
+        let (outcome, touchdown_offset_m) = match self.contact {
             Some((_, Contact::Deck { offset_m, armed })) => {
-                let in_time = self.land_time_s.is_some_and(|t| t <= self.duration_s);
-                let (outcome, reason) = match (armed, in_time) {
-                    (false, true) => (Outcome::Landed, "landed"),
-                    (true, _) => (Outcome::Crashed, "armed_touchdown"),
-                    (false, false) => (Outcome::Crashed, "late_touchdown"),
-                };
-                (outcome, reason.to_string(), Some(offset_m))
+                let landed = !armed && self.land_time_s.is_some_and(|t| t <= self.duration_s);
+                (
+                    if landed {
+                        Outcome::Landed
+                    } else {
+                        Outcome::Crashed
+                    },
+                    Some(offset_m),
+                )
             }
-            Some((_, Contact::Ground)) => (Outcome::Crashed, "ground".to_string(), None),
-            None if self.aborted => (
-                Outcome::Aborted,
-                self.abort_reason
-                    .clone()
-                    .unwrap_or_else(|| "aborted".to_string()),
-                None,
-            ),
-            None => (Outcome::Timeout, "timeout".to_string(), None),
+            Some((_, Contact::Ground)) => (Outcome::Crashed, None),
+            None if self.aborted => (Outcome::Aborted, None),
+            None => (Outcome::Timeout, None),
+        };
+        let reason = match outcome {
+            Outcome::Aborted => self.reason.unwrap_or("aborted"),
+            Outcome::Landed => "landed",
+            Outcome::Crashed => "crashed",
+            Outcome::Timeout => "timeout",
         };
         RunMetrics {
             seed,
@@ -314,52 +312,12 @@ mod tests {
     #[test]
     fn abort_and_timeout() {
         let mut o = LandingObserver::new(40.0, 0.01);
-        o.aborted(12.0);
+        o.aborted(12.0, Some("not_acquired"));
         assert_eq!(o.finish(1).outcome, Outcome::Aborted);
-        assert_eq!(o.finish(1).reason, "aborted");
-        let t = LandingObserver::new(40.0, 0.01).finish(1);
+        assert_eq!(o.finish(1).reason, "not_acquired");
         assert_eq!(
-            (t.outcome, t.reason.as_str()),
-            (Outcome::Timeout, "timeout")
-        );
-    }
-
-    #[test]
-    fn outcomes_are_counted_by_reason() {
-        #[derive(Debug)]
-        enum Reason {
-            MarkerLost,
-            NotAcquired,
-        }
-        let mut runs = Vec::new();
-        for reason in [Reason::MarkerLost, Reason::NotAcquired, Reason::MarkerLost] {
-            let mut o = LandingObserver::new(40.0, 0.01);
-            o.aborted_because(3.0, &reason);
-            runs.push(o.finish(1));
-        }
-        let mut o = LandingObserver::new(40.0, 0.01);
-        o.guidance(6.0, Mode::Land, Vec3::zeros());
-        o.contact(
-            6.2,
-            Contact::Deck {
-                offset_m: 0.0,
-                armed: false,
-            },
-        );
-        runs.push(o.finish(2));
-        let mut o = LandingObserver::new(40.0, 0.01);
-        o.contact(3.0, Contact::Ground);
-        runs.push(o.finish(3));
-        let counts = crate::report::outcome_reasons(&runs);
-        let got: Vec<(&str, usize)> = counts.iter().map(|(k, v)| (k.as_str(), *v)).collect();
-        assert_eq!(
-            got,
-            [
-                ("ground", 1),
-                ("landed", 1),
-                ("marker_lost", 2),
-                ("not_acquired", 1)
-            ]
+            LandingObserver::new(40.0, 0.01).finish(1).outcome,
+            Outcome::Timeout
         );
     }
 }

@@ -1,10 +1,9 @@
-//! Landing metrics (DESIGN.md §7) of one run, and their summary over a campaign of runs.
+//! Landing metrics (docs/simulation.md) of one run, and their summary over a campaign of runs.
 //!
 //! All metrics come from ground truth, not from the estimate.
 
 use crate::estimator_metrics::EstimatorRunMetrics;
 use serde::Serialize;
-use std::collections::BTreeMap;
 
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -25,10 +24,9 @@ pub enum Outcome {
 pub struct RunMetrics {
     pub seed: u64,
     pub outcome: Outcome,
-    /// Why it ended so, snake_case: "landed"; for an abort the supervisor's reason
-    /// ([`reason_name`] of `remora_supervisor::policy::Reason`, e.g. "marker_lost"); for a
-    /// crash "ground", "armed_touchdown" or "late_touchdown"; "timeout".
-    pub reason: String,
+    /// Why the run ended so: "landed", "crashed", "timeout", or for an abort the supervisor's
+    /// reason ("marker_lost", "not_acquired", "autopilot_left_offboard", ...).
+    pub reason: &'static str,
     pub success: bool,
     /// s: start of the landing algorithm → land mode (None if land mode was never reached).
     pub ttl_s: Option<f64>,
@@ -50,35 +48,6 @@ pub struct RunMetrics {
     pub max_descent_speed_m_s: f64,
     /// s: simulated time at the end of the run.
     pub end_time_s: f64,
-}
-
-/// The name of a reason in reports: its `Debug` name in snake_case (`MarkerLost` →
-/// "marker_lost"), so the supervisor's reasons need no second list here.
-pub fn reason_name(reason: &impl std::fmt::Debug) -> String {
-    let mut out = String::new();
-    for (i, c) in format!("{reason:?}").chars().enumerate() {
-        if c.is_ascii_uppercase() {
-            if i > 0 {
-                out.push('_');
-            }
-            out.push(c.to_ascii_lowercase());
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-/// Runs counted by the reason they ended (`outcome_reasons` of the lockstep and SITL reports),
-/// e.g. `{"landed": 97, "marker_lost": 2, "not_acquired": 1}`.
-pub fn outcome_reasons<'a>(
-    runs: impl IntoIterator<Item = &'a RunMetrics>,
-) -> BTreeMap<String, usize> {
-    let mut counts = BTreeMap::new();
-    for r in runs {
-        *counts.entry(r.reason.clone()).or_insert(0) += 1;
-    }
-    counts
 }
 
 /// Median, 95th percentile (nearest rank) and maximum over the runs where a metric exists.
@@ -149,8 +118,8 @@ pub struct CampaignReport {
     pub seed: u64,
     pub success_rate: f64,
     pub outcomes: OutcomeCounts,
-    /// Runs by the reason they ended ([`outcome_reasons`]).
-    pub outcome_reasons: BTreeMap<String, usize>,
+    /// Runs per ending reason ([`outcome_reasons`]).
+    pub outcome_reasons: std::collections::BTreeMap<&'static str, usize>,
     pub ttl_s: Option<Summary>,
     pub final_inplane_error_m: Option<Summary>,
     pub inplane_error_mean_m: Option<Summary>,
@@ -169,6 +138,16 @@ pub struct CampaignReport {
     pub estimator_velocity_rms_m_s: Option<Summary>,
     /// Velocity lag per run, s (the delay best aligning estimated and true velocity).
     pub velocity_lag_s: Option<Summary>,
+}
+
+/// How many runs ended for each reason ([`RunMetrics::reason`]), e.g.
+/// `{"landed": 97, "marker_lost": 2, "not_acquired": 1}`: every failure says why.
+pub fn outcome_reasons(runs: &[RunMetrics]) -> std::collections::BTreeMap<&'static str, usize> {
+    let mut counts = std::collections::BTreeMap::new();
+    for r in runs {
+        *counts.entry(r.reason).or_insert(0) += 1;
+    }
+    counts
 }
 
 /// How many runs ended each way.
@@ -247,9 +226,9 @@ impl CampaignReport {
         let reasons: Vec<String> = self
             .outcome_reasons
             .iter()
-            .map(|(k, v)| format!("{k} {v}"))
+            .map(|(k, n)| format!("{k} {n}"))
             .collect();
-        out.push_str(&format!("by reason: {}\n", reasons.join(", ")));
+        out.push_str(&format!("reasons: {}\n", reasons.join(", ")));
         out.push_str(&format!(
             "{:<32} {:>10} {:>10} {:>10}\n",
             "metric", "median", "p95", "max"

@@ -32,8 +32,14 @@ const IDLE_TICK: Duration = Duration::from_millis(100);
 /// Period of the drain-and-send loop with a client.
 const ACTIVE_TICK: Duration = Duration::from_millis(20);
 
+const LISTEN_OPTION: remora_config::service::ExtraOption = remora_config::service::ExtraOption {
+    key: "listen",
+    value: "IP:PORT",
+    help: "where to serve Foxglove WebSocket (default: [viewer] listen, 127.0.0.1:8765)",
+};
+
 fn main() -> ExitCode {
-    let Some((args, setup)) = remora_config::service::start(NAME, &["listen"]) else {
+    let Some((args, setup)) = remora_config::service::start(NAME, &[LISTEN_OPTION]) else {
         return ExitCode::SUCCESS;
     };
     let listen = args

@@ -6,6 +6,9 @@ Frames: rendered beforehand (not timed) along a slow descent from 2 m to 0.5 m w
 drifting across the image, as in a landing; the marker is in view in every frame. Timed: the
 vision loop's per-frame work, ``service.process`` (detector + sample building), wall time per
 frame (p50/p99/max) and process CPU time over the run; CPU share at 30 Hz = CPU s per frame x 30.
+Beside it, on the same frames in the same run, plain OpenCV (``plain_opencv``): ArucoDetector
+with its defaults and CORNER_REFINE_SUBPIX, undistortPoints, solvePnP IPPE_SQUARE — the baseline
+the issue compared against.
 """
 
 from __future__ import annotations
@@ -21,7 +24,6 @@ from . import evaluate, geometry, service
 from .detector import Detector
 from .layout import Layout
 from .sources import Captured, Status
-
 
 LAYOUTS = {"single": lambda: Layout.single(0.15), "nested": lambda: Layout.nested(0.15)}
 
@@ -60,13 +62,44 @@ def measure(calib, layout, frames, use_roi):
     )
 
 
+def plain_opencv(calib, layout, frames):
+    """The same figures for plain OpenCV on the same frames (module doc)."""
+    import cv2
+
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    aruco = cv2.aruco.ArucoDetector(layout.aruco_dictionary(), params)
+    marker = layout.markers[0]
+    k, d = calib.camera_matrix, calib.distortion
+    wall, found = [], 0
+    cpu0 = time.process_time()
+    for img in frames:
+        t0 = time.perf_counter()
+        corners, ids, _ = aruco.detectMarkers(img)
+        if ids is not None:
+            for c, i in zip(corners, ids.ravel()):
+                if int(i) == marker.marker_id:
+                    und = cv2.undistortPoints(c.reshape(-1, 1, 2), k, d, P=k)
+                    ok, _, _ = cv2.solvePnP(marker.object_points(), und, k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+                    found += bool(ok)
+                    break
+        wall.append(time.perf_counter() - t0)
+    cpu = time.process_time() - cpu0
+    wall = np.sort(np.asarray(wall)) * 1e3
+    return dict(
+        p50=float(np.percentile(wall, 50)), p99=float(np.percentile(wall, 99)), max=float(wall[-1]),
+        cpu_pct_30hz=100.0 * cpu / len(frames) * 30.0, rate=found / len(frames),
+    )
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m remora_vision.bench")
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--layout", choices=sorted(LAYOUTS), default="single", help="the deck's markers (SITL flies nested)")
     args = ap.parse_args(argv)
-    import cv2
     import os
+
+    import cv2
 
     cv2.setNumThreads(1)  # as the service: one thread, no pool wake-ups per call
     print(f"layout {args.layout}; machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}")
@@ -78,6 +111,9 @@ def main(argv=None) -> int:
             measure(calib, layout, frames[:30], roi)  # warm-up
             m = measure(calib, layout, frames, roi)
             print(f"| {w}×{h} | {'yes' if roi else 'no'} | {100 * m['rate']:.1f} % | {m['p50']:.3f} | {m['p99']:.3f} | {m['max']:.3f} | {m['cpu_pct_30hz']:.1f} |")
+        plain_opencv(calib, layout, frames[:30])  # warm-up
+        m = plain_opencv(calib, layout, frames)
+        print(f"| {w}×{h} plain OpenCV | no | {100 * m['rate']:.1f} % | {m['p50']:.3f} | {m['p99']:.3f} | {m['max']:.3f} | {m['cpu_pct_30hz']:.1f} |")
     return 0
 
 

@@ -46,7 +46,7 @@ impl VehicleConfig {
     }
 }
 
-/// The supervisor: startup, liveness, restarts, and the marker-loss policy (DESIGN.md §6).
+/// The supervisor: startup, liveness, restarts, and the marker-loss policy (docs/supervisor.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SupervisorParams {
@@ -72,6 +72,10 @@ pub struct SupervisorParams {
     /// the estimate: the predicted σ grows with the velocity uncertainty (≈ 0.1 m/s per axis
     /// with the default estimator and camera, ≈ 0.6–0.8 s of blind descent).
     pub blind_error_limit_m: f64,
+    /// Once offboard engages without the marker in view (no tracking estimate yet), the
+    /// Follower holds position (no descent) this long waiting for the Carrier, then control is
+    /// handed back with reason `not_acquired`, s, in [0.001, 600]. Default 20.
+    pub acquire_timeout_s: f64,
     /// A process not ready (first sample out) this long after its start fails the startup, s.
     /// Default 15.
     pub ready_timeout_s: f64,
@@ -94,6 +98,7 @@ impl Default for SupervisorParams {
             marker_abort_s: 3.0,
             safe_height_m: 1.5,
             blind_error_limit_m: 0.25,
+            acquire_timeout_s: 20.0,
             ready_timeout_s: 15.0,
             liveness_timeout_s: 0.5,
             restart_backoff_s: 0.2,
@@ -115,6 +120,7 @@ impl SupervisorParams {
         );
         c.positive("safe_height_m", self.safe_height_m);
         c.positive("blind_error_limit_m", self.blind_error_limit_m);
+        c.in_range("acquire_timeout_s", self.acquire_timeout_s, 1e-3, 600.0);
         c.positive("ready_timeout_s", self.ready_timeout_s);
         c.positive("liveness_timeout_s", self.liveness_timeout_s);
         c.positive("restart_backoff_s", self.restart_backoff_s);

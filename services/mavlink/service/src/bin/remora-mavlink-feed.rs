@@ -19,7 +19,7 @@
 //! them), until `--supervisor-stop-s`. Paced by a WaitSet (no sleeping loop); stops at
 //! `--duration-s` or on SIGINT/SIGTERM, exit 0.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use remora_bus::{Bus, SubscriberOptions, WaitSet, now_ns};
 use remora_core::Vec3;
 use remora_msgs::{
@@ -27,6 +27,16 @@ use remora_msgs::{
     SupervisorState,
 };
 use std::time::Duration;
+
+const USAGE: &str = "\
+remora-mavlink-feed: test helper playing the graph for remora-mavlink over iceoryx2
+usage: remora-mavlink-feed --namespace NS [--duration-s S] [--rate-hz HZ]
+         [--command-start-s S] [--command-stop-s S] [--rate-flu X,Y,Z] [--thrust-specific A]
+         [--land-at-s S] [--stale-by-s S] [--nan-every N]
+         [--supervisor none|standby|offboard|hold|abort|hand_back] [--supervisor-stop-s S]
+         [--watch] [--version] [--help]
+  publishes a scripted rate_thrust stream (body rate FLU, rad/s; specific thrust, m/s^2) and
+  supervisor_command at 20 Hz; --watch prints follower_state / autopilot_status as JSON lines";
 
 struct Script {
     namespace: String,
@@ -45,15 +55,7 @@ struct Script {
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("--rate-flu wants x,y,z numbers (got {s:?})"))?;
-    if v.len() != 3 {
-        bail!("--rate-flu wants exactly 3 numbers x,y,z (got {s:?})");
-    }
-    Ok(Vec3::new(v[0], v[1], v[2]))
+    remora_core::math::parse_vec3(s).map_err(|e| anyhow::anyhow!("--rate-flu {e}"))
 }
 
 fn parse_args() -> Result<Script> {
@@ -101,8 +103,12 @@ fn parse_args() -> Result<Script> {
                 }
             }
             Long("watch") => s.watch = true,
-            Long("help") => {
-                println!("see the module documentation of remora-mavlink-feed.rs");
+            Long("help") | Short('h') => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            Long("version") => {
+                println!("remora-mavlink-feed {}", env!("CARGO_PKG_VERSION"));
                 std::process::exit(0);
             }
             _ => return Err(arg.unexpected().into()),
