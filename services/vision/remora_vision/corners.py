@@ -40,10 +40,13 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
     small, no contrast, a side leaving the image). `corners_px`: distorted image corners of one
     marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits). The
     profiles of the first pass are centred on ArUco's sides (≈ 0.2–0.4 px inside), those of the
-    next passes on the sides found before. The standard deviation comes from the scatter of the
+    next passes (when a cell is under 4 px) on the sides found before. The standard deviation comes from the scatter of the
     edge points about their lines (rms r over n points, extrapolated from the middle of a side
     to its ends: r √(8.3 / n)), averaged over the sides."""
     c = np.asarray(corners_px, np.float64).reshape(4, 2)
+    side = min(float(np.hypot(*(c[(i + 1) % 4] - c[i]))) for i in range(4))
+    if side / cells >= 4.0:
+        passes = 1  # cells of 4 px and more: ArUco's offset is well within the first profiles
     for _ in range(passes):
         found = _edges(gray, c, cells, k, dist)
         if found is None:
@@ -51,6 +54,13 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
         und, sigma = found
         c = _distort(und, k, dist)
     return und, sigma
+
+
+def _quantile(x: np.ndarray, q: float) -> float:
+    """The q-quantile of `x` (nearest rank; cheaper than np.percentile on these small arrays)."""
+    flat = x.ravel()
+    k = min(len(flat) - 1, int(q * len(flat)))
+    return float(np.partition(flat, k)[k])
 
 
 def _distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
@@ -88,27 +98,29 @@ def _edges(gray, c, cells, k, dist):
         prof = cv2.remap(gray, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR).astype(np.float64)
         # the black and white levels of this side: the profiles' extremes (at far range a
         # profile is barely longer than the blur, its own ends are not yet at the plateaus)
-        dark = np.percentile(prof[:, : PROFILE_SAMPLES // 4], 10)
-        light = np.percentile(prof[:, -(PROFILE_SAMPLES // 4) :], 90)
+        dark = _quantile(prof[:, : PROFILE_SAMPLES // 4], 0.1)
+        light = _quantile(prof[:, -(PROFILE_SAMPLES // 4) :], 0.9)
         if light - dark < 20.0:
             return None
         f = (prof - dark) / (light - dark) - 0.5  # < 0 inside, > 0 outside
-        edge = []
-        for j, row in enumerate(f):
-            idx = np.flatnonzero((row[:-1] < 0) & (row[1:] >= 0))
-            if len(idx) != 1:  # no single crossing: noise or a bit of the pattern
-                continue
-            t = idx[0] + row[idx[0]] / (row[idx[0]] - row[idx[0] + 1])
-            off = o[0] + t * (o[1] - o[0])
-            edge.append(a + s[j] * d + off * n)
+        # one half-way crossing per profile (none or several: noise or a bit of the pattern)
+        up = (f[:, :-1] < 0) & (f[:, 1:] >= 0)
+        single = up.sum(axis=1) == 1
+        rows = np.flatnonzero(single)
+        idx = np.argmax(up[rows], axis=1)
+        f0, f1 = f[rows, idx], f[rows, idx + 1]
+        off = o[0] + (idx + f0 / (f0 - f1)) * (o[1] - o[0])
+        edge = a + s[rows, None] * d + off[:, None] * n
         if len(edge) < 3:
             return None
-        e = np.asarray(edge)
+        e = edge
         if dist is not None and np.any(dist):
             e = cv2.undistortPoints(e.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
         mean = e.mean(axis=0)
-        _, _, vt = np.linalg.svd(e - mean)
-        normal = vt[1]
+        q = e - mean
+        sxx, syy, sxy = q[:, 0] @ q[:, 0], q[:, 1] @ q[:, 1], q[:, 0] @ q[:, 1]
+        theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # direction of the line (largest spread)
+        normal = np.array([-np.sin(theta), np.cos(theta)])
         resid = (e - mean) @ normal
         var_end = 8.3 * float(np.mean(resid**2)) * len(e) / max(1, len(e) - 2) / len(e)
         lines.append((normal, float(normal @ mean), var_end))
