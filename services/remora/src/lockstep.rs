@@ -107,7 +107,6 @@ struct Graph<'a> {
     g_estimate: Latest<CarrierEstimate>,
     g_state: Latest<remora_msgs::FollowerState>,
     g_command: Latest<SupervisorCommand>,
-    g_last_origin_ns: u64,
     // control's subscriptions
     c_reference: Option<VelocityReference>,
     c_status: Option<AutopilotStatus>,
@@ -232,8 +231,7 @@ impl Graph<'_> {
             t.carrier_velocity_m_s,
         );
         self.supervisor.receive(Sample::CarrierEstimate(e), now);
-        let origin = e.header.origin_ns;
-        let new_capture = origin != 0 && origin != self.g_last_origin_ns;
+        let new_capture = self.guidance.is_new_capture(&e);
         self.g_estimate.set(e, e.header.stamp_ns);
         if new_capture {
             self.counts.guidance_new_capture_steps += 1;
@@ -244,9 +242,6 @@ impl Graph<'_> {
     /// One guidance step on its fresh inputs (tick or new capture).
     fn guidance_step(&mut self, now: u64) {
         let fresh_estimate = self.g_estimate.fresh(now).copied();
-        if let Some(e) = &fresh_estimate {
-            self.g_last_origin_ns = e.header.origin_ns;
-        }
         let (_, reference) = self.guidance.step(
             self.g_command.fresh(now),
             self.g_state.fresh(now),
@@ -349,7 +344,6 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
         g_estimate: Latest::new(ns(limits.carrier_estimate_max_age_s)),
         g_state: Latest::new(ns(limits.follower_state_max_age_s)),
         g_command: Latest::new(ns(limits.supervisor_command_max_age_s)),
-        g_last_origin_ns: 0,
         c_reference: None,
         c_status: None,
         command: RateThrustCommand::from_specific_thrust(

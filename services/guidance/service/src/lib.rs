@@ -219,6 +219,8 @@ pub struct GuidanceService {
     /// Deck height (ENU z, m) and origin_ns of the last usable estimate.
     last_deck: Option<(f64, u64)>,
     aborting: bool,
+    /// Capture (`origin_ns`) of the newest estimate a step has used, 0 before any.
+    last_origin_ns: u64,
 }
 
 impl GuidanceService {
@@ -227,7 +229,15 @@ impl GuidanceService {
             guidance: Guidance::new(params),
             last_deck: None,
             aborting: false,
+            last_origin_ns: 0,
         }
+    }
+
+    /// Whether `estimate` carries a capture no step has used yet: guidance then steps at once,
+    /// without waiting for its tick (the estimator publishes right after each fusion).
+    pub fn is_new_capture(&self, estimate: &CarrierEstimate) -> bool {
+        let origin = estimate.header.origin_ns;
+        origin != 0 && origin != self.last_origin_ns
     }
 
     pub fn guidance(&self) -> &Guidance {
@@ -256,6 +266,7 @@ impl GuidanceService {
     ) -> (Decision, Option<VelocityReference>) {
         if let Some(e) = estimate {
             self.note_estimate(e);
+            self.last_origin_ns = e.header.origin_ns;
         }
         let decision = decide(command, follower, estimate);
         let out = match (decision, command, follower) {
@@ -536,7 +547,9 @@ mod tests {
             Vec3::x(),
         );
         let c = command(SupervisorState::Offboard, false, false);
+        assert!(s.is_new_capture(&e));
         let (d, msg) = s.step(Some(&c), Some(&f), Some(&e));
+        assert!(!s.is_new_capture(&e), "a step used that capture");
         assert_eq!(d, Decision::Track { hold: false });
         let msg = msg.unwrap();
         assert_eq!(msg.header.stamp_ns, 100 * MS);

@@ -79,8 +79,6 @@ fn run(config: &Config) -> Result<()> {
     let mut last_decision: Option<Decision> = None;
     let mut last_mode = law.guidance().mode();
     let mut rejection_log = RejectionLog::new(REPORT_EVERY_NS, now_ns());
-    // capture (origin_ns) of the newest estimate a step has used
-    let mut last_origin_ns = 0;
     loop {
         watchdog.kick();
         let wake = waiter.wait()?;
@@ -92,8 +90,7 @@ fn run(config: &Config) -> Result<()> {
         if let Some(rx) = estimates.latest()?
             && gates[0].admit(&rx, now).is_ok()
         {
-            let origin = rx.sample.header.origin_ns;
-            new_capture = origin != 0 && origin != last_origin_ns;
+            new_capture = law.is_new_capture(&rx.sample);
             estimate.set(rx.sample, rx.sample.header.stamp_ns);
         }
         if let Some(rx) = states.latest()?
@@ -111,9 +108,6 @@ fn run(config: &Config) -> Result<()> {
         }
         let now = now_ns();
         let fresh_estimate = estimate.fresh(now);
-        if let Some(e) = fresh_estimate {
-            last_origin_ns = e.header.origin_ns;
-        }
         let (decision, reference) = law.step(command.fresh(now), state.fresh(now), fresh_estimate);
         if let Some(reference) = reference {
             let seq = references.publish(reference)?;
