@@ -377,7 +377,15 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
                 let frame = if marker_lost(scenario, m.capture_t_s) {
                     MarkerMeasurement::no_detection(header)
                 } else {
-                    MarkerMeasurement::detection(header, 0, &m.marker_camera_m, 0.0, 0.0, 0)
+                    MarkerMeasurement::detection(
+                        header,
+                        0,
+                        &m.marker_camera_m,
+                        &m.covariance_camera_m2,
+                        0.0,
+                        0.0,
+                        0,
+                    )
                 };
                 published = g.publish_marker(frame, now);
             }
