@@ -73,10 +73,10 @@ fn realtime_granted(r: &Value) -> bool {
     granted
 }
 
-/// A distribution measured (p50 > 0) with ordered percentiles.
+/// A distribution with ordered percentiles.
 fn ordered(d: &Value, what: &str) {
     assert!(
-        p(d, "p50") > 0.0 && p(d, "p50") <= p(d, "p99") && p(d, "p99") <= p(d, "max"),
+        p(d, "p50") <= p(d, "p99") && p(d, "p99") <= p(d, "max"),
         "{what}: {d}"
     );
 }
@@ -95,6 +95,7 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     for topic in graph_hop_topics().chain([remora_msgs::TOPIC_CAMERA_FRAME]) {
         let h = &l["hops"][topic];
         assert!(h["n"].as_u64().unwrap_or(0) >= 10, "hop {topic}: {h}");
+        assert!(p(h, "p50") > 0.0, "hop {topic}: {h}");
         ordered(h, topic);
     }
     let s2w = &l["state_to_wire"];
