@@ -152,6 +152,7 @@ fn marker(i: usize) -> MarkerMeasurement {
     MarkerMeasurement {
         header: Header::stamped(now_ns(), 1_000 + i as u64),
         position_camera_m: [0.01 * i as f64, -0.02, 1.5],
+        covariance_camera_m2: [1e-6, 2e-7, 0.0, 2e-7, 1e-6, 0.0, 0.0, 0.0, 4e-5],
         reprojection_error_px: 0.25,
         quality: 0.5,
         marker_id: 7,
@@ -344,9 +345,20 @@ fn every_sample_is_recorded_field_for_field_in_order() {
     }
     assert_eq!(log.stats().unwrap().lost(TOPIC_CAMERA_FRAME), 0);
 
-    assert_eq!(log.len(), 5 * N + FRAMES);
-    let times: Vec<u64> = log.records().map(|r| r.log_time_ns).collect();
+    // the samples, and beside them the Foxglove channels derived from them (topics "/…")
+    let samples = || log.records().filter(|r| !r.topic.starts_with('/'));
+    assert_eq!(samples().count(), 5 * N + FRAMES);
+    let times: Vec<u64> = samples().map(|r| r.log_time_ns).collect();
     assert!(times.windows(2).all(|w| w[0] <= w[1]), "log-time order");
+    for topic in [
+        "/tf",
+        "/metrics",
+        "/scene",
+        "/camera/annotations",
+        "/events",
+    ] {
+        assert!(log.records().any(|r| r.topic == topic), "{topic}");
+    }
     let (topic, _, _, value) = log
         .iter()
         .find(|(t, ..)| *t == TOPIC_FOLLOWER_STATE)
@@ -474,7 +486,11 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
 
     // the mcap crate's strict readers accept it: magic at both ends, summary, indexes
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
-    assert_eq!(summary.channels.len(), remora_msgs::ALL_TOPICS.len());
+    let foxglove = remora_recorder::foxglove::CHANNELS.len();
+    assert_eq!(
+        summary.channels.len(),
+        remora_msgs::ALL_TOPICS.len() + foxglove
+    );
     let names: Vec<&str> = summary
         .metadata_indexes
         .iter()
@@ -482,12 +498,19 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
         .collect();
     assert!(names.contains(&"remora.stats") && names.contains(&"remora.recording"));
     let stats = summary.stats.as_ref().unwrap();
-    assert_eq!(stats.message_count, 8);
-    assert_eq!(stats.channel_count as usize, remora_msgs::ALL_TOPICS.len());
+    assert_eq!(
+        stats.channel_count as usize,
+        remora_msgs::ALL_TOPICS.len() + foxglove
+    );
     let mut topics = Vec::new();
+    let mut derived = 0;
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         let channel = &message.channel;
+        if channel.topic.starts_with('/') {
+            derived += 1; // the Foxglove channels: tests in src/foxglove.rs and tests/foxglove
+            continue;
+        }
         assert_eq!(channel.message_encoding, "json");
         let schema = channel.schema.as_ref().expect("every channel has a schema");
         assert_eq!(schema.encoding, "jsonschema");
@@ -497,7 +520,13 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
             "{}",
             channel.topic
         );
-        assert!(schema.name.starts_with("remora.") && schema.name.ends_with(".v1"));
+        let version = schema.name.rsplit_once(".v").map(|(_, v)| v);
+        assert!(
+            schema.name.starts_with("remora.")
+                && version.is_some_and(|v| v.parse::<u32>().is_ok_and(|n| n >= 1)),
+            "{} is a versioned type name",
+            schema.name
+        );
         let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
         assert_eq!(schema["type"], "object");
@@ -516,6 +545,7 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
         .collect();
     expected.sort();
     assert_eq!(topics, expected, "one message on each sample channel");
+    assert_eq!(stats.message_count, 8 + derived);
 
     let log = FlightLog::open(&path).unwrap();
     for topic in remora_msgs::ALL_TOPICS {

@@ -23,9 +23,13 @@ const SIM_USAGE: &str =
       scenario's seed). Prints a table, or one JSON object with --json.";
 const SITL_USAGE: &str =
     "  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
-              [--link-proxy SIM_PORT:BRIDGE_PORT] [--viewer IP:PORT] [--json]
+              [--link-proxy SIM_PORT:BRIDGE_PORT] [--viewer IP:PORT]
+              [--autopilot builtin|ardupilot] [--json]
       Real-time SITL: the whole process graph against the simulated autopilot, supervised by
       this process; ends with the landing report of one run. Exit 0 if it landed.
+      --autopilot ardupilot: ArduCopter SITL (scripts/ardupilot-sitl finds it) flies the
+      Follower and its ship (SIM_SHIP_*) is the Carrier, on the scenario's circle (default:
+      builtin, remora's PX4-like simulator).
       --link-proxy: the simulated autopilot sends to 127.0.0.1:SIM_PORT, the bridge listens on
       127.0.0.1:BRIDGE_PORT; a proxy in between (tests/faults) forwards and checks the link.
       --viewer: also run remora-viewer, the live Foxglove WebSocket view, on IP:PORT
@@ -263,6 +267,7 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
         run_dir: None,
         link_proxy: None,
         viewer: None,
+        ardupilot: false,
     };
     let mut json = false;
     let mut scenario = None;
@@ -279,6 +284,14 @@ fn sitl(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                     .and_then(|(a, b)| Some((a.parse().ok()?, b.parse().ok()?)))
                     .with_context(|| format!("--link-proxy SIM_PORT:BRIDGE_PORT (got {v:?})"))?;
                 opts.link_proxy = Some(ports);
+            }
+            Long("autopilot") => {
+                let v = parser.value()?.string()?;
+                opts.ardupilot = match v.as_str() {
+                    "builtin" => false,
+                    "ardupilot" => true,
+                    _ => bail!("--autopilot: must be \"builtin\" or \"ardupilot\" (got {v:?})"),
+                };
             }
             Long("viewer") => {
                 let v = parser.value()?.string()?;
