@@ -18,6 +18,7 @@ import time
 import uuid
 
 import pytest
+
 from deploylib import VERSION
 
 QEMU = ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"]

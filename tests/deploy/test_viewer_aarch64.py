@@ -9,6 +9,7 @@ import subprocess
 import uuid
 
 import websocket
+
 from deploylib import VERSION
 
 QEMU = ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"]

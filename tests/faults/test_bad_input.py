@@ -10,8 +10,9 @@ services/mavlink/tests/fuzz_parser.rs (the MAVLink receive path).
 
 import subprocess
 
-import faultlib
 import pytest
+
+import faultlib
 
 
 def remora(*args, timeout=60):

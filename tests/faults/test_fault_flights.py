@@ -19,6 +19,7 @@ import re
 import time
 
 import pytest
+
 from faultlib import FAILSAFE_S, fly
 
 SAFE_OUTCOMES = ("landed", "aborted")

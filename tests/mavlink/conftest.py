@@ -4,6 +4,7 @@ they share are in mavlink_peer.py."""
 import signal
 
 import pytest
+
 from mavlink_peer import WATCHDOG_S, free_udp_port
 
 

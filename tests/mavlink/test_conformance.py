@@ -18,6 +18,7 @@ import socket
 import subprocess
 
 import pytest
+
 from mavlink_peer import (
     ARMED,
     MAV_CMD_COMPONENT_ARM_DISARM,

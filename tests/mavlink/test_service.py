@@ -24,6 +24,7 @@ import time
 import uuid
 
 import pytest
+
 from mavlink_peer import (
     ARMED,
     MAV_CMD_COMPONENT_ARM_DISARM,

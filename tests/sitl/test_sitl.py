@@ -6,6 +6,7 @@ Each flight takes 10-20 s of real time. Unique namespace per flight (remora sitl
 """
 
 import json
+import re
 import subprocess
 from pathlib import Path
 

@@ -1328,7 +1328,9 @@ mod tests {
                         h(k / 7 + 1, ns),
                         3,
                         &remora_core::Vec3::new(0.05, -0.02, 0.5),
-                        &remora_core::Mat3::from_diagonal(&remora_core::Vec3::new(1e-6, 1e-6, 1e-4)),
+                        &remora_core::Mat3::from_diagonal(&remora_core::Vec3::new(
+                            1e-6, 1e-6, 1e-4,
+                        )),
                         0.3,
                         0.9,
                         0,

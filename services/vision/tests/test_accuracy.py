@@ -8,6 +8,7 @@ error stay within the bounds below. The numbers themselves go to the README
 
 import numpy as np
 import pytest
+
 from remora_vision import evaluate
 from remora_vision.layout import Layout
 

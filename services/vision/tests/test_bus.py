@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+
 from remora_vision import _bus
 from vision_paths import ROOT, echo_binary
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+
 from remora_vision import config
 from vision_paths import ROOT
 

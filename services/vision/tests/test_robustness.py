@@ -4,6 +4,7 @@
 import cv2
 import numpy as np
 import pytest
+
 from remora_vision import calibration, evaluate, service, sources
 from remora_vision.calibration import Calibration, CalibrationError
 from remora_vision.detector import Detector
