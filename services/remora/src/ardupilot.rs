@@ -539,6 +539,13 @@ impl ArdupilotSitl {
     }
 }
 
+impl Drop for ArdupilotSitl {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.kill();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -559,12 +566,5 @@ mod tests {
             home_with_heading(-std::f64::consts::FRAC_PI_4),
             format!("{HOME},135")
         );
-    }
-}
-
-impl Drop for ArdupilotSitl {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        self.kill();
     }
 }

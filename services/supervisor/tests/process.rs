@@ -94,6 +94,7 @@ impl Feed {
                     Header::stamped(capture, capture),
                     0,
                     &Vec3::new(0.0, 0.0, 2.0),
+                    &Mat3::zeros(),
                     0.1,
                     1.0,
                     0,
