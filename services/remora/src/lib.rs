@@ -6,6 +6,7 @@
 //! - [`latency`], [`procstat`], [`flight`]: latency chain, CPU/memory and `remora report LOG`.
 
 pub mod ardupilot;
+pub mod envelope;
 pub mod estimator_metrics;
 pub mod flight;
 pub mod landing;

@@ -94,7 +94,7 @@ impl Feed {
                     Header::stamped(capture, capture),
                     0,
                     &Vec3::new(0.0, 0.0, 2.0),
-                    &Mat3::zeros(),
+                    &(Mat3::identity() * 1e-4),
                     0.1,
                     1.0,
                     0,
