@@ -13,6 +13,7 @@ import subprocess
 import threading
 
 import pytest
+
 from aplib import ROOT, SCENARIOS, fly, release_binary, scenario_with, sitl_binary
 
 ARDUPILOT_RC_IN_PORT = 5501  # AP_RCProtocol_UDP binds 0.0.0.0:5501 (+10·instance), hard-coded
