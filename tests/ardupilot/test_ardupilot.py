@@ -16,7 +16,6 @@ import pytest
 
 from aplib import ROOT, SCENARIOS, fly, release_binary, scenario_with, sitl_binary
 
-ARDUPILOT_RC_IN_PORT = 5501  # AP_RCProtocol_UDP binds 0.0.0.0:5501 (+10·instance), hard-coded
 
 
 def test_the_script_finds_a_binary_or_names_the_three_ways(tmp_path):
@@ -119,10 +118,10 @@ def test_lands_on_ardupilots_ship(tmp_path, name):
         f = fly(tmp_path, SCENARIOS / f"{name}.toml")
     print(f"{name}: {f.describe()}")
     assert_landed_by_ardupilot(f)
-    # Every socket of ArduPilot and remora is on loopback, but ArduPilot's RC input.
+    # Every socket of ArduPilot and remora is on loopback, ArduPilot's RC input (bound to
+    # 0.0.0.0:5501 in its source) included: remora runs it with the loopback-bind shim.
     assert any(s[2] == "arducopter" for s in watch.sockets), watch.sockets
-    public = [s for s in watch.sockets
-              if not s[1].startswith("127.0.0.1:") and s[1] != f"0.0.0.0:{ARDUPILOT_RC_IN_PORT}"]
+    public = [s for s in watch.sockets if not s[1].startswith("127.0.0.1:")]
     assert public == [], public
 
 

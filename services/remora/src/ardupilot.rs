@@ -12,8 +12,10 @@
 //! offboard (the bridge: GUIDED) as in any flight. During the flight a thread reads the setup
 //! link and records ArduPilot's mode changes, arming and STATUSTEXTs for the report.
 //!
-//! The SITL's RC-input socket (UDP 5501) is bound to 0.0.0.0 by ArduPilot's source
-//! (`AP_RCProtocol_UDP`), with no option to change it: the one socket not on loopback.
+//! ArduPilot's source binds its RC-input socket (UDP 5501, `AP_RCProtocol_UDP`) to 0.0.0.0 with
+//! no option to change it: `arducopter` runs with an `LD_PRELOAD` shim
+//! (`ardupilot-loopback-bind.c`, compiled with `cc` into the scratch folder) that turns every
+//! wildcard bind into a loopback bind, so nothing the SITL starts listens beyond this host.
 
 use anyhow::{Context, Result, anyhow, bail};
 use remora_config::{Config, Scenario};
@@ -33,6 +35,36 @@ use std::time::{Duration, Instant};
 
 /// The project's parameter file for ArduCopter SITL (loaded with `--defaults`).
 pub const PARAMETERS: &str = include_str!("../ardupilot-sitl.parm");
+
+/// The `LD_PRELOAD` shim's source: bind(2) to the wildcard address → the loopback address.
+const LOOPBACK_BIND_C: &str = include_str!("../ardupilot-loopback-bind.c");
+
+/// Compiles the loopback-bind shim into `dir` with `$CC` (default `cc`); its path.
+fn loopback_bind_shim(dir: &Path) -> Result<PathBuf> {
+    let source = dir.join("loopback-bind.c");
+    let shim = dir.join("loopback-bind.so");
+    std::fs::write(&source, LOOPBACK_BIND_C)?;
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".to_string());
+    let out = Command::new(&cc)
+        .args(["-shared", "-fPIC", "-O2", "-o"])
+        .arg(&shim)
+        .arg(&source)
+        .arg("-ldl")
+        .output()
+        .with_context(|| {
+            format!(
+                "compiling the loopback-bind shim with {cc:?} (a C compiler is needed to keep \
+                 ArduPilot's sockets on loopback; set CC)"
+            )
+        })?;
+    if !out.status.success() {
+        bail!(
+            "compiling the loopback-bind shim with {cc:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(shim)
+}
 /// The SITL home's latitude, longitude (deg) and altitude (m): ArduPilot's CMAC field.
 pub const HOME: &str = "-35.363262,149.165237,584";
 
@@ -294,8 +326,10 @@ pub fn start(
         ..MavlinkParams::default()
     };
     let link = Link::open(&setup_params).map_err(|e| anyhow!("setup link: {e}"))?;
+    let shim = loopback_bind_shim(&scratch)?;
     let child = Command::new(&binary)
         .args(&args)
+        .env("LD_PRELOAD", &shim)
         .current_dir(&scratch)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
