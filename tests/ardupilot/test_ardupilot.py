@@ -17,7 +17,6 @@ import pytest
 from aplib import ROOT, SCENARIOS, fly, release_binary, scenario_with, sitl_binary
 
 
-
 def test_the_script_finds_a_binary_or_names_the_three_ways(tmp_path):
     path = sitl_binary()
     assert os.access(path, os.X_OK), path

@@ -8,6 +8,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+
 from remora_vision import evaluate, geometry
 from remora_vision.corners import edge_corners
 from remora_vision.detector import FLAG_AT_BORDER, Detector
