@@ -39,7 +39,13 @@ fn main() {
             .map(|n| n.get())
             .unwrap_or(1)
     );
-    for model in [ModelKind::Cv, ModelKind::Ca, ModelKind::Ct, ModelKind::Imm] {
+    for model in [
+        ModelKind::Cv,
+        ModelKind::Ca,
+        ModelKind::Ct,
+        ModelKind::Imm,
+        ModelKind::ImmCa,
+    ] {
         let mut f = CarrierFilter::new(EstimatorParams {
             model,
             ..EstimatorParams::default()

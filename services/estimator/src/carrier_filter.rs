@@ -6,7 +6,10 @@ use crate::estimator::{
 };
 use crate::filter::{Imm, Kalman};
 use crate::history::{FollowerSample, HistoryError};
-use crate::model::{ConstantAcceleration, ConstantVelocity, CoordinatedTurn, StraightWithTurnRate};
+use crate::model::{
+    ConstantAcceleration, ConstantVelocity, CoordinatedTurn, StraightWithAcceleration,
+    StraightWithTurnRate,
+};
 use crate::params::{EstimatorParams, ModelKind};
 use remora_core::check::InvalidValues;
 
@@ -16,6 +19,8 @@ pub type CaEstimator = Estimator<Kalman<ConstantAcceleration, 9>>;
 pub type CtEstimator = Estimator<Kalman<CoordinatedTurn, 7>>;
 /// The IMM of constant velocity and coordinated turn, state [x, v, ω] per mode.
 pub type ImmEstimator = Estimator<Imm<StraightWithTurnRate, CoordinatedTurn, 7>>;
+/// The IMM of constant velocity and constant acceleration, state [x, v, a] per mode.
+pub type ImmCaEstimator = Estimator<Imm<StraightWithAcceleration, ConstantAcceleration, 9>>;
 
 /// The Carrier estimator with the model of `params.model`. Every variant has the same
 /// latency-exact fusion, gate, re-initialisation and status; only the prediction differs.
@@ -32,6 +37,8 @@ pub enum CarrierFilter {
     Ct(CtEstimator),
     /// IMM of CV and CT.
     Imm(ImmEstimator),
+    /// IMM of CV and CA.
+    ImmCa(ImmCaEstimator),
 }
 
 /// Calls `$body` with `$e` bound to the inner estimator, whatever the variant.
@@ -42,6 +49,7 @@ macro_rules! each {
             CarrierFilter::Ca($e) => $body,
             CarrierFilter::Ct($e) => $body,
             CarrierFilter::Imm($e) => $body,
+            CarrierFilter::ImmCa($e) => $body,
         }
     };
 }
@@ -51,6 +59,14 @@ fn cv_model(p: &EstimatorParams) -> ConstantVelocity {
     ConstantVelocity {
         q_v: p.q_v,
         nominal_dt_s: p.nominal_dt_s(),
+    }
+}
+
+/// The constant-acceleration model of `p`.
+fn ca_model(p: &EstimatorParams) -> ConstantAcceleration {
+    ConstantAcceleration {
+        jerk_psd: p.ca.jerk_psd_m2_s5,
+        initial_accel_var: p.ca.initial_accel_std_m_s2.powi(2),
     }
 }
 
@@ -70,10 +86,7 @@ impl CarrierFilter {
         Ok(match params.model {
             ModelKind::Cv => CarrierFilter::Cv(crate::CarrierEstimator::new(params)?),
             ModelKind::Ca => {
-                let model = ConstantAcceleration {
-                    jerk_psd: params.ca.jerk_psd_m2_s5,
-                    initial_accel_var: params.ca.initial_accel_std_m_s2.powi(2),
-                };
+                let model = ca_model(&params);
                 CarrierFilter::Ca(Estimator::with_model(params, model)?)
             }
             ModelKind::Ct => {
@@ -97,6 +110,19 @@ impl CarrierFilter {
                 };
                 CarrierFilter::Imm(Estimator::with_filter(params, filter)?)
             }
+            ModelKind::ImmCa => {
+                let ca = ca_model(&params);
+                let filter = Imm {
+                    a: StraightWithAcceleration {
+                        cv: cv_model(&params),
+                        accel_var: ca.initial_accel_var,
+                    },
+                    b: ca,
+                    transition_per_s: params.imm.transition_per_s,
+                    initial_probabilities: params.imm.initial_probabilities,
+                };
+                CarrierFilter::ImmCa(Estimator::with_filter(params, filter)?)
+            }
         })
     }
 
@@ -107,6 +133,7 @@ impl CarrierFilter {
             CarrierFilter::Ca(_) => ModelKind::Ca,
             CarrierFilter::Ct(_) => ModelKind::Ct,
             CarrierFilter::Imm(_) => ModelKind::Imm,
+            CarrierFilter::ImmCa(_) => ModelKind::ImmCa,
         }
     }
 
@@ -151,11 +178,12 @@ impl CarrierFilter {
         }
     }
 
-    /// The IMM's mode probabilities [CV, CT] at the filter time, if this is an IMM and it is
-    /// initialised.
+    /// The IMM's mode probabilities ([CV, CT] or [CV, CA]) at the filter time, if this is an
+    /// IMM and it is initialised.
     pub fn mode_probabilities(&self) -> Option<[f64; 2]> {
         match self {
             CarrierFilter::Imm(e) => e.state().map(|(_, s)| s.probabilities),
+            CarrierFilter::ImmCa(e) => e.state().map(|(_, s)| s.probabilities),
             _ => None,
         }
     }

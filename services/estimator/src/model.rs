@@ -289,9 +289,86 @@ impl MotionModel<7> for StraightWithTurnRate {
     }
 }
 
+/// The paper's constant velocity on the constant-acceleration state [x_t, v_t, a_t] (9), for
+/// the CV/CA IMM: position and velocity as [`ConstantVelocity`]; the acceleration does not move
+/// the Carrier in this mode and is forgotten at each step (a⁺ = 0, variance
+/// `accel_var`), so that a switch to the CA mode starts from an open acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StraightWithAcceleration {
+    /// The constant-velocity part.
+    pub cv: ConstantVelocity,
+    /// Variance (m²/s⁴, per axis) the acceleration is reset to at each step.
+    pub accel_var: f64,
+}
+
+impl MotionModel<9> for StraightWithAcceleration {
+    fn predict(&self, x: &SVector<f64, 9>, dt_s: f64) -> (SVector<f64, 9>, SMatrix<f64, 9, 9>) {
+        let mut f = constant_velocity_transition::<9>(dt_s);
+        for i in 6..9 {
+            f[(i, i)] = 0.0;
+        }
+        (f * x, f)
+    }
+
+    fn process_noise(&self, x: &SVector<f64, 9>, dt_s: f64) -> SMatrix<f64, 9, 9> {
+        let mut m = SMatrix::<f64, 9, 9>::zeros();
+        m.fixed_view_mut::<6, 6>(0, 0).copy_from(
+            &self
+                .cv
+                .process_noise(&x.fixed_rows::<6>(0).into_owned(), dt_s),
+        );
+        for i in 6..9 {
+            m[(i, i)] = self.accel_var;
+        }
+        m
+    }
+
+    fn initial(
+        &self,
+        position_enu_m: &Vec3,
+        position_var_m2: f64,
+        velocity_var_m2_s2: f64,
+    ) -> (SVector<f64, 9>, SMatrix<f64, 9, 9>) {
+        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
+        for i in 6..9 {
+            p[(i, i)] = self.accel_var;
+        }
+        (x, p)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cv_with_acceleration_moves_at_constant_velocity_and_forgets_the_acceleration() {
+        // GIVEN the IMM's CV mode on the CA state, a state with a non-zero acceleration
+        let m = StraightWithAcceleration {
+            cv: ConstantVelocity {
+                q_v: 1e-4,
+                nominal_dt_s: 0.01,
+            },
+            accel_var: 0.25,
+        };
+        let x =
+            SVector::<f64, 9>::from_column_slice(&[1.0, 2.0, 3.0, 0.5, -0.2, 0.1, 4.0, 4.0, 4.0]);
+        // WHEN predicted 0.1 s
+        let (xp, f) = m.predict(&x, 0.1);
+        // THEN position moved by v·dt only (the acceleration does not act), velocity held,
+        // the acceleration forgotten (0 with variance accel_var), F the Jacobian of predict
+        let expect = [1.05, 1.98, 3.01, 0.5, -0.2, 0.1, 0.0, 0.0, 0.0];
+        for (k, e) in expect.iter().enumerate() {
+            assert!((xp[k] - e).abs() < 1e-12, "state {k}: {} vs {e}", xp[k]);
+        }
+        assert!((f * x - xp).norm() < 1e-12);
+        let q = m.process_noise(&x, 0.1);
+        for i in 6..9 {
+            assert_eq!(q[(i, i)], 0.25);
+        }
+        let cv_q = m.cv.process_noise(&x.fixed_rows::<6>(0).into_owned(), 0.1);
+        assert_eq!(q.fixed_view::<6, 6>(0, 0).into_owned(), cv_q);
+    }
 
     #[test]
     fn cv_prediction_is_the_papers() {

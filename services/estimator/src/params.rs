@@ -26,6 +26,12 @@ pub enum ModelKind {
     /// CT on circles, CV's response to speed changes (docs/estimator-models.md).
     #[default]
     Imm,
+    /// Interacting multiple models: CV (noise `q_v`, the acceleration forgotten) and CA (noise
+    /// `[estimator.ca]`) on the state [x, v, a] (9), mixed by `[estimator.imm]`'s
+    /// `transition_per_s` and `initial_probabilities` ([CV, CA]): CA's response to manoeuvres
+    /// (corners, speed changes, climbs) with CV's quiet on steady motion.
+    #[serde(rename = "imm-ca")]
+    ImmCa,
 }
 
 impl ModelKind {
@@ -36,6 +42,7 @@ impl ModelKind {
             ModelKind::Ca => "ca",
             ModelKind::Ct => "ct",
             ModelKind::Imm => "imm",
+            ModelKind::ImmCa => "imm-ca",
         }
     }
 }
@@ -90,7 +97,8 @@ impl Default for CoordinatedTurnParams {
 }
 
 /// `[estimator.imm]`: the interacting-multiple-model filter of the CV and CT modes (in this
-/// order in every array).
+/// order in every array); `"imm-ca"` uses `transition_per_s` and `initial_probabilities` for its
+/// CV and CA modes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImmParams {
@@ -179,7 +187,7 @@ impl ImmParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EstimatorParams {
-    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"` or `"imm"`. Default `"imm"`, chosen
+    /// Motion model: `"cv"` (the paper's), `"ca"`, `"ct"`, `"imm"` or `"imm-ca"`. Default `"imm"`, chosen
     /// from the sweep in docs/estimator-models.md.
     pub model: ModelKind,
     /// Constant-acceleration model noise (used when `model = "ca"`).
@@ -469,6 +477,7 @@ mod model_tests {
             ("ca", ModelKind::Ca),
             ("ct", ModelKind::Ct),
             ("imm", ModelKind::Imm),
+            ("imm-ca", ModelKind::ImmCa),
         ] {
             let text = format!("model = \"{name}\"\n[ct]\naccel_psd_m2_s3 = 0.01\n");
             // WHEN parsed

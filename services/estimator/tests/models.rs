@@ -167,7 +167,13 @@ fn run(
     }
 }
 
-const MODELS: [ModelKind; 4] = [ModelKind::Cv, ModelKind::Ca, ModelKind::Ct, ModelKind::Imm];
+const MODELS: [ModelKind; 5] = [
+    ModelKind::Cv,
+    ModelKind::Ca,
+    ModelKind::Ct,
+    ModelKind::Imm,
+    ModelKind::ImmCa,
+];
 
 /// The motion each model is exact on.
 fn design_motions(model: ModelKind) -> &'static [Motion] {
@@ -176,6 +182,9 @@ fn design_motions(model: ModelKind) -> &'static [Motion] {
         ModelKind::Ca => &[Motion::Line, Motion::Accelerating],
         ModelKind::Ct => &[Motion::Line, Motion::Circle],
         ModelKind::Imm => &[Motion::Line, Motion::Circle],
+        // a mixture: under acceleration its CV mode keeps a weight (see
+        // models_on_each_others_motions for how much better than CV it does there)
+        ModelKind::ImmCa => &[Motion::Line],
     }
 }
 
@@ -188,7 +197,11 @@ fn each_model_is_exact_on_its_own_motion() {
             let r = run(model, motion, 40.0, 0.0, 1, |_| None);
             // THEN the estimate converged onto the truth (the IMM to within its mixture: the
             // straight mode keeps a small weight)
-            let tol = if model == ModelKind::Imm { 1e-2 } else { 2e-3 };
+            let tol = if matches!(model, ModelKind::Imm | ModelKind::ImmCa) {
+                1e-2
+            } else {
+                2e-3
+            };
             let (p, v) = motion.at(r.last.t_s);
             let (ep, ev) = (
                 (r.last.position_enu_m - p).norm(),
@@ -286,11 +299,24 @@ fn models_on_each_others_motions() {
         rms(ModelKind::Imm, Motion::Circle) * 2.0 < cv_circle,
         "{table}"
     );
-    // AND under constant acceleration CA beats CV
+    // AND under constant acceleration CA beats CV, the CV/CA IMM only slightly (its CV mode
+    // keeps most of the weight: ≈ 0.11 vs 0.12 m/s); on the line it stays near CV and below
+    // CA, on the circle below CV
+    let cv_acc = rms(ModelKind::Cv, Motion::Accelerating);
+    assert!(rms(ModelKind::Ca, Motion::Accelerating) < cv_acc, "{table}");
     assert!(
-        rms(ModelKind::Ca, Motion::Accelerating) < rms(ModelKind::Cv, Motion::Accelerating),
+        rms(ModelKind::ImmCa, Motion::Accelerating) < cv_acc,
         "{table}"
     );
+    assert!(
+        rms(ModelKind::ImmCa, Motion::Line) < 1.2 * cv_line,
+        "{table}"
+    );
+    assert!(
+        rms(ModelKind::ImmCa, Motion::Line) < rms(ModelKind::Ca, Motion::Line),
+        "{table}"
+    );
+    assert!(rms(ModelKind::ImmCa, Motion::Circle) < cv_circle, "{table}");
 }
 
 #[test]

@@ -35,7 +35,13 @@ fn allocations() -> u64 {
 
 #[test]
 fn no_model_allocates_per_step() {
-    for model in [ModelKind::Cv, ModelKind::Ca, ModelKind::Ct, ModelKind::Imm] {
+    for model in [
+        ModelKind::Cv,
+        ModelKind::Ca,
+        ModelKind::Ct,
+        ModelKind::Imm,
+        ModelKind::ImmCa,
+    ] {
         // GIVEN a filter of this model (built: allocation allowed here)
         let mut f = CarrierFilter::new(EstimatorParams {
             model,
