@@ -141,8 +141,10 @@ fn projection_keeps_the_estimate_bounded_under_persistent_push() {
 #[test]
 fn analytic_du_a_matches_a_finite_difference_on_a_smooth_closed_loop() {
     // GIVEN a point mass under the adaptive law, a Carrier on a circle (its acceleration is part
-    // of the disturbance a_d), a slowly varying wind, guidance evaluated at every step.
-    let gp = GuidanceParams::default();
+    // of the disturbance a_d), a slowly varying wind, guidance evaluated at every step, with the
+    // paper's guidance gains (k3 = 1) for which the transient bound below was set: the default
+    // k3 = 2 steepens the first second's descent command, and with it the unknown-wind error.
+    let gp = GuidanceParams::paper();
     let mut law = AdaptiveVelocity::new(&ControlParams::default());
     let dt = 1e-3;
     let w = 0.4;
