@@ -8,6 +8,7 @@ unsigned and wrongly signed frames, a stalled camera) and fuzzed in
 services/mavlink/tests/fuzz_parser.rs (the MAVLink receive path).
 """
 
+import json
 import subprocess
 
 import pytest
@@ -40,11 +41,17 @@ def test_config_errors_name_the_key_and_the_allowed_range(tmp_path, text, expect
         assert e in p.stderr, p.stderr
 
 
+def fault_processes():
+    """The processes a fault may name: the flight processes of the SITL graph, in its order."""
+    g = json.loads(remora("graph", "--json").stdout)
+    return [p["name"] for p in g["sitl_render"] if p["role"] == "Flight"]
+
+
 BAD_FAULTS = [
     (("kill", -1.0, "navigator", None),
      ["faults[0].at_s: must be a finite number >= 0 (got -1)",
-      'faults[0].process: must be one of ["estimator", "guidance", "control", "mavlink", '
-      '"vision", "recorder"] (got "navigator")']),
+      "faults[0].process: must be one of "
+      + "[" + ", ".join(f'"{n}"' for n in fault_processes()) + "]" + ' (got "navigator")']),
     (("marker_loss", 2.0, None, None), ["faults[0].duration_s: is required for this kind of fault"]),
     (("stall", 1.0, "control", -0.5), ["faults[0].duration_s: must be a finite number > 0 (got -0.5)"]),
     (("link_loss", 1.0, "sim", 1.0), ['faults[0].process: is only allowed for kind = "kill" or "stall"']),
