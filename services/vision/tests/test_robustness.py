@@ -156,4 +156,6 @@ def test_unknown_vision_key_is_refused(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text("[vision]\nsorce = 'shm'\n")
     assert service.main(["--config", str(cfg), "--check-config"]) == 2
-    assert "vision.sorce: unknown key" in capsys.readouterr().err
+    # the one configuration loader's (Rust) wording: the key, then the keys allowed there
+    err = capsys.readouterr().err
+    assert "vision.sorce: unknown field `sorce`, expected one of `source`" in err, err
