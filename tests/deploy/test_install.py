@@ -21,9 +21,11 @@ def test_the_install_produces_the_expected_tree(installed, bundle, graph):
         if p["runtime"] == "rust":
             assert os.access(current / "bin" / p["binary"], os.X_OK), p["binary"]
     assert os.access(current / "bin/remora", os.X_OK)
-    # only the vehicle's binaries: remora and the graph's Rust vehicle processes, no test helper
+    # only the vehicle's binaries: remora and the graph's Rust vehicle processes (the optional
+    # ones, e.g. the viewer, included), no test helper
     shipped = {f.name for f in (current / "bin").iterdir()}
-    assert shipped == {"remora"} | {p["binary"] for p in graph["vehicle"] if p["runtime"] == "rust"}, shipped
+    vehicle = graph["vehicle"] + graph["vehicle_optional"]
+    assert shipped == {"remora"} | {p["binary"] for p in vehicle if p["runtime"] == "rust"}, shipped
     assert os.readlink(d / "usr/local/bin/remora") == "/opt/remora/current/bin/remora"
     site = list((current / "venv/lib").glob("python3.*/site-packages"))
     assert len(site) == 1, site
