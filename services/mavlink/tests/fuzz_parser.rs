@@ -25,28 +25,46 @@ use mavlink::{
 use remora_mavlink::datagram::FrameScanner;
 use remora_mavlink::{Decoder, MavlinkParams};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicIsize, AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 static LIVE_BYTES: AtomicIsize = AtomicIsize::new(0);
 
+thread_local! {
+    /// Set on the thread that runs the receive path: only its allocations are counted, not the
+    /// test harness's (libtest's main thread allocates when it prints "has been running for
+    /// over 60 seconds" on a slow machine).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn counted() -> bool {
+    COUNTED.try_with(Cell::get).unwrap_or(false)
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        LIVE_BYTES.fetch_add(layout.size() as isize, Ordering::Relaxed);
+        if counted() {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+            LIVE_BYTES.fetch_add(layout.size() as isize, Ordering::Relaxed);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        LIVE_BYTES.fetch_sub(layout.size() as isize, Ordering::Relaxed);
+        if counted() {
+            LIVE_BYTES.fetch_sub(layout.size() as isize, Ordering::Relaxed);
+        }
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        LIVE_BYTES.fetch_add(
-            new_size as isize - layout.size() as isize,
-            Ordering::Relaxed,
-        );
+        if counted() {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+            LIVE_BYTES.fetch_add(
+                new_size as isize - layout.size() as isize,
+                Ordering::Relaxed,
+            );
+        }
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -170,6 +188,7 @@ fn the_receive_path_survives_millions_of_inputs_without_panic_or_allocation() {
     buf[..len].copy_from_slice(frame.raw_bytes());
     path.datagram(&buf[..len]);
 
+    COUNTED.with(|c| c.set(true));
     let allocs_before = ALLOCS.load(Ordering::Relaxed);
     let live_before = LIVE_BYTES.load(Ordering::Relaxed);
     for i in 0..n {
@@ -303,6 +322,7 @@ fn the_receive_path_survives_millions_of_inputs_without_panic_or_allocation() {
     }
     let allocs = ALLOCS.load(Ordering::Relaxed) - allocs_before;
     let growth = LIVE_BYTES.load(Ordering::Relaxed) - live_before;
+    COUNTED.with(|c| c.set(false));
     let c = path.decoder.counters();
     eprintln!(
         "fuzz_parser: {n} inputs (seed {seed:#x}): {} frames found, {} past the signature check, \
