@@ -390,6 +390,15 @@ impl Carrier {
         self.deck_radius_m
     }
 
+    /// Height of the deck disk's lowest point at `t_s`, m (ENU z): the centre's height less
+    /// what the wobble's tilt lowers its rim by.
+    pub fn lowest_deck_point_m(&self, t_s: f64) -> f64 {
+        let s = self.state(t_s);
+        let normal = s.attitude * Vec3::z();
+        let sin_tilt = (1.0 - normal.z * normal.z).max(0.0).sqrt();
+        s.position_m.z - self.deck_radius_m * sin_tilt
+    }
+
     /// Position, velocity and acceleration of the deck centre at `t_s` (ENU).
     pub fn kinematics(&self, t_s: f64) -> (Vec3, Vec3, Vec3) {
         match &self.path {

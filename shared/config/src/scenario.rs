@@ -281,6 +281,11 @@ impl Scenario {
         }
         c.positive("duration_s", self.duration_s);
         c.section("carrier", |s| self.carrier.validate(s));
+        let mut carrier_alone = Checker::new();
+        self.carrier.validate(&mut carrier_alone);
+        if carrier_alone.finish().is_ok() && self.duration_s.is_finite() && self.duration_s > 0.0 {
+            c.section("carrier", |s| self.check_deck_above_ground(s));
+        }
         c.section("follower", |s| {
             s.finite("position", &self.follower.position)
         });
@@ -295,6 +300,34 @@ impl Scenario {
             c.section(&format!("faults[{i}]"), |s| f.validate(s));
         }
         c.finish()
+    }
+}
+
+impl Scenario {
+    /// The deck may not dip below the ground plane z = 0 at any time of the run (a deck at
+    /// ground level, like ArduPilot's ship, is flat: `wobble_deg = 0`). The Follower would
+    /// otherwise hit the ground through the deck's lowered rim and count as crashed.
+    fn check_deck_above_ground(&self, c: &mut Checker) {
+        let carrier = remora_sim::Carrier::new(&self.world_params().carrier);
+        const STEP_S: f64 = 0.02;
+        let steps = (self.duration_s / STEP_S).ceil() as usize;
+        let lowest = (0..=steps)
+            .map(|k| {
+                let t = (k as f64 * STEP_S).min(self.duration_s);
+                (t, carrier.lowest_deck_point_m(t))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((t, z)) = lowest.filter(|(_, z)| *z < 0.0) {
+            c.fail(
+                "center",
+                format!(
+                    "the deck dips {:.3} m below the ground plane (z = 0) at t = {t:.2} s: \
+                     raise the Carrier or lower wobble_deg (a deck at ground level needs \
+                     wobble_deg = 0)",
+                    -z
+                ),
+            );
+        }
     }
 }
 
@@ -559,6 +592,23 @@ dropout_prob = 0.0
             msg.contains("carrier.deck_radius: must be a finite number > 0"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn a_deck_that_dips_below_the_ground_is_refused() {
+        // the example's circle lowered to the ground: its 2° wobble sinks the rim
+        let on_ground = DOC_EXAMPLE.replace("center = [0.0, 0.0, 1.0]", "center = [0.0, 0.0, 0.0]");
+        assert_ne!(on_ground, DOC_EXAMPLE);
+        let msg = Scenario::from_toml_str(&on_ground, "s")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("carrier.center: the deck dips") && msg.contains("wobble_deg = 0"),
+            "{msg}"
+        );
+        // a flat deck at ground level (ArduPilot's ship) is fine
+        let flat = on_ground.replace("deck_radius = 0.25", "deck_radius = 0.25\nwobble_deg = 0.0");
+        Scenario::from_toml_str(&flat, "s").unwrap();
     }
 
     #[test]
