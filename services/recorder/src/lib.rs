@@ -59,10 +59,16 @@ pub const STATS_METADATA: &str = "remora.stats";
 pub const RECORDING_METADATA: &str = "remora.recording";
 /// Longest time recorded samples stay in memory before they are written to the file.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// The recorder drains every subscriber once per interval (20 Hz) and is woken by nothing
+/// else: its subscribers have no listener, so no publisher spends a wake-up on it (each
+/// listener costs the publisher one more wake-up per sample, paid before the consumers
+/// connected after it; docs/performance.md). The buffers below hold 5× one interval of the
+/// fastest topic (≈ 250 Hz), and 2.6× of 30 Hz camera frames.
+pub const DRAIN_INTERVAL: Duration = Duration::from_millis(50);
 /// Subscriber buffer of every fixed-size sample topic: the service maximum
-/// (`SAMPLE_QOS.subscriber_max_buffer_size`), 320 ms of a 200 Hz topic, so a recorder that
-/// wakes on every notification loses nothing at nominal rates even across a stall of a
-/// few hundred milliseconds (a slow disk write).
+/// (`SAMPLE_QOS.subscriber_max_buffer_size`), 256 ms of a 250 Hz topic: 5 drain intervals,
+/// so a drain late by a few hundred milliseconds less one interval (a slow disk write)
+/// loses nothing at nominal rates.
 pub const SAMPLE_BUFFER: usize = 64;
 /// Subscriber buffer of camera frames: the service maximum (`FRAME_QOS`), 130 ms at 30 Hz.
 pub const FRAME_BUFFER: usize = 4;

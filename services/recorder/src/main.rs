@@ -12,28 +12,27 @@
 //! is refused; a default name already taken gets `-1`, `-2`, … appended), then prints one line
 //! on stderr:
 //! `remora-recorder: ready: namespace NS, 10 topics, recording to PATH`. It publishes nothing:
-//! readiness is that line, or the file's existence. It wakes on the topics' events (and every
-//! 0.5 s to write the current chunk), stops on SIGINT/SIGTERM by draining its buffers, writing
+//! readiness is that line, or the file's existence. Its subscribers have no listener: it wakes
+//! every `DRAIN_INTERVAL` (50 ms) and drains them all (a sample's log time is that drain, its
+//! header's `publish_ns` the publish; latency comes from the headers' stamps, not from the
+//! recorder), writes the current chunk every 0.5 s, stops on SIGINT/SIGTERM by draining its buffers, writing
 //! the loss accounting and the summary, printing the accounting on stderr, and exiting 0.
 //! Exit 1: the bus or the file failed (the message says which); 2: bad arguments or config.
 
-use remora_bus::iceoryx2::port::listener::Listener;
-use remora_bus::{
-    Bus, BusError, FrameSubscriber, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns,
-};
+use remora_bus::{Bus, FrameSubscriber, Subscriber, SubscriberOptions, WaitSet, now_ns};
 use remora_msgs::{
     AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
     Message, RateThrustCommand, SupervisorCommand, VelocityReference,
 };
 use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams, image_message};
 use remora_recorder::{
-    FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER, Verdict,
-    default_log_path,
+    DRAIN_INTERVAL, FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER,
+    Verdict, default_log_path,
 };
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::mpsc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const NAME: &str = "remora-recorder";
 
@@ -59,7 +58,6 @@ fn main() -> ExitCode {
 
 /// One recorded input: a subscriber and how to move its samples into the log.
 trait Input {
-    fn listener(&self) -> Result<&Listener<Ipc>, BusError>;
     /// Adds this input's channel to the log.
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String>;
     /// Records every buffered sample and its Foxglove messages; returns how many samples.
@@ -71,8 +69,8 @@ struct View {
     view: FoxgloveView,
     out: Vec<Output>,
     /// Frames due on `/camera/image` go to the encoder thread (JPEG takes milliseconds: done
-    /// here it would delay the receive of every other topic, whose receive times are the
-    /// latency profile's hops); the encoded messages come back with their receive time.
+    /// here it would delay the drain of every other topic and hold the frame's shared-memory
+    /// slot); the encoded messages come back with their receive time.
     encode: Option<mpsc::Sender<(FrameHeader, Vec<u8>, u64)>>,
     encoded: mpsc::Receiver<Result<(Output, u64), String>>,
 }
@@ -156,9 +154,6 @@ struct SampleInput<T: Message + Recordable + Feed> {
 }
 
 impl<T: Message + Recordable + Feed> Input for SampleInput<T> {
-    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        self.subscriber.listener()
-    }
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
         log.add_topic::<T>(self.topic, self.subscriber.service_name())
             .map_err(|e| e.to_string())
@@ -193,9 +188,6 @@ struct FrameInput {
 }
 
 impl Input for FrameInput {
-    fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        self.subscriber.listener()
-    }
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
         log.add_topic::<FrameHeader>(
             <FrameHeader as Recordable>::TOPIC,
@@ -240,14 +232,14 @@ fn sample_input_on<T: Message + Recordable + Feed>(
     topic: &'static str,
 ) -> Result<Box<dyn Input>, String> {
     let subscriber = bus
-        .subscriber_on::<T>(topic, SubscriberOptions::lossless(SAMPLE_BUFFER))
+        .subscriber_on::<T>(topic, SubscriberOptions::lossless(SAMPLE_BUFFER).polled())
         .map_err(|e| e.to_string())?;
     Ok(Box::new(SampleInput { subscriber, topic }))
 }
 
 fn frame_input(bus: &Bus) -> Result<Box<dyn Input>, String> {
     let subscriber = bus
-        .frame_subscriber(SubscriberOptions::lossless(FRAME_BUFFER))
+        .frame_subscriber(SubscriberOptions::lossless(FRAME_BUFFER).polled())
         .map_err(|e| e.to_string())?;
     Ok(Box::new(FrameInput { subscriber }))
 }
@@ -302,16 +294,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
 
     let waitset = WaitSet::new().map_err(|e| e.to_string())?;
     let mut waiter = waitset.waiter();
-    let mut sources = Vec::with_capacity(inputs.len());
-    for input in &inputs {
-        sources.push(
-            input
-                .listener()
-                .and_then(|l| waiter.attach(l))
-                .map_err(|e| e.to_string())?,
-        );
-    }
-    let tick = waiter.every(FLUSH_INTERVAL).map_err(|e| e.to_string())?;
+    let tick = waiter.every(DRAIN_INTERVAL).map_err(|e| e.to_string())?;
 
     // Install iceoryx2's SIGINT/SIGTERM handler before announcing readiness (it is installed
     // lazily by the first wait): from here on a signal finishes the file instead of killing.
@@ -327,18 +310,20 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
     let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
 
     let mut stop = stopped_early;
+    let mut flushed = Instant::now();
     while !stop {
         watchdog.kick();
         let wake = waiter.wait().map_err(|e| e.to_string())?;
-        for (input, source) in inputs.iter().zip(&sources) {
-            if wake.fired(*source) || wake.fired(tick) {
+        if wake.fired(tick) {
+            for input in &inputs {
                 input.drain(&mut log, &mut view)?;
             }
-        }
-        view.write_images(&mut log, false)?;
-        if wake.fired(tick) {
-            log.flush()
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+            view.write_images(&mut log, false)?;
+            if flushed.elapsed() >= FLUSH_INTERVAL {
+                flushed = Instant::now();
+                log.flush()
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
         }
         stop = wake.shutdown_requested();
     }

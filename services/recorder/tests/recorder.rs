@@ -602,3 +602,54 @@ fn without_output_the_log_is_named_after_namespace_and_start_time() {
         assert_eq!(log.namespace(), Some(ns.as_str()));
     }
 }
+
+#[test]
+fn the_recorder_subscribes_to_every_topic_without_a_listener() {
+    // batching: no publisher spends a wake-up on the recorder (it drains every 50 ms), so on
+    // each topic it is a subscriber and not a listener
+    use remora_bus::iceoryx2::prelude::ServiceName;
+    let ns = unique("nolistener");
+    let recorder = Recorder::start("no_listener", &ns);
+    let bus = Bus::open(&ns, "test-observer").unwrap();
+    for topic in remora_recorder::RECORDED_TOPICS {
+        let name = ServiceName::new(&bus.service_name(topic).unwrap()).unwrap();
+        let event = bus
+            .node()
+            .service_builder(&name)
+            .event()
+            .open_or_create()
+            .unwrap();
+        assert_eq!(
+            event.dynamic_config().number_of_listeners(),
+            0,
+            "{topic}: the recorder has a listener"
+        );
+        let subscribers = if topic == TOPIC_CAMERA_FRAME {
+            bus.node()
+                .service_builder(&name)
+                .publish_subscribe::<[u8]>()
+                .user_header::<FrameHeader>()
+                .open()
+                .unwrap()
+                .dynamic_config()
+                .number_of_subscribers()
+        } else {
+            // every sample topic's service is opened with its own type by the recorder; the
+            // subscriber count does not depend on the type, so read it through FollowerState's
+            // topic only (the type must match to open the service)
+            if topic != TOPIC_FOLLOWER_STATE {
+                continue;
+            }
+            bus.node()
+                .service_builder(&name)
+                .publish_subscribe::<FollowerState>()
+                .open()
+                .unwrap()
+                .dynamic_config()
+                .number_of_subscribers()
+        };
+        assert_eq!(subscribers, 1, "{topic}: the recorder's subscriber");
+    }
+    let (status, _, _) = recorder.stop("TERM");
+    assert!(status.success());
+}

@@ -34,7 +34,7 @@ fn as_bytes<T: Copy>(v: &T) -> &[u8] {
     unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
 }
 
-fn from_bytes<T: Copy>(b: &[u8]) -> T {
+pub fn from_bytes<T: Copy>(b: &[u8]) -> T {
     assert_eq!(b.len(), size_of::<T>());
     // SAFETY: the bytes were produced by `as_bytes::<T>` of a valid T.
     unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) }
@@ -55,7 +55,7 @@ fn pace(n: u64, hz: u64, mut send: impl FnMut()) {
 }
 
 #[derive(Clone, Copy, PartialEq)]
-enum Wake {
+pub enum Wake {
     /// `Subscriber::wait` (the listener's own blocking wait).
     Event,
     /// remora-bus's `Waiter` (iceoryx2 WaitSet), with a 10 ms tick attached as the services
@@ -66,7 +66,7 @@ enum Wake {
 
 /// `ahead`: listeners created on the topic before the measured one (other consumers, woken
 /// first: iceoryx2 notifies in connection order), each blocked on its own thread.
-fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, ahead: usize, tag: &str) -> Dist {
+pub fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, ahead: usize, tag: &str) -> Dist {
     let ns = format!("bench-{}-{}", std::process::id(), tag.to_lowercase());
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let ns_rx = ns.clone();

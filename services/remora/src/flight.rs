@@ -133,7 +133,7 @@ impl FlightReport {
             "latency_us": {
                 "capture_to_wire": latency.capture_to_wire.values_us(),
                 "state_to_wire": latency.state_to_wire.values_us(),
-                "hops": latency.hops.iter().map(|(k, d)| (k.clone(), json!(d.values_us()))).collect::<serde_json::Map<_, _>>(),
+                "stages": latency.stages.iter().map(|(k, d)| (k.to_string(), json!(d.values_us()))).collect::<serde_json::Map<_, _>>(),
             },
             "metrics": serde_json::to_value(&metrics)?,
         });

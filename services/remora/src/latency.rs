@@ -3,19 +3,18 @@
 //!
 //! | measure | from | to | joined on |
 //! |---|---|---|---|
-//! | `hops[topic]` | `header.publish_ns` | the recorder's receive (`log_time`) | the sample itself |
+//! | `recorder_lag[topic]` | `header.publish_ns` | the recorder's drain (`log_time`) | the sample itself |
 //! | `state_to_wire` | FollowerState stamp (bridge's receipt of the autopilot's message) | `setpoint_sent.publish_ns` (bytes handed to the socket) | the setpoint answering each state (same stamp; control's re-answers on a new capture, stamped 1 ns later, are not answers) |
 //! | `capture_to_wire` | camera capture (`origin_ns`) | `setpoint_sent.publish_ns` | the first setpoint carrying a new capture |
 //! | `frame_to_wire` | camera frame in shared memory (`camera_frame.publish_ns`) | `setpoint_sent.publish_ns` | the first setpoint carrying that frame's capture (the graph's part, without the camera's own) |
 //! | `information_age` | camera capture | `setpoint_sent.publish_ns` | every setpoint with a capture (age of the vision information behind each command) |
 //! | `stages[..]` | one stage's input published | its output published | stamp (state chain) or origin (vision chain) |
 //!
-//! The hop is measured at the recorder, a subscriber like every consumer, woken by the same
-//! iceoryx2 event: publish → wake-up → `receive()` of one more listener on the topic. It is the
-//! transport's cost as any consumer sees it (plus the recorder's own queueing behind the
-//! other topics it drains in the same wake-up). The stages are measured consumer-side: a
-//! stage's time runs from the publish of its input to the publish of its output, so it is
-//! the hop into the stage + its wait for its own tick + its compute.
+//! The recorder has no listener (it drains every subscriber every 50 ms, so no publisher
+//! spends a wake-up on it): `recorder_lag` is how long a sample waited for the recording
+//! (0–50 ms by design), not transport. Transport is in the stages, measured consumer-side from
+//! the samples' own stamps: a stage's time runs from the publish of its input to the publish
+//! of its output, so it is the hop into the stage + its wait for its own trigger + its compute.
 //!
 //! Vision chain stages: `camera` capture → frame published (exposure-to-memory, in SITL the
 //! renderer's time); `detection` frame published → MarkerMeasurement published (frame hop +
@@ -152,8 +151,8 @@ impl Jitter {
 /// The latency report of one flight log.
 #[derive(Debug, Clone, Default)]
 pub struct LatencyReport {
-    /// publish → recorder receive, per topic.
-    pub hops: BTreeMap<String, Dist>,
+    /// publish → recorder drain, per topic (the recording's delay, not transport).
+    pub recorder_lag: BTreeMap<String, Dist>,
     pub state_to_wire: Dist,
     pub capture_to_wire: Dist,
     pub frame_to_wire: Dist,
@@ -164,7 +163,7 @@ pub struct LatencyReport {
     pub jitter: BTreeMap<&'static str, Jitter>,
 }
 
-/// The graph's topics whose hop every complete flight has: every topic the recorder records
+/// The graph's topics every complete flight log has: every topic the recorder records
 /// (`graph::RECORDER.inputs`) but camera frames (only with a rendering camera).
 pub fn graph_hop_topics() -> impl Iterator<Item = &'static str> {
     remora_config::graph::RECORDER
@@ -198,7 +197,7 @@ fn stage(to: &HashMap<u64, u64>, from: &HashMap<u64, u64>) -> Dist {
 impl LatencyReport {
     /// Reads every measure off the log.
     pub fn from_log(log: &FlightLog) -> anyhow::Result<Self> {
-        let mut hops = BTreeMap::new();
+        let mut recorder_lag = BTreeMap::new();
         // the sample topics; the Foxglove channels ("/tf", …) are derived, not transported
         for topic in log.topics().into_iter().filter(|t| !t.starts_with('/')) {
             let d = Dist::from_ns_pairs(
@@ -208,7 +207,7 @@ impl LatencyReport {
                     .collect::<Vec<_>>(),
             );
             if !d.is_empty() {
-                hops.insert(topic.to_string(), d);
+                recorder_lag.insert(topic.to_string(), d);
             }
         }
         let states = log.logged::<FollowerState>(TOPIC_FOLLOWER_STATE)?;
@@ -306,7 +305,7 @@ impl LatencyReport {
             ),
         );
         Ok(Self {
-            hops,
+            recorder_lag,
             state_to_wire,
             capture_to_wire,
             frame_to_wire,
@@ -316,10 +315,10 @@ impl LatencyReport {
         })
     }
 
-    /// Graph topics (of [`graph_hop_topics`]) without a single hop measured.
+    /// Graph topics (of [`graph_hop_topics`]) without a single sample recorded.
     pub fn missing_hops(&self) -> Vec<&'static str> {
         graph_hop_topics()
-            .filter(|t| !self.hops.contains_key(*t))
+            .filter(|t| !self.recorder_lag.contains_key(*t))
             .collect()
     }
 
@@ -335,9 +334,9 @@ impl LatencyReport {
             "state_to_wire": self.state_to_wire.to_json(),
             "frame_to_wire": self.frame_to_wire.to_json(),
             "information_age": self.information_age.to_json(),
-            "hops": self.hops.iter().map(|(k, d)| (k.clone(), d.to_json())).collect::<serde_json::Map<_, _>>(),
+            "recorder_lag": self.recorder_lag.iter().map(|(k, d)| (k.clone(), d.to_json())).collect::<serde_json::Map<_, _>>(),
             "stages": map(&self.stages),
-            "measured": "hops: header.publish_ns -> recorder receive; stages and end to end: consumer-side publish times; see remora::latency",
+            "measured": "stages and end to end: consumer-side publish times (the samples' stamps); recorder_lag: header.publish_ns -> recorder drain (every 50 ms), not transport; see remora::latency",
         })
     }
 
@@ -373,8 +372,8 @@ impl LatencyReport {
         row(&mut s, "state_to_wire", &self.state_to_wire);
         row(&mut s, "frame_to_wire", &self.frame_to_wire);
         row(&mut s, "information_age", &self.information_age);
-        let _ = writeln!(s, " hops (publish -> recorder receive)");
-        for (k, d) in &self.hops {
+        let _ = writeln!(s, " recorder lag (publish -> recorder drain, every 50 ms)");
+        for (k, d) in &self.recorder_lag {
             row(&mut s, k, d);
         }
         let _ = writeln!(s, " stages (consumer side)");

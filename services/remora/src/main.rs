@@ -323,9 +323,9 @@ fn print_profile(extra: &serde_json::Value) {
     let l = &extra["latency_us"];
     println!("latency state_to_wire   {}", d(&l["state_to_wire"]));
     println!("latency capture_to_wire {}", d(&l["capture_to_wire"]));
-    if let Some(hops) = l["hops"].as_object() {
-        for (topic, h) in hops {
-            println!("  hop {topic:<20} {}", d(h));
+    if let Some(stages) = l["stages"].as_object() {
+        for (stage, h) in stages {
+            println!("  stage {stage:<18} {}", d(h));
         }
     }
     if let Some(j) = extra["jitter"].as_object() {

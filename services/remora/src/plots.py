@@ -139,15 +139,15 @@ def main(data_path, out):
     save(fig, "latency.png")
 
     fig, ax = plt.subplots(figsize=(8.0, 4.0))
-    hops = sorted(lat["hops"].items())
-    ax.boxplot([v for _, v in hops], whis=(1, 99), showfliers=False)
-    ax.set_xticks(range(1, len(hops) + 1))
-    ax.set_xticklabels([k for k, _ in hops], rotation=30, ha="right", fontsize=8)
+    stages = sorted((k, v) for k, v in lat["stages"].items() if v)
+    ax.boxplot([v for _, v in stages], whis=(1, 99), showfliers=False)
+    ax.set_xticks(range(1, len(stages) + 1))
+    ax.set_xticklabels([k for k, _ in stages], rotation=30, ha="right", fontsize=8)
     ax.set_yscale("log")
-    ax.set_ylabel("publish → recorder receive, µs")
+    ax.set_ylabel("input published → output published, µs")
     ax.grid(alpha=0.3, which="both")
-    ax.set_title("Per-hop latency (box: p25–p75, whiskers: p1–p99)")
-    save(fig, "latency-hops.png")
+    ax.set_title("Per-stage latency (box: p25–p75, whiskers: p1–p99)")
+    save(fig, "latency-stages.png")
 
     for p in written:
         print(p)

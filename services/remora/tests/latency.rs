@@ -91,9 +91,9 @@ fn a_vision_flight_reports_every_hop_both_chains_cpu_memory_and_jitter() {
     let r = fly("scenarios/paper-circle-025-vision.toml", "full", &[]);
     let l = &r["latency_us"];
     realtime_granted(&r);
-    // every graph hop, and the camera's, measured on many samples
+    // every graph topic, and the camera's, recorded on many samples
     for topic in graph_hop_topics().chain([remora_msgs::TOPIC_CAMERA_FRAME]) {
-        let h = &l["hops"][topic];
+        let h = &l["recorder_lag"][topic];
         assert!(h["n"].as_u64().unwrap_or(0) >= 10, "hop {topic}: {h}");
         assert!(p(h, "p50") > 0.0, "hop {topic}: {h}");
         ordered(h, topic);
@@ -158,13 +158,9 @@ fn a_delayed_control_stage_shows_up_in_the_control_stage_only() {
         "control_step median {control} µs < the delay: {st}"
     );
     assert!(p(&r["latency_us"]["state_to_wire"], "p50") >= DELAY_US);
-    // … and dominates the stages before and after it on the same chain, and the hop that
-    // carries the command (publish → receive: transport, not compute)
-    for other in [
-        &st["bridge_rx"],
-        &st["bridge_tx"],
-        &r["latency_us"]["hops"]["rate_thrust"],
-    ] {
+    // … and dominates the stages before and after it on the same chain (bridge_tx: the
+    // command's hop to the bridge + its send: transport, not compute)
+    for other in [&st["bridge_rx"], &st["bridge_tx"]] {
         assert!(
             p(other, "p50") < control,
             "{other} vs control_step {control} µs: {st}"
