@@ -607,7 +607,7 @@ fn without_output_the_log_is_named_after_namespace_and_start_time() {
 fn the_recorder_subscribes_to_every_topic_without_a_listener() {
     // batching: no publisher spends a wake-up on the recorder (it drains every 50 ms), so on
     // each topic it is a subscriber and not a listener
-    use remora_bus::iceoryx2::prelude::ServiceName;
+    use remora_bus::iceoryx2::prelude::{PortFactory, ServiceName};
     let ns = unique("nolistener");
     let recorder = Recorder::start("no_listener", &ns);
     let bus = Bus::open(&ns, "test-observer").unwrap();

@@ -97,7 +97,10 @@ fn floor(r: &Value) {
     let floor99 = hs.percentile(99.0) + hc.percentile(99.0);
     let s2w = &l["state_to_wire"];
     println!("state path against its transport floor (same run, same machine), µs:");
-    for (name, d) in [("hop FollowerState (Waiter)", &hs), ("hop RateThrustCommand (Waiter)", &hc)] {
+    for (name, d) in [
+        ("hop FollowerState (Waiter)", &hs),
+        ("hop RateThrustCommand (Waiter)", &hc),
+    ] {
         println!(
             "  {name:<32} n={:<6} p50 {:>9.1} µs  p99 {:>9.1} µs  max {:>9.1} µs",
             d.len(),
@@ -107,9 +110,7 @@ fn floor(r: &Value) {
         );
     }
     println!("  compute (flight's bridge_rx p50)  {compute:.1} µs");
-    println!(
-        "  floor: p50 {floor50:.1} µs (hops p50 + compute), p99 {floor99:.1} µs (hops p99)"
-    );
+    println!("  floor: p50 {floor50:.1} µs (hops p50 + compute), p99 {floor99:.1} µs (hops p99)");
     println!(
         "  state_to_wire: p50 {} µs, p99 {} µs",
         s2w["p50"], s2w["p99"]

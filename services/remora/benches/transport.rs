@@ -66,7 +66,14 @@ pub enum Wake {
 
 /// `ahead`: listeners created on the topic before the measured one (other consumers, woken
 /// first: iceoryx2 notifies in connection order), each blocked on its own thread.
-pub fn iceoryx2<T: Message>(sample: T, n: u64, hz: u64, wake: Wake, ahead: usize, tag: &str) -> Dist {
+pub fn iceoryx2<T: Message>(
+    sample: T,
+    n: u64,
+    hz: u64,
+    wake: Wake,
+    ahead: usize,
+    tag: &str,
+) -> Dist {
     let ns = format!("bench-{}-{}", std::process::id(), tag.to_lowercase());
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let ns_rx = ns.clone();
