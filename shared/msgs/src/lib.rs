@@ -36,6 +36,8 @@ pub const TOPIC_FOLLOWER_STATE: &str = "follower_state";
 pub const TOPIC_MARKER: &str = "marker";
 /// Topic of [`CarrierEstimate`].
 pub const TOPIC_CARRIER_ESTIMATE: &str = "carrier_estimate";
+/// Topic of [`CarrierTelemetry`].
+pub const TOPIC_CARRIER_TELEMETRY: &str = "carrier_telemetry";
 /// Topic of [`VelocityReference`].
 pub const TOPIC_VELOCITY_REFERENCE: &str = "velocity_reference";
 /// Topic of [`RateThrustCommand`].

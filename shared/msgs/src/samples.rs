@@ -243,6 +243,11 @@ u8_enum!(
         Coasting = 2,
         /// Coasted too long; the estimate must not be used for control.
         Lost = 3,
+        /// No usable marker track: position/velocity come from the Carrier's own telemetry
+        /// (`CarrierTelemetry`), corrected by the estimated telemetry-to-marker bias. Metres
+        /// of error: good enough to fly over the Carrier at the rendezvous height, never to
+        /// descend towards the deck (guidance's rendezvous).
+        Telemetry = 4,
     }
 );
 
@@ -272,7 +277,7 @@ pub struct CarrierEstimate {
     pub accepted: u64,
     /// Measurements rejected (gating, invalid, late) since the estimator started.
     pub rejected: u64,
-    /// [`CarrierStatus`] as u8: 0 initializing, 1 tracking, 2 coasting, 3 lost.
+    /// [`CarrierStatus`] as u8: 0 initializing, 1 tracking, 2 coasting, 3 lost, 4 telemetry.
     pub status: u8,
     /// Explicit padding to the 8-byte alignment; write 0.
     pub reserved: [u8; 7],
@@ -337,6 +342,66 @@ impl CarrierEstimate {
         all_non_negative("velocity_std_m_s", &self.velocity_std_m_s)?;
         non_negative("last_measurement_age_s", self.last_measurement_age_s)?;
         CarrierStatus::try_from(self.status).map(|_| ())
+    }
+}
+
+// =============================================================================================
+// CarrierTelemetry
+
+/// The Carrier's own state as its autopilot reports it over MAVLink (GNSS grade: metres of
+/// error), converted to the Follower's local ENU frame by the bridge. Published by the MAVLink
+/// bridge on [`crate::TOPIC_CARRIER_TELEMETRY`] as received (5–10 Hz); read by the estimator.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[type_name("remora.CarrierTelemetry.v1")]
+#[repr(C)]
+pub struct CarrierTelemetry {
+    /// Common header; `stamp_ns` = time of validity of the Carrier autopilot's state (its
+    /// timestamp mapped to this host's CLOCK_MONOTONIC), not its arrival; `origin_ns` = 0.
+    pub header: Header,
+    /// Carrier position in the Follower's local ENU frame, m.
+    pub position_enu_m: [f64; 3],
+    /// Carrier velocity in ENU, m/s.
+    pub velocity_enu_m_s: [f64; 3],
+    /// MAVLink system id of the Carrier's autopilot that sent it, 1–255.
+    pub source_system_id: u8,
+    /// Explicit padding to the 8-byte alignment; write 0.
+    pub reserved: [u8; 7],
+}
+impl_message!(
+    CarrierTelemetry,
+    "remora.CarrierTelemetry.v1",
+    crate::TOPIC_CARRIER_TELEMETRY
+);
+
+impl CarrierTelemetry {
+    /// Builds a telemetry sample from remora-core types.
+    pub fn new(header: Header, position: &Vec3, velocity: &Vec3, source_system_id: u8) -> Self {
+        Self {
+            header,
+            position_enu_m: array3(position),
+            velocity_enu_m_s: array3(velocity),
+            source_system_id,
+            reserved: [0; 7],
+        }
+    }
+    /// Carrier position, ENU, m.
+    pub fn position(&self) -> Vec3 {
+        vec3(&self.position_enu_m)
+    }
+    /// Carrier velocity, ENU, m/s.
+    pub fn velocity(&self) -> Vec3 {
+        vec3(&self.velocity_enu_m_s)
+    }
+    fn check(&self) -> Result<(), SampleError> {
+        finite("position_enu_m", &self.position_enu_m)?;
+        finite("velocity_enu_m_s", &self.velocity_enu_m_s)?;
+        in_range(
+            "source_system_id",
+            f64::from(self.source_system_id),
+            1.0,
+            255.0,
+            "1-255",
+        )
     }
 }
 

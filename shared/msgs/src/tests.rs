@@ -55,6 +55,13 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         status: u8,
         reserved: [u8; 7],
     });
+    assert_layout!(CarrierTelemetry, size = 88, {
+        header: Header,
+        position_enu_m: [f64; 3],
+        velocity_enu_m_s: [f64; 3],
+        source_system_id: u8,
+        reserved: [u8; 7],
+    });
     assert_layout!(VelocityReference, size = 216, {
         header: Header,
         velocity_ref_enu_m_s: [f64; 3],
@@ -141,6 +148,7 @@ fn type_names_are_versioned_and_match_the_iceoryx2_attribute() {
     check_names::<FollowerState>("FollowerState", 1, "follower_state");
     check_names::<MarkerMeasurement>("MarkerMeasurement", 2, "marker");
     check_names::<CarrierEstimate>("CarrierEstimate", 1, "carrier_estimate");
+    check_names::<CarrierTelemetry>("CarrierTelemetry", 1, "carrier_telemetry");
     check_names::<VelocityReference>("VelocityReference", 1, "velocity_reference");
     check_names::<RateThrustCommand>("RateThrustCommand", 1, "rate_thrust");
     check_names::<SupervisorCommand>("SupervisorCommand", 1, "supervisor_command");
@@ -504,8 +512,27 @@ fn marker_covariance_must_be_symmetric_positive_semi_definite() {
     );
 
     let mut e = estimate();
-    e.status = 4;
+    e.status = 5;
     assert_out_of_range(e, "status");
+    let t = CarrierTelemetry::new(
+        hdr(),
+        &Vec3::new(3.0, -2.0, 1.0),
+        &Vec3::new(0.5, 0.0, 0.0),
+        2,
+    );
+    assert_eq!(t.validate(), Ok(()));
+    assert_eq!(t.position(), Vec3::new(3.0, -2.0, 1.0));
+    let mut bad = t;
+    bad.velocity_enu_m_s[2] = f64::NAN;
+    assert!(matches!(
+        bad.validate(),
+        Err(SampleError::NonFinite {
+            field: "velocity_enu_m_s"
+        })
+    ));
+    let mut bad = t;
+    bad.source_system_id = 0;
+    assert_out_of_range(bad, "source_system_id");
     let mut e = estimate();
     e.position_std_m[1] = -0.01;
     assert_out_of_range(e, "position_std_m");
@@ -632,7 +659,8 @@ fn accessors_round_trip_constructors() {
     for v in 0..=5u8 {
         assert_eq!(u8::from(SupervisorState::try_from(v).unwrap()), v);
     }
-    assert!(CarrierStatus::try_from(4).is_err());
+    assert_eq!(CarrierStatus::try_from(4).unwrap(), CarrierStatus::Telemetry);
+    assert!(CarrierStatus::try_from(5).is_err());
     assert_eq!(PixelFormat::try_from(2).unwrap().bytes_per_pixel(), 3);
 }
 
