@@ -10,7 +10,10 @@
 //! - re-initialisation after loss or after a streak of gated-out measurements;
 //! - motion models beside the paper's constant velocity, chosen by `estimator.model`
 //!   ([`CarrierFilter`]): constant acceleration, a coordinated turn (EKF, turn rate in the
-//!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md).
+//!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md);
+//! - the Carrier's own **telemetry** as a second source ([`telemetry`]): its own track, noise
+//!   and latency, a bias relative to the marker, gates; the estimate when no marker track is
+//!   usable.
 //!
 //! No clock, no I/O, no allocation per step: times are passed in (s, f64), matrices are
 //! fixed-size, the history is a fixed-capacity ring.
@@ -25,6 +28,7 @@ mod filter;
 mod history;
 mod model;
 mod params;
+pub mod telemetry;
 
 pub use carrier_filter::{CaEstimator, CarrierFilter, CtEstimator, ImmEstimator};
 pub use estimator::{
