@@ -1,17 +1,24 @@
 //! The estimator process's decisions, kept out of `main.rs` so they can be tested without a
 //! bus: how FollowerState and MarkerMeasurement samples feed [`remora_estimator::CarrierFilter`],
-//! and when and what CarrierEstimate is published.
+//! how CarrierTelemetry samples feed [`remora_estimator::telemetry::TelemetryFusion`], and when
+//! and what CarrierEstimate is published (the marker track while it is usable, else the
+//! bias-corrected telemetry with status `Telemetry`, else the marker track's status).
 //!
 //! Times: the filter runs on CLOCK_MONOTONIC seconds (ns · 1e-9); a marker is fused at its
 //! capture time (`stamp_ns`), the published estimate is predicted to `now`. Nothing here reads a
 //! clock or a port.
 
 use remora_core::check::InvalidValues;
+use remora_estimator::telemetry::{
+    MarkerReference, TelemetryFix, TelemetryFusion, TelemetryRejection,
+};
 use remora_estimator::{
     CarrierFilter, EstimatorParams, EstimatorStatus, FollowerSample, Fused, MarkerObservation,
     Rejection,
 };
-use remora_msgs::{CarrierEstimate, CarrierStatus, FollowerState, Header, MarkerMeasurement};
+use remora_msgs::{
+    CarrierEstimate, CarrierStatus, CarrierTelemetry, FollowerState, Header, MarkerMeasurement,
+};
 
 /// CLOCK_MONOTONIC ns → the filter's seconds.
 pub fn seconds(ns: u64) -> f64 {
@@ -53,6 +60,7 @@ pub fn status_of(s: EstimatorStatus) -> CarrierStatus {
 #[derive(Debug, Clone)]
 pub struct EstimatorService {
     filter: CarrierFilter,
+    telemetry: TelemetryFusion,
     /// `origin_ns` of the last accepted measurement (its capture time), 0 before any.
     origin_ns: u64,
     frames_without_marker: u64,
@@ -63,6 +71,7 @@ impl EstimatorService {
     /// The model `params.model` names; refuses invalid parameters.
     pub fn new(params: EstimatorParams) -> Result<Self, InvalidValues> {
         Ok(Self {
+            telemetry: TelemetryFusion::new(params.telemetry.clone()),
             filter: CarrierFilter::new(params)?,
             origin_ns: 0,
             frames_without_marker: 0,
@@ -72,6 +81,38 @@ impl EstimatorService {
 
     pub fn filter(&self) -> &CarrierFilter {
         &self.filter
+    }
+
+    /// The telemetry track and bias.
+    pub fn telemetry(&self) -> &TelemetryFusion {
+        &self.telemetry
+    }
+
+    /// Uses an admitted telemetry sample arriving at `now_ns`, valid at its `stamp_ns`. While
+    /// the marker track is tracking, it also updates the telemetry-to-marker bias against the
+    /// marker estimate at the fix's validity time (the estimate at `now_ns` taken back at its
+    /// velocity). A rejection is counted by the fusion.
+    pub fn on_telemetry(
+        &mut self,
+        t: &CarrierTelemetry,
+        now_ns: u64,
+    ) -> Result<(), TelemetryRejection> {
+        let now_s = seconds(now_ns);
+        let valid_s = seconds(t.header.stamp_ns);
+        let e = self.filter.estimate_at(now_s);
+        let marker = (e.status == EstimatorStatus::Tracking).then(|| MarkerReference {
+            position_enu_m: e.position_enu_m - e.velocity_enu_m_s * (now_s - valid_s),
+            position_var_m2: e.position_std_m.component_mul(&e.position_std_m),
+        });
+        self.telemetry.fuse(
+            &TelemetryFix {
+                valid_s,
+                position_enu_m: t.position(),
+                velocity_enu_m_s: t.velocity(),
+            },
+            now_s,
+            marker.as_ref(),
+        )
     }
 
     /// Frames received with `detected == 0`.
@@ -120,6 +161,25 @@ impl EstimatorService {
     /// added to the filter's rejections.
     pub fn estimate(&self, now_ns: u64, input_rejections: u64) -> Option<CarrierEstimate> {
         let e = self.filter.estimate_at(seconds(now_ns));
+        let marker_usable = matches!(
+            e.status,
+            EstimatorStatus::Tracking | EstimatorStatus::Coasting
+        );
+        if !marker_usable && let Some(t) = self.telemetry.estimate_at(seconds(now_ns)) {
+            let msg = CarrierEstimate::new(
+                Header::stamped(now_ns, self.origin_ns),
+                CarrierStatus::Telemetry,
+                &t.position_enu_m,
+                &t.velocity_enu_m_s,
+                &t.position_std_m,
+                &t.velocity_std_m_s,
+                // the marker's age (what the supervisor reads), 0 if never seen
+                if e.age_s.is_finite() { e.age_s } else { 0.0 },
+                e.accepted,
+                e.rejected + input_rejections,
+            );
+            return msg.validate().ok().map(|()| msg);
+        }
         if e.status == EstimatorStatus::Initializing {
             let zero = remora_core::Vec3::zeros();
             let msg = CarrierEstimate::new(
@@ -253,6 +313,72 @@ mod tests {
             0,
         );
         assert!(matches!(s.on_marker(&m), MarkerOutcome::Rejected(_)));
+    }
+
+    #[test]
+    fn telemetry_alone_gives_a_telemetry_estimate_and_the_marker_takes_over_when_seen() {
+        let params = EstimatorParams::default();
+        let camera = CameraMount::from_params(&params);
+        let mut s = EstimatorService::new(params).unwrap();
+        let carrier = Vec3::new(6.0, -2.0, 1.0);
+        let reported = carrier + Vec3::new(1.5, 0.5, 0.2); // a constant GNSS offset
+        let follower = Vec3::new(6.0, -2.0, 5.0);
+        let telemetry = |valid_ns: u64| {
+            CarrierTelemetry::new(Header::stamped(valid_ns, 0), &reported, &Vec3::zeros(), 2)
+        };
+        // GIVEN 5 Hz telemetry, 0.2 s late, for 2 s and no marker
+        for k in 0..10u64 {
+            let valid = T0 + k * 200 * MS;
+            assert_eq!(s.on_telemetry(&telemetry(valid), valid + 200 * MS), Ok(()));
+        }
+        // THEN the estimate is the reported Carrier, status Telemetry, metres of σ
+        let now = T0 + 2_000 * MS;
+        let e = s.estimate(now, 0).unwrap();
+        assert_eq!(e.status(), Some(CarrierStatus::Telemetry));
+        assert!((e.position() - reported).norm() < 0.05, "{e:?}");
+        assert!(e.position_std_m[0] > 1.0);
+        assert_eq!(e.header.origin_ns, 0);
+        // AND a non-finite or stale fix is refused and counted
+        let mut nan = telemetry(now);
+        nan.position_enu_m[0] = f64::NAN;
+        assert_eq!(
+            s.on_telemetry(&nan, now),
+            Err(TelemetryRejection::NonFinite)
+        );
+        assert!(matches!(
+            s.on_telemetry(&telemetry(now - 1_800 * MS), now + 200 * MS),
+            Err(TelemetryRejection::Stale { .. })
+        ));
+        assert_eq!(s.telemetry().counts().rejected(), 2);
+        // WHEN the marker is seen at 30 Hz for 1 s (with telemetry on)
+        for k in 0..200u64 {
+            let t = now + k * 5 * MS;
+            assert!(s.on_follower_state(&state(t, follower)));
+            if k % 7 == 6 {
+                let capture = t - 10 * MS;
+                let y = camera.measure(&follower_sample(&state(capture, follower)), &carrier);
+                let m = MarkerMeasurement::detection(
+                    Header::stamped(capture, capture),
+                    0,
+                    &y,
+                    &Mat3::zeros(),
+                    0.0,
+                    0.0,
+                    0,
+                );
+                assert!(matches!(s.on_marker(&m), MarkerOutcome::Accepted(_)));
+            }
+            if k % 40 == 39 {
+                assert_eq!(s.on_telemetry(&telemetry(t - 200 * MS), t), Ok(()));
+            }
+        }
+        // THEN the marker dominates: tracking, on the true Carrier
+        let e = s.estimate(now + 1_000 * MS, 0).unwrap();
+        assert_eq!(e.status(), Some(CarrierStatus::Tracking));
+        assert!((e.position() - carrier).norm() < 1e-2, "{e:?}");
+        // AND the bias moved towards the offset
+        assert!(s.telemetry().counts().bias_updates >= 3);
+        assert!(s.telemetry().bias().0.x > 0.3, "{:?}", s.telemetry().bias());
     }
 
     #[test]
