@@ -211,6 +211,52 @@ impl Guidance {
         }
     }
 
+    /// The rendezvous law, with the Carrier known from its telemetry alone (no marker track):
+    /// u_v = v_t − γ_r, γ_r = [σ⊥(k⊥ e⊥) bounded by `rendezvous_speed_m_s`;
+    /// σ_{v_s}(k3 (e_p3 − h_r))], h_r = `rendezvous_height_m`: fly to the point h_r above the
+    /// predicted Carrier and hold it there. Never approach or land (no transition of the
+    /// automaton, whose state is unchanged); the vertical target is h_r, never lower. Mode
+    /// synchronize, h_s reported as h_r, `held`. A non-finite input gives the neutral output.
+    pub fn rendezvous(
+        &self,
+        follower_position_enu: Vec3,
+        carrier_position_enu: Vec3,
+        carrier_velocity_enu: Vec3,
+    ) -> GuidanceOutput {
+        let p = &self.params;
+        let e_p = follower_position_enu - carrier_position_enu;
+        if !e_p
+            .iter()
+            .chain(carrier_velocity_enu.iter())
+            .all(|c| c.is_finite())
+        {
+            return self.neutral_output();
+        }
+        let h_r = p.rendezvous_height_m;
+        let e_perp = Vector2::new(e_p.x, e_p.y);
+        let planar = sat::planar_sat(p.k_perp, p.rendezvous_speed_m_s, &e_perp);
+        let planar_j = sat::planar_sat_jacobian(p.k_perp, p.rendezvous_speed_m_s, &e_perp);
+        let x = p.k3 * (e_p.z - h_r);
+        let (g3, dg3) = (sat::sym_sat(p.v_s, x), p.k3 * sat::sym_sat_deriv(p.v_s, x));
+        let mut j = Mat3::zeros();
+        j.fixed_view_mut::<2, 2>(0, 0).copy_from(&planar_j);
+        j[(2, 2)] = dg3;
+        let g = Vec3::new(planar.x, planar.y, g3);
+        GuidanceOutput {
+            mode: Mode::Synchronize,
+            velocity_cmd_enu: carrier_velocity_enu - g,
+            gamma_enu: g,
+            gamma_jacobian: j,
+            carrier_velocity_enu,
+            position_error_enu: e_p,
+            sync_height_m: h_r,
+            mode_switches: self.mode_switches,
+            held: true,
+            heading_enu_rad: p.heading_enu_rad,
+            valid: true,
+        }
+    }
+
     /// Whether the land decision may commit at in-plane error `r_m` (estimated) with the deck
     /// position known to `std_m`: r + 3σ within the commit radius.
     pub fn commits(&self, r_m: f64, std_m: f64) -> bool {
@@ -321,6 +367,34 @@ mod tests {
         assert_eq!(out.mode_switches, 1);
         // Between r_m and r_t: still approach (hysteresis).
         assert_eq!(at(&mut g, Vec3::new(0.0, 0.014, 1.2)).mode, Mode::Approach);
+    }
+
+    #[test]
+    fn rendezvous_flies_over_the_carrier_at_its_height_and_never_lower() {
+        let p = GuidanceParams::default();
+        let h_r = p.rendezvous_height_m;
+        let g = Guidance::new(p.clone());
+        let (xt, _) = deck();
+        let vt = Vec3::new(0.5, 0.0, 0.0);
+        // 8 m west, 1 m above the deck: east at the bounded speed plus v_t, climbing
+        let out = g.rendezvous(xt + Vec3::new(-8.0, 0.0, 1.0), xt, vt);
+        assert!(out.valid && out.held && out.mode == Mode::Synchronize);
+        let rel = out.velocity_cmd_enu - vt;
+        assert!(rel.x > 0.9 * p.rendezvous_speed_m_s && rel.x < p.rendezvous_speed_m_s);
+        assert!(out.velocity_cmd_enu.z > 0.0, "climbs to h_r");
+        // Exactly over the deck inside r_m, at any height at or below h_r: never a descent
+        for h in [0.2, 1.0, 2.0, h_r] {
+            let out = g.rendezvous(xt + Vec3::new(0.001, 0.0, h), xt, Vec3::zeros());
+            assert!(out.velocity_cmd_enu.z >= 0.0, "h = {h}: {out:?}");
+            assert_eq!(out.mode, Mode::Synchronize);
+        }
+        // Above h_r: down to it, at most v_s
+        let out = g.rendezvous(xt + Vec3::new(0.0, 0.0, h_r + 6.0), xt, Vec3::zeros());
+        assert!(out.velocity_cmd_enu.z < 0.0 && out.velocity_cmd_enu.z >= -p.v_s);
+        // The automaton did not move
+        assert_eq!((g.mode(), g.mode_switches()), (Mode::Synchronize, 0));
+        // Non-finite: the neutral output
+        assert!(!g.rendezvous(Vec3::repeat(f64::NAN), xt, vt).valid);
     }
 
     #[test]

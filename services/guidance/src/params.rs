@@ -62,6 +62,16 @@ pub struct GuidanceParams {
     /// Rate at which the guidance service runs the law, Hz, > 0 (the law itself is static and
     /// takes no dt). docs/architecture.md: 50.
     pub rate_hz: f64,
+    /// Rendezvous (not in the paper): with the Carrier known from its telemetry alone (no
+    /// marker track), the Follower flies to this height above the predicted Carrier and holds
+    /// it there until the marker is acquired; it never goes lower on telemetry alone, m,
+    /// in [h_s0, 50]. Default 4.0: the QVGA image's narrow half-angle (23.4°) then covers
+    /// ±1.7 m around the axis, the 1–2 m offset of a GNSS-grade telemetry with a filtered
+    /// σ of ≈ 0.3 m, and a 0.5 m marker spans ≈ 35 px.
+    pub rendezvous_height_m: f64,
+    /// Bound of the planar speed of the rendezvous correction relative to the Carrier, m/s,
+    /// in (0, 10] (the Carrier's own velocity is added). Default 1.5.
+    pub rendezvous_speed_m_s: f64,
 }
 
 impl Default for GuidanceParams {
@@ -93,6 +103,8 @@ impl GuidanceParams {
             commit_radius_m: 0.35,
             heading_enu_rad: 0.0,
             rate_hz: 50.0,
+            rendezvous_height_m: 4.0,
+            rendezvous_speed_m_s: 1.5,
         }
     }
 
@@ -114,6 +126,18 @@ impl GuidanceParams {
         c.less_than("r_m", self.r_m, "r_t", self.r_t);
         c.less_than("v_a", self.v_a, "v_s", self.v_s);
         c.less_than("h_a", self.h_a, "h_s_floor", self.h_s_floor);
+        c.in_range(
+            "rendezvous_speed_m_s",
+            self.rendezvous_speed_m_s,
+            1e-3,
+            10.0,
+        );
+        let lo = if self.h_s0.is_finite() {
+            self.h_s0
+        } else {
+            0.0
+        };
+        c.in_range("rendezvous_height_m", self.rendezvous_height_m, lo, 50.0);
         let floor_ok = matches!(
             self.h_s_floor.partial_cmp(&self.h_s0),
             Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
@@ -154,6 +178,8 @@ mod tests {
             v_a: 2.0,
             h_s_floor: 2.0,
             heading_enu_rad: f64::NAN,
+            rendezvous_height_m: 1.0,
+            rendezvous_speed_m_s: 0.0,
             ..GuidanceParams::default()
         };
         let mut c = Checker::new();
@@ -166,6 +192,8 @@ mod tests {
             "guidance.v_a",
             "guidance.h_s_floor",
             "guidance.heading_enu_rad",
+            "guidance.rendezvous_height_m",
+            "guidance.rendezvous_speed_m_s",
         ] {
             assert!(keys.contains(&k), "{k} missing from {keys:?}");
         }

@@ -76,6 +76,9 @@ pub enum Decision {
     Track { hold: bool },
     /// No usable estimate: hold position (u_v = 0, [`hold_reference`]), the automaton held.
     HoldPosition(NoEstimate),
+    /// The Carrier known from its telemetry alone (status `Telemetry`): fly over it at the
+    /// rendezvous height ([`Guidance::rendezvous`]), the automaton held (no approach).
+    Rendezvous,
     /// Climb away from the deck ([`abort_reference`]), estimate or not.
     Abort,
 }
@@ -83,8 +86,9 @@ pub enum Decision {
 /// The decision from the fresh inputs (`None` = missing or stale).
 ///
 /// Publishes only for a supervisor state Standby, Offboard, Hold or Abort and a fresh Follower
-/// state. Outside an abort it tracks a fresh estimate that is tracking or coasting, and
-/// without one holds position: a Carrier not yet in view (the supervisor's acquisition), a
+/// state. Outside an abort it tracks a fresh estimate that is tracking or coasting, flies the
+/// rendezvous on a telemetry estimate (whatever the hold: it never descends below the
+/// rendezvous height, and the hold stays on the automaton), and without either holds position: a Carrier not yet in view (the supervisor's acquisition), a
 /// stale or lost estimate (which the supervisor turns into a hold or an abort). Holding
 /// position keeps the setpoint stream the autopilot needs to stay in offboard, so the
 /// supervisor, not the autopilot's setpoint-loss failsafe, decides what follows; silence
@@ -120,6 +124,9 @@ pub fn decide(
     let Some(estimate) = estimate else {
         return Decision::HoldPosition(NoEstimate::Missing);
     };
+    if estimate.status() == Some(CarrierStatus::Telemetry) {
+        return Decision::Rendezvous;
+    }
     if !usable(estimate) {
         return Decision::HoldPosition(NoEstimate::Unusable);
     }
@@ -296,6 +303,17 @@ impl GuidanceService {
                 let out = hold_reference(self.guidance.params(), c.safe_height_m);
                 Some(to_message(&out, f.header.stamp_ns, 0))
             }
+            (Decision::Rendezvous, Some(_), Some(f)) => {
+                let e = estimate.expect("decide() flies the rendezvous only with an estimate");
+                if !self.guidance.is_held() {
+                    // no approach until the marker is tracked and the supervisor releases it
+                    self.guidance.hold();
+                }
+                self.aborting = false;
+                let x_t = carrier_position_at(e, f.header.stamp_ns);
+                let out = self.guidance.rendezvous(f.position(), x_t, e.velocity());
+                out.valid.then(|| to_message(&out, f.header.stamp_ns, 0))
+            }
             (Decision::Abort, Some(c), Some(f)) => {
                 if !self.aborting && !self.guidance.is_held() {
                     // back to synchronize, no approach until released
@@ -350,6 +368,46 @@ mod tests {
             10,
             0,
         )
+    }
+
+    #[test]
+    fn a_telemetry_estimate_flies_the_rendezvous_under_a_hold_and_never_approaches() {
+        // GIVEN the supervisor holding (acquiring) and a telemetry estimate 7 m east
+        let mut g = GuidanceService::new(GuidanceParams::default());
+        let h_r = GuidanceParams::default().rendezvous_height_m;
+        let c = command(SupervisorState::Hold, true, false);
+        let carrier = Vec3::new(7.0, 0.0, 1.0);
+        for k in 0..3u64 {
+            let t = (200 + k * 20) * MS;
+            let e = estimate(t, CarrierStatus::Telemetry, carrier, Vec3::zeros());
+            assert_eq!(
+                decide(Some(&c), None, Some(&e)),
+                Decision::Silent(Silence::NoFollowerState)
+            );
+            let f = follower(t, Vec3::new(0.0, 0.0, 2.5));
+            let (d, r) = g.step(Some(&c), Some(&f), Some(&e));
+            // THEN rendezvous: towards the Carrier, climbing to h_r above it, synchronize
+            assert_eq!(d, Decision::Rendezvous);
+            let r = r.expect("a reference");
+            assert_eq!(r.mode(), Some(GuidanceMode::Synchronize));
+            assert!(r.velocity_ref_enu_m_s[0] > 1.0 && r.velocity_ref_enu_m_s[2] > 0.0);
+            assert_eq!(r.hold_height_m, h_r);
+        }
+        // AND right over it, below h_r, with the supervisor releasing the hold: no approach
+        let c = command(SupervisorState::Offboard, false, false);
+        let t = 400 * MS;
+        let e = estimate(t, CarrierStatus::Telemetry, carrier, Vec3::zeros());
+        let f = follower(t, carrier + Vec3::new(0.0, 0.0, 1.0));
+        let (d, r) = g.step(Some(&c), Some(&f), Some(&e));
+        assert_eq!(d, Decision::Rendezvous);
+        assert!(
+            r.unwrap().velocity_ref_enu_m_s[2] > 0.0,
+            "climbs back to h_r"
+        );
+        assert_eq!(g.guidance().mode(), remora_guidance::Mode::Synchronize);
+        // AND an abort still wins
+        let a = command(SupervisorState::Abort, true, true);
+        assert_eq!(decide(Some(&a), Some(&f), Some(&e)), Decision::Abort);
     }
 
     #[test]
