@@ -47,6 +47,7 @@ pub fn track(status: Option<CarrierStatus>) -> Track {
         Some(CarrierStatus::Tracking) => Track::Tracking,
         Some(CarrierStatus::Coasting) => Track::Coasting,
         Some(CarrierStatus::Lost) => Track::Lost,
+        Some(CarrierStatus::Telemetry) => Track::Telemetry,
         _ => Track::Initializing,
     }
 }
@@ -96,6 +97,18 @@ impl Inputs {
                 .state
                 .fresh(now_ns, limits.follower_state_max_age_s * 4.0)
                 .map(|s| s.position_enu_m[2]),
+            carrier_horizontal_distance_m: match (
+                self.state
+                    .fresh(now_ns, limits.follower_state_max_age_s * 4.0),
+                self.estimate
+                    .fresh(now_ns, limits.carrier_estimate_max_age_s),
+            ) {
+                (Some(s), Some(e)) if e.status() != Some(CarrierStatus::Initializing) => {
+                    let d = s.position() - e.position();
+                    Some(d.x.hypot(d.y))
+                }
+                _ => None,
+            },
             autopilot: self
                 .status
                 .fresh(now_ns, limits.autopilot_status_max_age_s)

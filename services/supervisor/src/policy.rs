@@ -11,6 +11,8 @@ pub enum Track {
     Tracking,
     Coasting,
     Lost,
+    /// No marker track; the Carrier from its telemetry alone (guidance's rendezvous).
+    Telemetry,
 }
 
 /// A fresh Carrier estimate.
@@ -53,6 +55,9 @@ pub struct Observations {
     pub estimate: Option<EstimateView>,
     /// m, ENU: the Follower's height.
     pub follower_height_m: Option<f64>,
+    /// m: horizontal distance from the Follower to the estimated deck (fresh state and
+    /// estimate, whatever its status), for the rendezvous arrival.
+    pub carrier_horizontal_distance_m: Option<f64>,
     pub autopilot: Option<AutopilotView>,
     /// Guidance reports land mode.
     pub landing: bool,
@@ -68,7 +73,10 @@ pub enum Phase {
     /// Setpoints streaming, offboard requested, not yet engaged.
     Engaging,
     /// remora in control, holding position (no descent) until the marker is first acquired
-    /// (an estimate tracking), at most `acquire_timeout_s`.
+    /// (an estimate tracking), at most `acquire_timeout_s`; with the Carrier's telemetry,
+    /// guidance flies the rendezvous meanwhile, and the timeout counts from the arrival
+    /// (within `rendezvous_arrival_radius_m`), the flight there bounded by
+    /// `rendezvous_timeout_s`.
     Acquiring,
     /// remora in control, landing.
     InControl,
@@ -88,8 +96,15 @@ pub enum Phase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reason {
     MarkerLost,
-    /// The marker was not acquired within `acquire_timeout_s` of offboard engaging.
+    /// The marker was not acquired within `acquire_timeout_s` of offboard engaging (with
+    /// telemetry: of the rendezvous arrival).
     NotAcquired,
+    /// With telemetry, the Follower did not arrive over the Carrier within
+    /// `rendezvous_timeout_s` of offboard engaging.
+    RendezvousTimeout,
+    /// The Carrier's telemetry was lost before the marker was acquired (held
+    /// `telemetry_hold_s`, then handed back).
+    TelemetryLost,
     OffboardRefused,
     AutopilotLeftOffboard,
     ProcessLost,
@@ -105,6 +120,8 @@ impl Reason {
         match self {
             Reason::MarkerLost => "marker_lost",
             Reason::NotAcquired => "not_acquired",
+            Reason::RendezvousTimeout => "rendezvous_timeout",
+            Reason::TelemetryLost => "telemetry_lost",
             Reason::OffboardRefused => "offboard_refused",
             Reason::AutopilotLeftOffboard => "autopilot_left_offboard",
             Reason::ProcessLost => "process_lost",
@@ -162,6 +179,11 @@ pub struct Policy {
     engaged_s: Option<f64>,
     /// An estimate was seen tracking (the marker acquired) since the start.
     acquired: bool,
+    /// While acquiring: when a telemetry estimate was last seen, s.
+    telemetry_last_s: Option<f64>,
+    /// While acquiring: when the Follower first came within `rendezvous_arrival_radius_m` of
+    /// the telemetry's Carrier, s.
+    arrived_s: Option<f64>,
 }
 
 impl Policy {
@@ -176,6 +198,8 @@ impl Policy {
             holds: 0,
             engaged_s: None,
             acquired: false,
+            telemetry_last_s: None,
+            arrived_s: None,
         }
     }
 
@@ -190,6 +214,11 @@ impl Policy {
     /// Number of times a hold was entered.
     pub fn holds(&self) -> u32 {
         self.holds
+    }
+
+    /// When the Follower arrived over the telemetry's Carrier (rendezvous), s.
+    pub fn rendezvous_arrival_s(&self) -> Option<f64> {
+        self.arrived_s
     }
 
     /// The last deck height seen, m ENU.
@@ -243,13 +272,13 @@ impl Policy {
     pub fn step(&mut self, o: &Observations) -> Decision {
         let now = o.now_s;
         if let Some(e) = o.estimate {
-            if e.measurement_age_s.is_finite() && e.status != Track::Initializing
-                || e.status == Track::Tracking
-            {
+            // A telemetry estimate carries no marker capture and no deck height to trust.
+            let marker = !matches!(e.status, Track::Initializing | Track::Telemetry);
+            if e.measurement_age_s.is_finite() && marker || e.status == Track::Tracking {
                 let capture = now - e.measurement_age_s.max(0.0);
                 self.last_capture_s = Some(self.last_capture_s.map_or(capture, |t| t.max(capture)));
             }
-            if e.deck_height_m.is_finite() && e.status != Track::Initializing {
+            if e.deck_height_m.is_finite() && marker {
                 self.last_deck_height_m = Some(e.deck_height_m);
             }
         }
@@ -292,8 +321,8 @@ impl Policy {
                     self.acquired = true;
                     self.engaged_s = Some(now);
                     self.enter(Phase::InControl, now);
-                } else if now - self.since_s > p.acquire_timeout_s {
-                    self.hand_back(Reason::NotAcquired, now);
+                } else {
+                    self.acquiring_without_marker(o, now);
                 }
             }
             Phase::InControl | Phase::Holding => {
@@ -350,6 +379,37 @@ impl Policy {
         self.decision()
     }
 
+    /// Acquiring, the marker not tracked: the timeouts, with or without telemetry.
+    fn acquiring_without_marker(&mut self, o: &Observations, now: f64) {
+        let p = &self.params;
+        let telemetry = matches!(o.estimate.map(|e| e.status), Some(Track::Telemetry));
+        if telemetry {
+            self.telemetry_last_s = Some(now);
+            let near = o
+                .carrier_horizontal_distance_m
+                .is_some_and(|d| d <= p.rendezvous_arrival_radius_m);
+            if near && self.arrived_s.is_none() {
+                self.arrived_s = Some(now);
+            }
+        }
+        let reason = match (self.telemetry_last_s, self.arrived_s) {
+            // no telemetry ever: the marker is expected from offboard engaging
+            (None, _) => (now - self.since_s > p.acquire_timeout_s).then_some(Reason::NotAcquired),
+            (Some(last), _) if !telemetry && now - last > p.telemetry_hold_s => {
+                Some(Reason::TelemetryLost)
+            }
+            (Some(_), Some(arrived)) => {
+                (now - arrived > p.acquire_timeout_s).then_some(Reason::NotAcquired)
+            }
+            (Some(_), None) => {
+                (now - self.since_s > p.rendezvous_timeout_s).then_some(Reason::RendezvousTimeout)
+            }
+        };
+        if let Some(r) = reason {
+            self.hand_back(r, now);
+        }
+    }
+
     /// The command for the current phase.
     pub fn decision(&self) -> Decision {
         let safe = self.params.safe_height_m;
@@ -395,6 +455,7 @@ mod tests {
                 horizontal_std_m: 0.03,
             }),
             follower_height_m: Some(2.5),
+            carrier_horizontal_distance_m: Some(0.0),
             autopilot: Some(autopilot(true)),
             landing: false,
             process_lost: false,
@@ -548,6 +609,90 @@ mod tests {
         assert_eq!(p.step(&o).state, SupervisorState::Offboard);
         o.estimate = None;
         holds_then_aborts(&mut p, &mut o, acquired_s);
+    }
+
+    /// A policy acquiring at t = 0.05 s on a telemetry estimate `distance_m` away.
+    fn acquiring_on_telemetry(distance_m: f64) -> (Policy, Observations) {
+        let mut p = Policy::new(params());
+        let mut o = obs(0.0);
+        o.estimate = Some(EstimateView {
+            status: Track::Telemetry,
+            measurement_age_s: 0.0,
+            deck_height_m: 1.0,
+            horizontal_std_m: f64::INFINITY,
+        });
+        o.carrier_horizontal_distance_m = Some(distance_m);
+        p.step(&o);
+        o.now_s = 0.05;
+        p.step(&o);
+        assert_eq!(p.phase(), Phase::Acquiring);
+        (p, o)
+    }
+
+    #[test]
+    fn with_telemetry_the_acquisition_timeout_counts_from_the_rendezvous_arrival() {
+        // GIVEN telemetry, the Carrier 8 m away for longer than acquire_timeout_s
+        let (mut p, mut o) = acquiring_on_telemetry(8.0);
+        let t_arrive = params().acquire_timeout_s + 10.0;
+        o.now_s = t_arrive - 0.05;
+        let d = p.step(&o);
+        // THEN still acquiring (flying the rendezvous), no descent, no deck height from it
+        assert_eq!(p.phase(), Phase::Acquiring);
+        assert!(d.hold_descent && d.state == SupervisorState::Hold);
+        assert_eq!(p.last_deck_height_m(), None);
+        // WHEN it arrives THEN the acquisition timeout runs from the arrival
+        o.now_s = t_arrive;
+        o.carrier_horizontal_distance_m = Some(1.0);
+        p.step(&o);
+        assert_eq!(p.rendezvous_arrival_s(), Some(t_arrive));
+        o.now_s = t_arrive + params().acquire_timeout_s;
+        p.step(&o);
+        assert_eq!(p.phase(), Phase::Acquiring);
+        o.now_s += 0.1;
+        p.step(&o);
+        assert_eq!(p.reason(), Some(Reason::NotAcquired));
+        assert!(p.finished());
+    }
+
+    #[test]
+    fn with_telemetry_the_marker_acquired_hands_over_to_the_landing() {
+        let (mut p, mut o) = acquiring_on_telemetry(0.5);
+        o.now_s = 3.0;
+        p.step(&o);
+        o.now_s = 3.05;
+        o.estimate = obs(3.05).estimate;
+        let d = p.step(&o);
+        assert_eq!(p.phase(), Phase::InControl);
+        assert!(!d.hold_descent);
+    }
+
+    #[test]
+    fn telemetry_lost_before_acquisition_holds_then_hands_back() {
+        let (mut p, mut o) = acquiring_on_telemetry(4.0);
+        // WHEN the telemetry stops (the estimate back to initializing)
+        o.now_s = 5.0;
+        p.step(&o);
+        o.estimate.as_mut().unwrap().status = Track::Initializing;
+        o.now_s = 5.0 + params().telemetry_hold_s;
+        let d = p.step(&o);
+        // THEN held for telemetry_hold_s, then handed back
+        assert!(d.hold_descent && p.phase() == Phase::Acquiring);
+        o.now_s += 0.1;
+        p.step(&o);
+        assert_eq!(p.reason(), Some(Reason::TelemetryLost));
+        assert_eq!(Reason::TelemetryLost.name(), "telemetry_lost");
+    }
+
+    #[test]
+    fn a_rendezvous_that_never_arrives_times_out() {
+        let (mut p, mut o) = acquiring_on_telemetry(30.0);
+        o.now_s = params().rendezvous_timeout_s;
+        p.step(&o);
+        assert_eq!(p.phase(), Phase::Acquiring);
+        o.now_s += 0.1;
+        p.step(&o);
+        assert_eq!(p.reason(), Some(Reason::RendezvousTimeout));
+        assert_eq!(Reason::RendezvousTimeout.name(), "rendezvous_timeout");
     }
 
     #[test]

@@ -76,6 +76,19 @@ pub struct SupervisorParams {
     /// Follower holds position (no descent) this long waiting for the Carrier, then control is
     /// handed back with reason `not_acquired`, s, in [0.001, 600]. Default 20.
     pub acquire_timeout_s: f64,
+    /// With the Carrier's telemetry (a `Telemetry` estimate while acquiring), the Follower
+    /// flies the rendezvous; it has arrived once within this horizontal distance of the
+    /// telemetry's Carrier, and `acquire_timeout_s` counts from then, m, in [0.1, 100].
+    /// Default 2.0.
+    pub rendezvous_arrival_radius_m: f64,
+    /// The flight to the rendezvous may take this long from offboard engaging, then control
+    /// is handed back with reason `rendezvous_timeout`, s, in [1, 600]. Default 60 (≈ 90 m at
+    /// the default rendezvous speed).
+    pub rendezvous_timeout_s: f64,
+    /// Telemetry lost (no `Telemetry` estimate) before the marker was acquired: guidance
+    /// holds position this long, then control is handed back with reason `telemetry_lost`,
+    /// s, in [0.1, 60]. Default 3.0.
+    pub telemetry_hold_s: f64,
     /// A process not ready (first sample out) this long after its start fails the startup, s.
     /// Default 15.
     pub ready_timeout_s: f64,
@@ -99,6 +112,9 @@ impl Default for SupervisorParams {
             safe_height_m: 1.5,
             blind_error_limit_m: 0.25,
             acquire_timeout_s: 20.0,
+            rendezvous_arrival_radius_m: 2.0,
+            rendezvous_timeout_s: 60.0,
+            telemetry_hold_s: 3.0,
             ready_timeout_s: 15.0,
             liveness_timeout_s: 0.5,
             restart_backoff_s: 0.2,
@@ -121,6 +137,19 @@ impl SupervisorParams {
         c.positive("safe_height_m", self.safe_height_m);
         c.positive("blind_error_limit_m", self.blind_error_limit_m);
         c.in_range("acquire_timeout_s", self.acquire_timeout_s, 1e-3, 600.0);
+        c.in_range(
+            "rendezvous_arrival_radius_m",
+            self.rendezvous_arrival_radius_m,
+            0.1,
+            100.0,
+        );
+        c.in_range(
+            "rendezvous_timeout_s",
+            self.rendezvous_timeout_s,
+            1.0,
+            600.0,
+        );
+        c.in_range("telemetry_hold_s", self.telemetry_hold_s, 0.1, 60.0);
         c.positive("ready_timeout_s", self.ready_timeout_s);
         c.positive("liveness_timeout_s", self.liveness_timeout_s);
         c.positive("restart_backoff_s", self.restart_backoff_s);
