@@ -435,6 +435,7 @@ fn status_name(status: u8) -> &'static str {
         Ok(CarrierStatus::Tracking) => "tracking",
         Ok(CarrierStatus::Coasting) => "coasting",
         Ok(CarrierStatus::Lost) => "lost",
+        Ok(CarrierStatus::Telemetry) => "telemetry",
         Err(_) => "undefined",
     }
 }

@@ -12,6 +12,8 @@
 //!   (answers it at once with its newest fresh reference);
 //! - MarkerMeasurement (the camera model at its capture time, delivered after its latency) →
 //!   estimator: an accepted fusion publishes a CarrierEstimate at once;
+//! - CarrierTelemetry (the scenario's `[carrier.telemetry]`, stamped at its validity time,
+//!   delivered after its latency, from system id [`CARRIER_SYSTEM_ID`]) → estimator;
 //! - CarrierEstimate (also on the estimator's tick when nothing was published in that step)
 //!   → guidance: a new capture makes guidance step at once; supervisor (latest);
 //! - VelocityReference (guidance's tick and new-capture steps) → control (latest; a new
@@ -23,7 +25,7 @@
 //!   world clock starts, so the autopilot engages at once).
 //!
 //! Events of one physics step run in this order: state (and control's answer), markers,
-//! estimator tick, supervisor tick, guidance tick. The rate/thrust command acts on the physics
+//! telemetry, estimator tick, supervisor tick, guidance tick. The rate/thrust command acts on the physics
 //! until the next one. The readiness the supervisor waits for is that of the bridge,
 //! estimator, guidance and control (the camera model is not a process here).
 //!
@@ -41,7 +43,7 @@ use remora_core::{Quat, Vec3};
 use remora_estimator_service::{EstimatorService, MarkerOutcome};
 use remora_guidance_service::{GuidanceService, Latest};
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierStatus, GuidanceMode, Header, LandedState,
+    AutopilotStatus, CarrierEstimate, CarrierStatus, CarrierTelemetry, GuidanceMode, Header, LandedState,
     MarkerMeasurement, SupervisorCommand, VelocityReference,
 };
 use remora_sim::{CameraModel, ContactEvent, FollowerState, RateThrustCommand, World};
@@ -50,6 +52,9 @@ use remora_supervisor::supervisor::{Sample, Supervisor};
 
 /// Rate of the Follower state stream, Hz (control answers every state).
 pub const CONTROL_RATE_HZ: f64 = 250.0;
+
+/// The MAVLink system id the simulated Carrier's telemetry comes from.
+pub const CARRIER_SYSTEM_ID: u8 = 2;
 
 /// Added to every stamp: simulated time t s is stamped `CLOCK_OFFSET_NS + t · 1e9` ns.
 pub const CLOCK_OFFSET_NS: u64 = 1_000_000_000;
@@ -125,6 +130,9 @@ struct Graph<'a> {
 pub struct SampleCounts {
     pub follower_state: u64,
     pub marker: u64,
+    pub carrier_telemetry: u64,
+    /// Telemetry samples the estimator refused (stale, jump, disagreeing, …).
+    pub carrier_telemetry_rejected: u64,
     pub carrier_estimate: u64,
     pub velocity_reference: u64,
     pub rate_thrust: u64,
@@ -219,6 +227,14 @@ impl Graph<'_> {
             return true;
         }
         false
+    }
+
+    /// A telemetry fix reaches the estimator at `now`.
+    fn publish_telemetry(&mut self, t: CarrierTelemetry, now: u64) {
+        self.counts.carrier_telemetry += 1;
+        if t.validate().is_err() || self.estimator.on_telemetry(&t, now).is_err() {
+            self.counts.carrier_telemetry_rejected += 1;
+        }
     }
 
     fn publish_estimate(&mut self, e: CarrierEstimate, now: u64) {
@@ -328,6 +344,11 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
     let mut world =
         World::new(&setup.world, start, seed).map_err(|e| anyhow::anyhow!("world model: {e}"))?;
     let mut camera = CameraModel::new(&setup.camera, seed);
+    let mut telemetry = scenario
+        .carrier
+        .telemetry
+        .as_ref()
+        .map(|p| remora_sim::TelemetryModel::new(p, seed));
     let limits = &config.inputs;
     let ns = remora_config::InputLimits::ns;
     let mut g = Graph {
@@ -388,6 +409,17 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
                     )
                 };
                 published = g.publish_marker(frame, now);
+            }
+            if let Some(f) = telemetry.as_mut().and_then(|m| m.sample(&g.truth))
+                && vision
+            {
+                let sample = CarrierTelemetry::new(
+                    Header::stamped(stamp_ns(f.valid_t_s), 0),
+                    &f.position_m,
+                    &f.velocity_m_s,
+                    CARRIER_SYSTEM_ID,
+                );
+                g.publish_telemetry(sample, now);
             }
             if step % estimator_div == 0 && !published {
                 let e = if vision {

@@ -9,6 +9,7 @@
 //! | [`carrier`] | Carrier trajectories (hover, line, circle, lemniscate, waypoints), deck attitude wobble, deck disk |
 //! | [`world`] | the bundle: fixed-step integration, touchdown / ground contact, [`GroundTruth`] |
 //! | [`camera`] | the measurement model of the marker seen by the down-looking camera (rate, latency, dropouts, Table I bias and noise, field of view) |
+//! | [`telemetry`] | the Carrier's own telemetry (GNSS grade: rate, latency, white noise, constant bias, dropouts) |
 //! | [`autopilot`] | the SITL autopilot: a PX4-like state machine (offboard rules, setpoint-loss failsafe, disarm, landed detection), time passed in |
 //! | [`position_hold`] | the SITL autopilot's own position hold (cascaded PD → attitude P → body rates) |
 //! | [`autopilot_wire`] | the SITL autopilot's MAVLink messages (NED/FRD at the wire), pure |
@@ -26,6 +27,7 @@ pub mod camera;
 pub mod carrier;
 pub mod follower;
 pub mod position_hold;
+pub mod telemetry;
 pub mod wind;
 pub mod world;
 
@@ -33,6 +35,7 @@ pub use autopilot::{Autopilot, AutopilotParams};
 pub use camera::{CameraMeasurement, CameraModel, CameraModelParams, CameraMount};
 pub use carrier::{Carrier, CarrierParams, CarrierState, CarrierTrajectory, DeckWobble};
 pub use follower::{Follower, FollowerParams, FollowerState, RateThrustCommand};
+pub use telemetry::{TelemetryModel, TelemetrySample};
 pub use wind::{Wind, WindParams};
 pub use world::{
     ContactEvent, ContactState, GroundContact, GroundTruth, Touchdown, World, WorldParams,
@@ -48,6 +51,8 @@ pub mod stream {
     pub const WIND: u64 = 1;
     /// Camera dropouts and noise ([`crate::CameraModel`]).
     pub const CAMERA: u64 = 2;
+    /// The Carrier's telemetry fixes ([`crate::TelemetryModel`]).
+    pub const TELEMETRY: u64 = 3;
 }
 
 /// The generator of one random source: ChaCha8 keyed by `seed` (expanded by

@@ -59,6 +59,11 @@ pub struct CarrierSpec {
     pub deck_radius: f64,
     /// deg: amplitude of the deck's roll/pitch wobble. Default: the world model's.
     pub wobble_deg: Option<f64>,
+    /// `[carrier.telemetry]`: the Carrier's own telemetry (GNSS grade) on the link; absent =
+    /// none. Keys `rate_hz`, `latency_s`, `position_std_m`, `bias_m = [x, y, z]`,
+    /// `velocity_std_m_s`, `dropout_prob` (remora_sim::telemetry::TelemetryParams; each
+    /// defaults to 5 Hz, 0.2 s, 1 m, [0, 0, 0], 0.1 m/s, 0).
+    pub telemetry: Option<remora_sim::telemetry::TelemetryParams>,
 }
 
 /// `[follower]`: initial state.
@@ -312,6 +317,9 @@ impl CarrierSpec {
         if let Some(w) = self.wobble_deg {
             c.in_range("wobble_deg", w, 0.0, 15.0);
         }
+        if let Some(t) = &self.telemetry {
+            c.section("telemetry", |s| t.validate(s));
+        }
         let kind = format!("{:?}", self.trajectory).to_lowercase();
         match self.trajectory {
             TrajectoryKind::Hover => {
@@ -559,6 +567,38 @@ dropout_prob = 0.0
             msg.contains("carrier.deck_radius: must be a finite number > 0"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn carrier_telemetry_is_optional_and_checked_with_key_and_range() {
+        let s = Scenario::from_toml_str(DOC_EXAMPLE, "s").unwrap();
+        assert!(s.carrier.telemetry.is_none());
+        let text = DOC_EXAMPLE.replace(
+            "[follower]",
+            "[carrier.telemetry]\nrate_hz = 5.0\nbias_m = [1.0, -1.5, 0.3]\n[follower]",
+        );
+        let s = Scenario::from_toml_str(&text, "s").unwrap();
+        let t = s.carrier.telemetry.unwrap();
+        assert_eq!(t.bias_m, [1.0, -1.5, 0.3]);
+        assert_eq!((t.latency_s, t.position_std_m), (0.2, 1.0));
+        let bad = DOC_EXAMPLE.replace(
+            "[follower]",
+            "[carrier.telemetry]\nrate_hz = 500.0\nlatency_s = -0.1\ndropout_prob = 2.0\n[follower]",
+        );
+        let msg = Scenario::from_toml_str(&bad, "s").unwrap_err().to_string();
+        for want in [
+            "carrier.telemetry.rate_hz: must be in [0.1, 100] (got 500)",
+            "carrier.telemetry.latency_s: must be in [0, 2] (got -0.1)",
+            "carrier.telemetry.dropout_prob: must be in [0, 1] (got 2)",
+        ] {
+            assert!(msg.contains(want), "{want} not in {msg}");
+        }
+        let unknown =
+            DOC_EXAMPLE.replace("[follower]", "[carrier.telemetry]\nrate = 5.0\n[follower]");
+        let msg = Scenario::from_toml_str(&unknown, "s")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("rate"), "{msg}");
     }
 
     #[test]
