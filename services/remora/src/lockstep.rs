@@ -123,6 +123,57 @@ struct Graph<'a> {
     truth: remora_sim::GroundTruth,
     t_s: f64,
     counts: SampleCounts,
+    /// The newest published estimate (for the trace).
+    last_estimate: Option<CarrierEstimate>,
+}
+
+/// One run's time series for a plot (`remora sim --trace FILE`): every
+/// [`TRACE_PERIOD_S`] the Follower, the Carrier's truth, the published estimate and the
+/// supervisor's phase; and every telemetry and marker fix as delivered (ENU, m).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Trace {
+    pub scenario: String,
+    pub seed: u64,
+    /// s.
+    pub t: Vec<f64>,
+    pub follower_m: Vec<[f64; 3]>,
+    pub carrier_m: Vec<[f64; 3]>,
+    pub estimate_m: Vec<[f64; 3]>,
+    /// The CarrierEstimate status name ("initializing", "tracking", "coasting", "lost",
+    /// "telemetry"; "none" before the first).
+    pub estimate_status: Vec<&'static str>,
+    /// The supervisor's phase, `Phase`'s name in snake_case.
+    pub phase: Vec<String>,
+    /// Telemetry fixes: [validity t, x, y, z] as reported.
+    pub telemetry_fixes: Vec<[f64; 4]>,
+    /// Marker fixes: [capture t, x, y, z], the measurement put into ENU with the Follower's
+    /// true pose at delivery (a few cm off while moving: the plot's only).
+    pub marker_fixes: Vec<[f64; 4]>,
+}
+
+/// Period of the [`Trace`]'s series, s.
+pub const TRACE_PERIOD_S: f64 = 0.05;
+
+fn status_name(e: Option<&CarrierEstimate>) -> &'static str {
+    match e.and_then(|e| e.status()) {
+        None => "none",
+        Some(CarrierStatus::Initializing) => "initializing",
+        Some(CarrierStatus::Tracking) => "tracking",
+        Some(CarrierStatus::Coasting) => "coasting",
+        Some(CarrierStatus::Lost) => "lost",
+        Some(CarrierStatus::Telemetry) => "telemetry",
+    }
+}
+
+fn snake(name: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in name.chars().enumerate() {
+        if c.is_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
 }
 
 /// Samples published on the lockstep's bus in one run (what a test of the glue counts).
@@ -249,6 +300,7 @@ impl Graph<'_> {
         self.supervisor.receive(Sample::CarrierEstimate(e), now);
         let new_capture = self.guidance.is_new_capture(&e);
         self.g_estimate.set(e, e.header.stamp_ns);
+        self.last_estimate = Some(e);
         if new_capture {
             self.counts.guidance_new_capture_steps += 1;
             self.guidance_step(now);
@@ -327,6 +379,25 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
 
 /// One run with `seed`; its metrics and the samples its bus carried.
 pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, SampleCounts)> {
+    run_inner(setup, seed, None)
+}
+
+/// One run with `seed`; its metrics and its [`Trace`].
+pub fn run_traced(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Trace)> {
+    let mut trace = Trace {
+        scenario: setup.scenario.name.clone(),
+        seed,
+        ..Default::default()
+    };
+    let (m, _) = run_inner(setup, seed, Some(&mut trace))?;
+    Ok((m, trace))
+}
+
+fn run_inner(
+    setup: &Setup,
+    seed: u64,
+    mut trace: Option<&mut Trace>,
+) -> anyhow::Result<(RunMetrics, SampleCounts)> {
     let scenario = &setup.scenario;
     let config = &setup.config;
     let physics_hz = setup.world.physics_rate_hz;
@@ -377,6 +448,7 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
         truth: world.truth(),
         t_s: 0.0,
         counts: SampleCounts::default(),
+        last_estimate: None,
     };
     let vision = scenario.state_source == StateSource::Vision;
     let steps = (scenario.duration_s * physics_hz).ceil() as u64;
@@ -408,6 +480,22 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
                         0,
                     )
                 };
+                if let Some(tr) = trace.as_deref_mut()
+                    && !marker_lost(scenario, m.capture_t_s)
+                {
+                    let mount = remora_estimator::CameraMount::from_params(&config.estimator);
+                    let t = &g.truth;
+                    let p = mount.invert(
+                        &remora_estimator::FollowerSample {
+                            t_s: m.capture_t_s,
+                            position_enu_m: t.follower_position_m,
+                            velocity_enu_m_s: t.follower_velocity_m_s,
+                            attitude: t.follower_attitude,
+                        },
+                        &m.marker_camera_m,
+                    );
+                    tr.marker_fixes.push([m.capture_t_s, p.x, p.y, p.z]);
+                }
                 published = g.publish_marker(frame, now);
             }
             if let Some(f) = telemetry.as_mut().and_then(|m| m.sample(&g.truth))
@@ -420,6 +508,10 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
                     CARRIER_SYSTEM_ID,
                 );
                 g.publish_telemetry(sample, now);
+                if let Some(tr) = trace.as_deref_mut() {
+                    let p = f.position_m;
+                    tr.telemetry_fixes.push([f.valid_t_s, p.x, p.y, p.z]);
+                }
             }
             if step % estimator_div == 0 && !published {
                 let e = if vision {
@@ -453,6 +545,20 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
             if step % guidance_div == 0 {
                 g.guidance_step(now);
             }
+        }
+        if let Some(tr) = trace.as_deref_mut()
+            && step % divider(physics_hz, 1.0 / TRACE_PERIOD_S) == 0
+        {
+            let t_ = &g.truth;
+            let e = g.last_estimate;
+            tr.t.push(t);
+            tr.follower_m.push(t_.follower_position_m.into());
+            tr.carrier_m.push(t_.carrier_position_m.into());
+            tr.estimate_m
+                .push(e.map_or([f64::NAN; 3], |e| e.position_enu_m));
+            tr.estimate_status.push(status_name(e.as_ref()));
+            tr.phase
+                .push(snake(&format!("{:?}", g.supervisor.policy().phase())));
         }
         if g.armed {
             g.observer.relative_vertical_velocity(

@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+//!            [--trace FILE]
 //! remora envelope --scenario FILE [--runs N] [--out DIR] [--speeds LIST] [--turn-rates LIST]
 //!                 [--winds LIST] [--seed S] [--config FILE] [--threads T]
 //! remora report LOG [--scenario FILE] [--json] [--plots DIR]
@@ -21,8 +22,11 @@ use std::process::ExitCode;
 
 const SIM_USAGE: &str =
     "  remora sim --scenario FILE [--runs N] [--seed S] [--config FILE] [--threads T] [--json]
+             [--trace FILE]
       Lockstep Monte Carlo simulation: N runs (default 1) with seeds S, S+1, ... (default: the
-      scenario's seed). Prints a table, or one JSON object with --json.";
+      scenario's seed). Prints a table, or one JSON object with --json. --trace FILE also
+      writes the first run's time series (Follower, Carrier truth, estimate, telemetry and
+      marker fixes, supervisor phase) as JSON, for plots (services/remora/src/rendezvous_plot.py).";
 const SITL_USAGE: &str =
     "  remora sitl --scenario FILE [--config FILE] [--namespace NS] [--run-dir DIR]
               [--link-proxy SIM_PORT:BRIDGE_PORT] [--viewer IP:PORT]
@@ -140,6 +144,7 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     let mut runs: usize = 1;
     let mut seed: Option<u64> = None;
     let mut json = false;
+    let mut trace_path: Option<PathBuf> = None;
     let mut threads = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
@@ -151,6 +156,7 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
             Long("seed") => seed = Some(parser.value()?.parse().context("--seed")?),
             Long("threads") => threads = parser.value()?.parse().context("--threads")?,
             Long("json") => json = true,
+            Long("trace") => trace_path = Some(parser.value()?.into()),
             Long("help") | Short('h') => return help(SIM_USAGE),
             other => return Err(unexpected(other, SIM_USAGE)),
         }
@@ -171,6 +177,11 @@ fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     let name = scenario.name.clone();
     let setup = Setup::new(scenario, config);
     let results = lockstep::campaign(&setup, seed, runs, threads)?;
+    if let Some(path) = &trace_path {
+        let (_, trace) = lockstep::run_traced(&setup, seed)?;
+        std::fs::write(path, serde_json::to_string(&trace)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
     let report = CampaignReport::new(&name, seed, &results);
     if json {
         println!("{}", serde_json::to_string(&report)?);
