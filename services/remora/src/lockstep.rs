@@ -43,8 +43,8 @@ use remora_core::{Quat, Vec3};
 use remora_estimator_service::{EstimatorService, MarkerOutcome};
 use remora_guidance_service::{GuidanceService, Latest};
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierStatus, CarrierTelemetry, GuidanceMode, Header, LandedState,
-    MarkerMeasurement, SupervisorCommand, VelocityReference,
+    AutopilotStatus, CarrierEstimate, CarrierStatus, CarrierTelemetry, GuidanceMode, Header,
+    LandedState, MarkerMeasurement, SupervisorCommand, VelocityReference,
 };
 use remora_sim::{CameraModel, ContactEvent, FollowerState, RateThrustCommand, World};
 use remora_supervisor::policy::Phase;
