@@ -2,9 +2,11 @@
 //! simulator (`remora_sim::CameraModel`: rate, latency, bias, noise, dropouts, field of view) as
 //! a process, in place of a camera and the vision process (`[camera] model = "measurement"`).
 //!
-//! | dir | topic | type | rate | buffer / gate |
+//! Ports: `graph::CAMERA_MODEL`, opened from it (buffering and the age limit are there).
+//!
+//! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
-//! | in | `ground_truth` | GroundTruth | `sitl.ground_truth_rate_hz` (200 Hz) | stream (16); 0.25 s max age |
+//! | in | `ground_truth` | GroundTruth | `sitl.ground_truth_rate_hz` (200 Hz) | every one is a call of the model |
 //! | out | `marker` | MarkerMeasurement | the scenario camera's rate (30 Hz), one per frame | stamp = origin = host time of the capture; published at capture + latency |
 //!
 //! Needs `--scenario` (camera, seed = `scenario.seed`, `[[faults]]`). Each GroundTruth is one
@@ -18,17 +20,15 @@
 //! bad arguments, configuration or a missing `--scenario`.
 
 use anyhow::{Context, Result};
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
+use remora_bus::{Bus, WaitSet, now_ns};
 use remora_camera_model::{FrameTracker, marker_lost, sim_truth};
-use remora_config::{Config, Scenario, service};
-use remora_msgs::{GroundTruth, MarkerMeasurement};
+use remora_config::{Config, Scenario, graph, ports::Ports, service};
+use remora_msgs::topic;
 use remora_sim::CameraModel;
 use std::process::ExitCode;
 
 const NAME: &str = "remora-camera-model";
 const REPORT_EVERY_NS: u64 = 5_000_000_000;
-/// GroundTruth older than this (by its stamp) is refused, ns.
-const GROUND_TRUTH_MAX_AGE_NS: u64 = 250_000_000;
 
 fn main() -> ExitCode {
     let Some((_args, setup)) = service::start(NAME, &[]) else {
@@ -47,9 +47,10 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
     let mut camera = CameraModel::new(&params, scenario.seed);
     let mut frames = FrameTracker::new(&params);
     let bus = Bus::open(ns, "camera-model").context("opening the bus")?;
-    let truths = bus.subscriber::<GroundTruth>(SubscriberOptions::stream())?;
-    let mut markers = bus.publisher::<MarkerMeasurement>()?;
-    let mut gate = InputGate::new("ground_truth", GROUND_TRUTH_MAX_AGE_NS);
+    let mut ports = Ports::open(&bus, &graph::CAMERA_MODEL, config)?;
+    let truths = ports.input(topic::GROUND_TRUTH)?;
+    let mut markers = ports.output(topic::MARKER)?;
+    ports.finish()?;
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -82,10 +83,7 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
         if wake.shutdown_requested() {
             break;
         }
-        while let Some(rx) = truths.receive()? {
-            if gate.admit(&rx, now_ns()).is_err() {
-                continue;
-            }
+        while let Some(rx) = truths.next()? {
             let gt = rx.sample;
             if gt.sim_time_s < last_sim_time {
                 eprintln!(
@@ -135,7 +133,7 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
         if (detected, missing) != reported && now - last_report_ns >= REPORT_EVERY_NS {
             eprintln!(
                 "{NAME}: frames with marker {detected}, without {missing}; ground truth {:?}",
-                gate.counters()
+                truths.gate().counters()
             );
             reported = (detected, missing);
             last_report_ns = now;

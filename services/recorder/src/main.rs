@@ -6,7 +6,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | every `remora/<namespace>/<topic>` of `ALL_TOPICS` (camera frames: header, and the pixels of those due on `/camera/image`) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap`: the `remora.*` channels and the Foxglove ones (`remora_recorder::foxglove`) |
+//! | every `remora/<namespace>/<topic>` of its graph entry `graph::RECORDER` (all of `remora_msgs::TOPICS`, opened from the entry by sample type; camera frames: header, and the pixels of those due on `/camera/image`) | `--output FILE`, or `<recorder.directory>/<namespace>-<unix s>.mcap`: the `remora.*` channels and the Foxglove ones (`remora_recorder::foxglove`) |
 //!
 //! Opens every subscriber, then creates the file with its channels (an existing `--output` file
 //! is refused; a default name already taken gets `-1`, `-2`, … appended), then prints one line
@@ -18,18 +18,15 @@
 //! Exit 1: the bus or the file failed (the message says which); 2: bad arguments or config.
 
 use remora_bus::iceoryx2::port::listener::Listener;
-use remora_bus::{
-    Bus, BusError, FrameSubscriber, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns,
-};
+use remora_bus::{Bus, BusError, FrameSubscriber, Ipc, WaitSet, now_ns};
+use remora_config::graph::{self, InPort};
+use remora_config::ports::Ports;
 use remora_msgs::{
     AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
-    Message, RateThrustCommand, SupervisorCommand, VelocityReference,
+    Message, RateThrustCommand, SupervisorCommand, Topic, VelocityReference, topic,
 };
 use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams, image_message};
-use remora_recorder::{
-    FLUSH_INTERVAL, FRAME_BUFFER, FlightLogWriter, Recordable, SAMPLE_BUFFER, Verdict,
-    default_log_path,
-};
+use remora_recorder::{FLUSH_INTERVAL, FlightLogWriter, Recordable, Verdict, default_log_path};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::mpsc;
@@ -151,13 +148,13 @@ impl View {
 }
 
 struct SampleInput<T: Message + Recordable + Feed> {
-    subscriber: Subscriber<T>,
+    subscriber: remora_bus::Input<T>,
     topic: &'static str,
 }
 
 impl<T: Message + Recordable + Feed> Input for SampleInput<T> {
     fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        self.subscriber.listener()
+        self.subscriber.subscriber().listener()
     }
     fn add_channel(&self, log: &mut FlightLogWriter) -> Result<(), String> {
         log.add_topic::<T>(self.topic, self.subscriber.service_name())
@@ -165,7 +162,10 @@ impl<T: Message + Recordable + Feed> Input for SampleInput<T> {
     }
     fn drain(&self, log: &mut FlightLogWriter, view: &mut View) -> Result<usize, String> {
         let mut n = 0;
-        while let Some(rx) = self.subscriber.receive().map_err(|e| e.to_string())? {
+        // not through the gate: the log keeps every sample, and the writer accounts for
+        // rejections (invalid samples) and sequence gaps itself
+        let subscriber = self.subscriber.subscriber();
+        while let Some(rx) = subscriber.receive().map_err(|e| e.to_string())? {
             let verdict = log
                 .record(self.topic, rx.publisher.0, rx.received_ns, &rx.sample)
                 .map_err(|e| e.to_string())?;
@@ -230,26 +230,48 @@ impl Input for FrameInput {
     }
 }
 
-fn sample_input<T: Message + Recordable + Feed>(bus: &Bus) -> Result<Box<dyn Input>, String> {
-    sample_input_on::<T>(bus, <T as Message>::TOPIC)
-}
-
-/// `T` on another topic than its own (`setpoint_sent` carries RateThrustCommand).
-fn sample_input_on<T: Message + Recordable + Feed>(
-    bus: &Bus,
-    topic: &'static str,
-) -> Result<Box<dyn Input>, String> {
-    let subscriber = bus
-        .subscriber_on::<T>(topic, SubscriberOptions::lossless(SAMPLE_BUFFER))
-        .map_err(|e| e.to_string())?;
-    Ok(Box::new(SampleInput { subscriber, topic }))
-}
-
-fn frame_input(bus: &Bus) -> Result<Box<dyn Input>, String> {
-    let subscriber = bus
-        .frame_subscriber(SubscriberOptions::lossless(FRAME_BUFFER))
-        .map_err(|e| e.to_string())?;
-    Ok(Box::new(FrameInput { subscriber }))
+/// The recorder's input on `port`, by the sample type the topic carries: one arm per type
+/// of `remora_msgs::TOPICS` (a topic of a new type needs its arm, a `Recordable` and a `Feed`).
+fn input(ports: &mut Ports, port: &InPort) -> Result<Box<dyn Input>, String> {
+    fn sample<T: Message + Recordable + Feed>(
+        ports: &mut Ports,
+        port: &InPort,
+    ) -> Result<Box<dyn Input>, String> {
+        let topic = Topic::<T>::new(port.topic.name);
+        let subscriber = ports.input(topic).map_err(|e| e.to_string())?;
+        Ok(Box::new(SampleInput {
+            subscriber,
+            topic: port.topic.name,
+        }))
+    }
+    let t = port.topic;
+    if t.type_name == remora_msgs::FRAME_TYPE_NAME {
+        let subscriber = ports
+            .frame_input(topic::CAMERA_FRAME)
+            .map_err(|e| e.to_string())?;
+        return Ok(Box::new(FrameInput { subscriber }));
+    }
+    macro_rules! by_type {
+        ($($ty:ty),*) => {
+            $(if t.type_name == <$ty as Message>::TYPE_NAME {
+                return sample::<$ty>(ports, port);
+            })*
+        };
+    }
+    by_type!(
+        FollowerState,
+        MarkerMeasurement,
+        CarrierEstimate,
+        VelocityReference,
+        RateThrustCommand,
+        SupervisorCommand,
+        AutopilotStatus,
+        GroundTruth
+    );
+    Err(format!(
+        "topic {}: the recorder cannot record type {} (add it to remora-recorder's input())",
+        t.name, t.type_name
+    ))
 }
 
 /// `--output` as given (must not exist), else the default name, made unique with a suffix.
@@ -275,18 +297,14 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         .unwrap_or(0);
     let path = log_path(&config.recorder.directory, namespace, unix_s, output);
     let bus = Bus::open(namespace, "recorder").map_err(|e| e.to_string())?;
-    let inputs: Vec<Box<dyn Input>> = vec![
-        sample_input::<FollowerState>(&bus)?,
-        sample_input::<MarkerMeasurement>(&bus)?,
-        sample_input::<CarrierEstimate>(&bus)?,
-        sample_input::<VelocityReference>(&bus)?,
-        sample_input::<RateThrustCommand>(&bus)?,
-        sample_input::<SupervisorCommand>(&bus)?,
-        sample_input::<AutopilotStatus>(&bus)?,
-        sample_input::<GroundTruth>(&bus)?,
-        frame_input(&bus)?,
-        sample_input_on::<RateThrustCommand>(&bus, remora_msgs::TOPIC_SETPOINT_SENT)?,
-    ];
+    // every topic of its graph entry (all of remora_msgs::TOPICS), lossless, no age limit
+    let mut ports = Ports::open(&bus, &graph::RECORDER, config).map_err(|e| e.to_string())?;
+    let inputs = graph::RECORDER
+        .inputs
+        .iter()
+        .map(|port| input(&mut ports, port))
+        .collect::<Result<Vec<_>, _>>()?;
+    ports.finish().map_err(|e| e.to_string())?;
     // the file is created once every subscriber is open: its existence means "recording"
     let mut log = FlightLogWriter::create(&path, namespace, unix_s, now_ns())
         .map_err(|e| format!("cannot create the flight log: {e}"))?;

@@ -168,9 +168,7 @@ pub struct LatencyReport {
 /// (`graph::RECORDER.inputs`) but camera frames (only with a rendering camera).
 pub fn graph_hop_topics() -> impl Iterator<Item = &'static str> {
     remora_config::graph::RECORDER
-        .inputs
-        .iter()
-        .copied()
+        .input_topics()
         .filter(|t| *t != remora_msgs::TOPIC_CAMERA_FRAME)
 }
 

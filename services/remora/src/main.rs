@@ -431,7 +431,8 @@ fn graph(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
                 serde_json::json!({
                     "name": p.name, "binary": p.binary,
                     "runtime": format!("{:?}", p.runtime).to_lowercase(),
-                    "role": format!("{:?}", p.role), "inputs": p.inputs, "outputs": p.outputs,
+                    "role": format!("{:?}", p.role), "inputs": p.input_topics().collect::<Vec<_>>(),
+                    "outputs": p.output_topics().collect::<Vec<_>>(),
                     "after": p.after, "rate_hz": p.rate_hz,
                     "realtime_priority": p.realtime_priority, "watchdog_s": p.watchdog_s,
                     "summary": p.summary,

@@ -114,6 +114,23 @@ fn flight_logs(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// Whether the viewer's port accepts a TCP connection (closed at once, before any handshake).
+/// Samples seen on `topic` and the arrival of the newest (ns, 0 if none), for a process's
+/// readiness (first output) and liveness: ground truth read here, every topic the supervisor
+/// reads from its loop; `None` for a topic not watched (camera frames).
+fn output_seen(
+    topic: &str,
+    truth: &Latest<GroundTruth>,
+    supervisor: &Supervisor,
+) -> Option<(u64, u64)> {
+    if topic == remora_msgs::TOPIC_GROUND_TRUTH {
+        Some((truth.count, truth.at_ns))
+    } else if remora_supervisor::supervisor::reads(topic) {
+        Some((supervisor.count(topic), supervisor.last_arrival_ns(topic)))
+    } else {
+        None
+    }
+}
+
 fn viewer_accepts(listen: &str) -> bool {
     listen.parse().is_ok_and(|addr| {
         std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(100)).is_ok()
@@ -329,19 +346,17 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         loop {
             publish_decision(&mut commands, &supervisor)?;
             drain!();
-            let ready = match p.outputs.first().copied() {
+            let ready = match p.ready_topic() {
                 None if p.name == graph::VIEWER.name => viewer_accepts(&config.viewer.listen),
                 None => !flight_logs(&run_dir).is_empty(),
-                Some(remora_msgs::TOPIC_GROUND_TRUTH) => truth.count > 0,
-                // the supervisor reads it: its readiness rule
-                Some(topic) if supervisor.count(topic) > 0 => true,
-                Some(topic) if remora_supervisor::supervisor::input_topics().contains(&topic) => {
-                    false
-                }
-                // Frames are not subscribed here: alive for a second is ready.
-                Some(_) => {
-                    Instant::now() > deadline - Duration::from_secs_f64(sp.ready_timeout_s - 1.0)
-                }
+                Some(topic) => match output_seen(topic, &truth, &supervisor) {
+                    Some((count, _)) => count > 0,
+                    // Frames are not subscribed here: alive for a second is ready.
+                    None => {
+                        Instant::now()
+                            > deadline - Duration::from_secs_f64(sp.ready_timeout_s - 1.0)
+                    }
+                },
             };
             for e in procs.poll(Instant::now()) {
                 if let Event::Exited { name, status, .. } = e {
@@ -470,14 +485,8 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         // Liveness by sample age: a process alive but silent (stalled, wedged) is reported once
         // per silence; the policy already treats its stale output as absent.
         let last_output_ns = graph.iter().filter_map(|p| {
-            let topic = *p.outputs.first()?;
-            if topic == remora_msgs::TOPIC_GROUND_TRUTH {
-                Some((p.name, truth.at_ns))
-            } else {
-                remora_supervisor::supervisor::input_topics()
-                    .contains(&topic)
-                    .then(|| (p.name, supervisor.last_arrival_ns(topic)))
-            }
+            let (_, at_ns) = output_seen(p.ready_topic()?, &truth, &supervisor)?;
+            Some((p.name, at_ns))
         });
         for (name, at_ns) in last_output_ns {
             let silent = now.saturating_sub(at_ns) as f64 * 1e-9 > sp.liveness_timeout_s;
@@ -569,9 +578,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         std::slice::from_ref(&metrics),
     );
     let mut counts = BTreeMap::new();
-    counts.insert(remora_msgs::TOPIC_GROUND_TRUTH, truth.count);
-    for topic in remora_supervisor::supervisor::input_topics() {
-        counts.insert(topic, supervisor.count(topic));
+    for topic in remora_msgs::ALL_TOPICS {
+        if let Some((count, _)) = output_seen(topic, &truth, &supervisor) {
+            counts.insert(topic, count);
+        }
     }
     let samples_rejected = samples_rejected + supervisor.rejected();
     let mut extra = json!({

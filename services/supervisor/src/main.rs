@@ -3,14 +3,17 @@
 //! and decides the failsafes (docs/supervisor.md) with the one supervisor loop
 //! ([`remora_supervisor::supervisor::Supervisor`], shared with `remora sitl` and the lockstep).
 //!
-//! | topic | type | direction | rate / buffer |
+//! Ports (`graph::SUPERVISOR`, opened from it: buffering and age limits are there; every
+//! input is read on the tick, newest only, polled):
+//!
+//! | topic | type | direction | use |
 //! |---|---|---|---|
-//! | carrier_estimate | CarrierEstimate | in | latest, polled; `inputs.carrier_estimate_max_age_s` |
-//! | autopilot_status | AutopilotStatus | in | latest, polled; `inputs.autopilot_status_max_age_s` |
-//! | follower_state | FollowerState | in | latest, polled; `inputs.follower_state_max_age_s` |
-//! | velocity_reference | VelocityReference | in | latest, polled (land mode); `inputs.velocity_reference_max_age_s` |
-//! | marker | MarkerMeasurement | in | latest, polled (vision ready); `inputs.marker_max_age_s` |
-//! | rate_thrust | RateThrustCommand | in | latest, polled (control ready); `inputs.follower_state_max_age_s` |
+//! | carrier_estimate | CarrierEstimate | in | policy; estimator ready |
+//! | autopilot_status | AutopilotStatus | in | policy; bridge ready |
+//! | follower_state | FollowerState | in | policy |
+//! | velocity_reference | VelocityReference | in | land mode; guidance ready |
+//! | marker | MarkerMeasurement | in | vision ready |
+//! | rate_thrust | RateThrustCommand | in | control ready |
 //! | supervisor_command | SupervisorCommand | out | `supervisor.rate_hz` (20 Hz) |
 //!
 //! The inputs are `graph::SUPERVISOR.inputs`. A process of `graph::vehicle_processes()` is
@@ -22,14 +25,11 @@
 //! change with its reason. Exit 0 on SIGINT/SIGTERM (after handing back if in control), 1 on a
 //! bus error, 2 on bad arguments or configuration.
 
-use remora_bus::{Bus, InputGate, Subscriber, SubscriberOptions, WaitSet, now_ns};
-use remora_config::InputLimits;
+use remora_bus::{Bus, Input, WaitSet, now_ns};
 use remora_config::graph;
-use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, FollowerState, MarkerMeasurement, Message, RateThrustCommand,
-    VelocityReference,
-};
-use remora_supervisor::supervisor::{Sample, Supervisor, input_topics};
+use remora_config::ports::Ports;
+use remora_msgs::{Message, topic};
+use remora_supervisor::supervisor::{Sample, Supervisor};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -48,71 +48,30 @@ fn main() -> ExitCode {
     }
 }
 
-/// One input: its subscription and gate, and how its sample reaches the supervisor.
-struct Input<T: Message> {
-    sub: Subscriber<T>,
-    gate: InputGate,
+/// The newest sample of `input`, if its gate admits it, into the supervisor.
+fn take<T: Message>(
+    input: &Input<T>,
     wrap: fn(T) -> Sample,
-}
-
-impl<T: Message> Input<T> {
-    fn open(bus: &Bus, max_age_s: f64, wrap: fn(T) -> Sample) -> anyhow::Result<Self> {
-        // read on the tick: no listener, so publishers spend no wake-up on the supervisor
-        Ok(Self {
-            sub: bus.subscriber::<T>(SubscriberOptions::latest().polled())?,
-            gate: InputGate::new(T::TOPIC, InputLimits::ns(max_age_s)),
-            wrap,
-        })
+    supervisor: &mut Supervisor,
+    now: u64,
+) -> anyhow::Result<()> {
+    if let Some(r) = input.latest(now)? {
+        supervisor.receive(wrap(r.sample), now);
     }
-
-    /// The newest sample, if its gate admits it, into the supervisor.
-    fn take(&mut self, supervisor: &mut Supervisor, now: u64) -> anyhow::Result<()> {
-        if let Some(r) = self.sub.latest()?
-            && self.gate.admit(&r, now).is_ok()
-        {
-            supervisor.receive((self.wrap)(r.sample), now);
-        }
-        Ok(())
-    }
+    Ok(())
 }
 
 fn run(config: remora_config::Config) -> anyhow::Result<()> {
-    let l = config.inputs.clone();
     let bus = Bus::open(&config.vehicle.namespace, "supervisor")?;
-    let mut estimates = Input::<CarrierEstimate>::open(
-        &bus,
-        l.carrier_estimate_max_age_s,
-        Sample::CarrierEstimate,
-    )?;
-    let mut statuses = Input::<AutopilotStatus>::open(
-        &bus,
-        l.autopilot_status_max_age_s,
-        Sample::AutopilotStatus,
-    )?;
-    let mut states =
-        Input::<FollowerState>::open(&bus, l.follower_state_max_age_s, Sample::FollowerState)?;
-    let mut references = Input::<VelocityReference>::open(
-        &bus,
-        l.velocity_reference_max_age_s,
-        Sample::VelocityReference,
-    )?;
-    let mut markers = Input::<MarkerMeasurement>::open(&bus, l.marker_max_age_s, Sample::Marker)?;
-    let mut commands_in =
-        Input::<RateThrustCommand>::open(&bus, l.follower_state_max_age_s, Sample::RateThrust)?;
-    let opened = [
-        CarrierEstimate::TOPIC,
-        AutopilotStatus::TOPIC,
-        FollowerState::TOPIC,
-        VelocityReference::TOPIC,
-        MarkerMeasurement::TOPIC,
-        RateThrustCommand::TOPIC,
-    ];
-    anyhow::ensure!(
-        opened == input_topics(),
-        "the graph's supervisor inputs {:?} differ from the ports opened {opened:?}",
-        input_topics()
-    );
-    let mut commands = bus.publisher::<remora_msgs::SupervisorCommand>()?;
+    let mut ports = Ports::open(&bus, &graph::SUPERVISOR, &config)?;
+    let estimates = ports.input(topic::CARRIER_ESTIMATE)?;
+    let statuses = ports.input(topic::AUTOPILOT_STATUS)?;
+    let states = ports.input(topic::FOLLOWER_STATE)?;
+    let references = ports.input(topic::VELOCITY_REFERENCE)?;
+    let markers = ports.input(topic::MARKER)?;
+    let commands_in = ports.input(topic::RATE_THRUST)?;
+    let mut commands = ports.output(topic::SUPERVISOR_COMMAND)?;
+    ports.finish()?;
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
     let tick = waiter.every(Duration::from_secs_f64(1.0 / config.supervisor.rate_hz))?;
@@ -140,12 +99,12 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
             continue;
         }
         let now = now_ns();
-        estimates.take(&mut supervisor, now)?;
-        statuses.take(&mut supervisor, now)?;
-        states.take(&mut supervisor, now)?;
-        references.take(&mut supervisor, now)?;
-        markers.take(&mut supervisor, now)?;
-        commands_in.take(&mut supervisor, now)?;
+        take(&estimates, Sample::CarrierEstimate, &mut supervisor, now)?;
+        take(&statuses, Sample::AutopilotStatus, &mut supervisor, now)?;
+        take(&states, Sample::FollowerState, &mut supervisor, now)?;
+        take(&references, Sample::VelocityReference, &mut supervisor, now)?;
+        take(&markers, Sample::Marker, &mut supervisor, now)?;
+        take(&commands_in, Sample::RateThrust, &mut supervisor, now)?;
         let not_ready = supervisor.not_ready();
         if not_ready != awaited {
             eprintln!("{NAME}: waiting for {not_ready:?}");
@@ -169,12 +128,12 @@ fn run(config: remora_config::Config) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(50));
     }
     let gates = [
-        &estimates.gate,
-        &statuses.gate,
-        &states.gate,
-        &references.gate,
-        &markers.gate,
-        &commands_in.gate,
+        estimates.gate(),
+        statuses.gate(),
+        states.gate(),
+        references.gate(),
+        markers.gate(),
+        commands_in.gate(),
     ];
     let rejected: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
     eprintln!("{NAME}: stopped ({rejected} input samples rejected)");

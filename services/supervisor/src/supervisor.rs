@@ -60,8 +60,13 @@ impl Sample {
 }
 
 /// The topics the supervisor reads, in `graph::SUPERVISOR.inputs` order.
-pub fn input_topics() -> &'static [&'static str] {
-    graph::SUPERVISOR.inputs
+pub fn input_topics() -> impl Iterator<Item = &'static str> {
+    graph::SUPERVISOR.input_topics()
+}
+
+/// Whether the supervisor reads `topic`.
+pub fn reads(topic: &str) -> bool {
+    graph::SUPERVISOR.reads(topic)
 }
 
 /// Freshness, readiness and policy of one flight.
@@ -85,8 +90,8 @@ impl Supervisor {
         let watched = processes
             .iter()
             .filter_map(|p| {
-                let first = *p.outputs.first()?;
-                input_topics().contains(&first).then_some((p.name, first))
+                let first = p.ready_topic()?;
+                reads(first).then_some((p.name, first))
             })
             .collect();
         let policy = Policy::new(params);
@@ -226,11 +231,11 @@ mod tests {
             ["control", "estimator", "guidance", "mavlink", "vision"]
         );
         for p in graph::vehicle_processes() {
-            if let Some(first) = p.outputs.first()
+            if let Some(first) = p.ready_topic()
                 && p.name != "supervisor"
             {
                 assert!(
-                    input_topics().contains(first),
+                    reads(first),
                     "the supervisor does not read {first}, so it cannot tell {} ready",
                     p.name
                 );

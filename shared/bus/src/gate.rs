@@ -233,7 +233,11 @@ impl RejectionLog {
 
     /// `inputs rejected: <topic> <counters>; …` if the gates' total of rejections changed
     /// since the last line and the period has passed.
-    pub fn line(&mut self, gates: &[&InputGate], now_ns: u64) -> Option<String> {
+    pub fn line<G: core::ops::Deref<Target = InputGate>>(
+        &mut self,
+        gates: &[G],
+        now_ns: u64,
+    ) -> Option<String> {
         let total: u64 = gates.iter().map(|g| g.counters().rejected()).sum();
         if total == self.reported || now_ns.saturating_sub(self.last_line_ns) < self.period_ns {
             return None;

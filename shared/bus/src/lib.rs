@@ -8,6 +8,8 @@
 //!   .frame_publisher/subscriber   camera images: [u8] payload + FrameHeader user header
 //! WaitSet / Waiter                wait on several subscribers + interval ticks / deadlines
 //! InputGate                       per input: validate(), seq order, staleness, counters, age
+//! Input                           a subscriber and its gate (opened from the graph by
+//!                                 remora_config::ports::Ports)
 //! now_ns()                        CLOCK_MONOTONIC ns, the clock of every header stamp
 //! remove_dead_nodes()             reclaim /dev/shm + /tmp/iceoryx2 resources of dead processes
 //! sd_notify::{ready, Watchdog}    systemd readiness / liveness (no-op outside systemd)
@@ -62,6 +64,7 @@ mod clock;
 mod error;
 mod frames;
 mod gate;
+mod input;
 mod names;
 mod pubsub;
 mod qos;
@@ -73,6 +76,7 @@ pub use clock::now_ns;
 pub use error::BusError;
 pub use frames::{Frame, FramePublisher, FramePublisherOptions, FrameSubscriber};
 pub use gate::{GateCounters, InputGate, Rejection, RejectionLog};
+pub use input::Input;
 pub use names::{SERVICE_PREFIX, service_name, validate_name};
 pub use pubsub::{Publisher, PublisherId, Received, Subscriber};
 pub use qos::{FRAME_QOS, SAMPLE_QOS, ServiceQos, SubscriberOptions};

@@ -373,7 +373,7 @@ mod tests {
             Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/architecture.md"),
         )
         .unwrap();
-        let list = |t: &[&str]| {
+        let list = |t: Vec<&str>| {
             if t.is_empty() {
                 "-".to_string()
             } else {
@@ -387,8 +387,8 @@ mod tests {
                     "| {} | {} | {} | {} |",
                     p.name,
                     p.binary,
-                    list(p.inputs),
-                    list(p.outputs)
+                    list(p.input_topics().collect()),
+                    list(p.output_topics().collect())
                 )
             })
             .collect();

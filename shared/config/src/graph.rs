@@ -3,6 +3,12 @@
 //! systemd units, the target, the real-time drop-ins and install.sh's lists (deploy/) are
 //! generated from it (`remora deploy-files`, [`crate::deploy`]; a test fails when the committed
 //! files differ); every service's `--help` prints its entry.
+//!
+//! Each process names its ports: the topics it reads ([`InPort`]: topic and sample type,
+//! subscriber buffering, the age limit of its gate) and those it writes ([`TopicInfo`]). A
+//! service opens exactly these (`crate::ports::Ports`: typed publishers, subscribers with their
+//! `InputGate`s; a port of the entry left unopened, or one opened that the entry lacks, is an
+//! error at start), so the table cannot drift from the code.
 
 /// How a process is started.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -38,10 +44,10 @@ pub struct ProcessSpec {
     pub summary: &'static str,
     pub runtime: Runtime,
     pub role: Role,
-    /// Topics it subscribes to.
-    pub inputs: &'static [&'static str],
+    /// Topics it subscribes to, with buffering and age limit.
+    pub inputs: &'static [InPort],
     /// Topics it publishes. The first one is its readiness signal: ready = first sample out.
-    pub outputs: &'static [&'static str],
+    pub outputs: &'static [TopicInfo],
     /// Processes that must be ready before this one starts.
     pub after: &'static [&'static str],
     /// Nominal publishing rate of its first output, Hz (0: event-driven, as its inputs).
@@ -58,17 +64,94 @@ pub struct ProcessSpec {
     pub watchdog_s: f64,
 }
 
+impl ProcessSpec {
+    /// The topics it reads, in `inputs` order.
+    pub fn input_topics(&self) -> impl Iterator<Item = &'static str> + use<> {
+        let inputs = self.inputs;
+        inputs.iter().map(|p| p.topic.name)
+    }
+
+    /// The topics it writes, in `outputs` order.
+    pub fn output_topics(&self) -> impl Iterator<Item = &'static str> + use<> {
+        let outputs = self.outputs;
+        outputs.iter().map(|t| t.name)
+    }
+
+    /// Its readiness signal: the first output (none for the recorder and the viewer).
+    pub fn ready_topic(&self) -> Option<&'static str> {
+        self.outputs.first().map(|t| t.name)
+    }
+
+    /// Whether it reads `topic`.
+    pub fn reads(&self, topic: &str) -> bool {
+        self.input_topics().any(|t| t == topic)
+    }
+
+    /// Whether it writes `topic`.
+    pub fn writes(&self, topic: &str) -> bool {
+        self.output_topics().any(|t| t == topic)
+    }
+}
+
 /// The watchdog period of the flight processes, s: a loop stalled this long is killed and
 /// restarted by systemd (the bridge's own setpoint timeout has handed back long before).
 pub const WATCHDOG_S: f64 = 5.0;
 
-use remora_msgs::{
-    TOPIC_AUTOPILOT_STATUS as AUTOPILOT_STATUS, TOPIC_CAMERA_FRAME as CAMERA_FRAME,
-    TOPIC_CARRIER_ESTIMATE as CARRIER_ESTIMATE, TOPIC_FOLLOWER_STATE as FOLLOWER_STATE,
-    TOPIC_GROUND_TRUTH as GROUND_TRUTH, TOPIC_MARKER as MARKER, TOPIC_RATE_THRUST as RATE_THRUST,
-    TOPIC_SETPOINT_SENT as SETPOINT_SENT, TOPIC_SUPERVISOR_COMMAND as SUPERVISOR_COMMAND,
-    TOPIC_VELOCITY_REFERENCE as VELOCITY_REFERENCE,
-};
+use remora_bus::SubscriberOptions;
+use remora_msgs::{TOPICS, TopicInfo, topic};
+
+/// How old a sample of an input may be at admission (its `InputGate`'s maximum age).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MaxAge {
+    /// The configuration value at this dotted key, s (`inputs.follower_state_max_age_s`):
+    /// one table of limits, `[inputs]`, which users tune.
+    Config(&'static str),
+    /// A fixed limit, s (simulator inputs).
+    Seconds(f64),
+    /// No age limit: validated and ordered only (the recorder keeps whatever arrives).
+    Unlimited,
+}
+
+/// One input port of a process.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InPort {
+    /// Topic and sample type.
+    pub topic: TopicInfo,
+    /// Subscriber buffering and whether it wakes the process.
+    pub options: SubscriberOptions,
+    /// Its gate's age limit.
+    pub max_age: MaxAge,
+}
+
+/// An input with the age limit at configuration key `key`.
+const fn input(topic: TopicInfo, options: SubscriberOptions, key: &'static str) -> InPort {
+    InPort {
+        topic,
+        options,
+        max_age: MaxAge::Config(key),
+    }
+}
+
+const FOLLOWER_STATE: TopicInfo = topic::FOLLOWER_STATE.info();
+const MARKER: TopicInfo = topic::MARKER.info();
+const CARRIER_ESTIMATE: TopicInfo = topic::CARRIER_ESTIMATE.info();
+const VELOCITY_REFERENCE: TopicInfo = topic::VELOCITY_REFERENCE.info();
+const RATE_THRUST: TopicInfo = topic::RATE_THRUST.info();
+const SUPERVISOR_COMMAND: TopicInfo = topic::SUPERVISOR_COMMAND.info();
+const AUTOPILOT_STATUS: TopicInfo = topic::AUTOPILOT_STATUS.info();
+const GROUND_TRUTH: TopicInfo = topic::GROUND_TRUTH.info();
+const CAMERA_FRAME: TopicInfo = topic::CAMERA_FRAME.info();
+const SETPOINT_SENT: TopicInfo = topic::SETPOINT_SENT.info();
+
+const STATE_AGE: &str = "inputs.follower_state_max_age_s";
+const ESTIMATE_AGE: &str = "inputs.carrier_estimate_max_age_s";
+const REFERENCE_AGE: &str = "inputs.velocity_reference_max_age_s";
+const MARKER_AGE: &str = "inputs.marker_max_age_s";
+const COMMAND_AGE: &str = "inputs.supervisor_command_max_age_s";
+const STATUS_AGE: &str = "inputs.autopilot_status_max_age_s";
+
+const STREAM: SubscriberOptions = SubscriberOptions::stream();
+const LATEST: SubscriberOptions = SubscriberOptions::latest();
 
 /// The simulated autopilot and world (SITL): MAVLink endpoint + GroundTruth.
 pub const SIM: ProcessSpec = ProcessSpec {
@@ -92,7 +175,14 @@ pub const MAVLINK: ProcessSpec = ProcessSpec {
     summary: "MAVLink bridge to the autopilot (serial or UDP)",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    inputs: &[RATE_THRUST, SUPERVISOR_COMMAND, CARRIER_ESTIMATE],
+    inputs: &[
+        // a fresh valid command goes on the wire at once; older than the bridge's own
+        // setpoint timeout it is never sent
+        input(RATE_THRUST, STREAM, "mavlink.setpoint_timeout_s"),
+        input(SUPERVISOR_COMMAND, LATEST, COMMAND_AGE),
+        // read on every wake-up (≥ 100 Hz): polled, the estimator spends no wake-up on it
+        input(CARRIER_ESTIMATE, LATEST.polled(), ESTIMATE_AGE),
+    ],
     outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS, SETPOINT_SENT],
     after: &["sim"],
     rate_hz: 200.0,
@@ -107,7 +197,11 @@ pub const CAMERA_MODEL: ProcessSpec = ProcessSpec {
     summary: "statistical camera measurement model (SITL, camera model \"measurement\")",
     runtime: Runtime::Rust,
     role: Role::SitlOnly,
-    inputs: &[GROUND_TRUTH],
+    inputs: &[InPort {
+        topic: GROUND_TRUTH,
+        options: STREAM,
+        max_age: MaxAge::Seconds(0.25),
+    }],
     outputs: &[MARKER],
     after: &["sim"],
     rate_hz: 30.0,
@@ -122,7 +216,11 @@ pub const CAMERA_RENDER: ProcessSpec = ProcessSpec {
     summary: "SITL camera rendering real pixels (camera model \"render\")",
     runtime: Runtime::Python,
     role: Role::SitlOnly,
-    inputs: &[GROUND_TRUTH],
+    inputs: &[InPort {
+        topic: GROUND_TRUTH,
+        options: LATEST.polled(),
+        max_age: MaxAge::Seconds(0.25),
+    }],
     outputs: &[CAMERA_FRAME],
     after: &["sim"],
     rate_hz: 30.0,
@@ -137,7 +235,11 @@ pub const VISION: ProcessSpec = ProcessSpec {
     summary: "vision: camera frames to ArUco marker measurements (Python, OpenCV)",
     runtime: Runtime::Python,
     role: Role::Flight,
-    inputs: &[CAMERA_FRAME],
+    inputs: &[InPort {
+        topic: CAMERA_FRAME,
+        options: SubscriberOptions::frames(),
+        max_age: MaxAge::Unlimited,
+    }],
     outputs: &[MARKER],
     after: &[],
     rate_hz: 30.0,
@@ -151,7 +253,11 @@ pub const ESTIMATOR: ProcessSpec = ProcessSpec {
     summary: "Carrier estimator (Kalman filter, latency-exact fusion)",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    inputs: &[MARKER, FOLLOWER_STATE],
+    inputs: &[
+        input(MARKER, STREAM, MARKER_AGE),
+        // drained on every wake-up (marker or tick): no wake-up per state
+        input(FOLLOWER_STATE, STREAM.polled(), STATE_AGE),
+    ],
     outputs: &[CARRIER_ESTIMATE],
     after: &["mavlink"],
     rate_hz: 100.0,
@@ -166,7 +272,12 @@ pub const GUIDANCE: ProcessSpec = ProcessSpec {
     summary: "guidance, the outer loop (position layer and landing automaton)",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    inputs: &[CARRIER_ESTIMATE, FOLLOWER_STATE, SUPERVISOR_COMMAND],
+    inputs: &[
+        input(CARRIER_ESTIMATE, LATEST, ESTIMATE_AGE),
+        // read when an estimate or the tick wakes the loop
+        input(FOLLOWER_STATE, LATEST.polled(), STATE_AGE),
+        input(SUPERVISOR_COMMAND, LATEST.polled(), COMMAND_AGE),
+    ],
     outputs: &[VELOCITY_REFERENCE],
     after: &["estimator", "supervisor"],
     rate_hz: 50.0,
@@ -180,7 +291,12 @@ pub const CONTROL: ProcessSpec = ProcessSpec {
     summary: "control, the inner loop (adaptive velocity and geometric attitude layers)",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    inputs: &[VELOCITY_REFERENCE, FOLLOWER_STATE, AUTOPILOT_STATUS],
+    inputs: &[
+        input(VELOCITY_REFERENCE, LATEST, REFERENCE_AGE),
+        input(FOLLOWER_STATE, STREAM, STATE_AGE),
+        // read when a state or a reference wakes the loop
+        input(AUTOPILOT_STATUS, LATEST.polled(), STATUS_AGE),
+    ],
     outputs: &[RATE_THRUST],
     after: &["guidance"],
     rate_hz: 0.0,
@@ -188,30 +304,69 @@ pub const CONTROL: ProcessSpec = ProcessSpec {
     watchdog_s: WATCHDOG_S,
 };
 
+/// The recorder's inputs: every topic of [`TOPICS`], lossless (the service maximum: 64
+/// samples, 320 ms of a 200 Hz topic; camera frames 4), no age limit.
+const RECORDED: [InPort; TOPICS.len()] = {
+    let lossless = InPort {
+        topic: FOLLOWER_STATE,
+        options: SubscriberOptions::lossless(remora_bus::SAMPLE_QOS.subscriber_max_buffer_size),
+        max_age: MaxAge::Unlimited,
+    };
+    let mut ports = [lossless; TOPICS.len()];
+    let mut i = 0;
+    while i < TOPICS.len() {
+        ports[i].topic = TOPICS[i];
+        if is_frame(TOPICS[i]) {
+            ports[i].options =
+                SubscriberOptions::lossless(remora_bus::FRAME_QOS.subscriber_max_buffer_size);
+        }
+        i += 1;
+    }
+    ports
+};
+
+/// Whether `t` carries camera frames (pixels + FrameHeader), not fixed-size samples.
+pub const fn is_frame(t: TopicInfo) -> bool {
+    let (a, b) = (
+        t.type_name.as_bytes(),
+        remora_msgs::FRAME_TYPE_NAME.as_bytes(),
+    );
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
 pub const RECORDER: ProcessSpec = ProcessSpec {
     name: "recorder",
     binary: "remora-recorder",
     summary: "flight recorder: every topic into one MCAP flight log",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    inputs: &[
-        FOLLOWER_STATE,
-        MARKER,
-        CARRIER_ESTIMATE,
-        VELOCITY_REFERENCE,
-        RATE_THRUST,
-        SUPERVISOR_COMMAND,
-        AUTOPILOT_STATUS,
-        GROUND_TRUTH,
-        CAMERA_FRAME,
-        SETPOINT_SENT,
-    ],
+    // every topic of remora_msgs::TOPICS
+    inputs: &RECORDED,
     outputs: &[],
     after: &[],
     rate_hz: 0.0,
     realtime_priority: 40,
     watchdog_s: WATCHDOG_S,
 };
+
+/// An input of the viewer: newest only, no age limit.
+const fn watched(topic: TopicInfo) -> InPort {
+    InPort {
+        topic,
+        options: LATEST,
+        max_age: MaxAge::Unlimited,
+    }
+}
 
 /// The live Foxglove WebSocket view (`[viewer] listen`): every topic, read only while a client
 /// is connected. Optional: its unit is installed, not enabled (not wanted by remora.target);
@@ -222,16 +377,17 @@ pub const VIEWER: ProcessSpec = ProcessSpec {
     binary: "remora-viewer",
     runtime: Runtime::Rust,
     role: Role::Flight,
+    // the viewer opens these itself, buffer 1 each, only while a client is connected
     inputs: &[
-        FOLLOWER_STATE,
-        MARKER,
-        CARRIER_ESTIMATE,
-        VELOCITY_REFERENCE,
-        SETPOINT_SENT,
-        SUPERVISOR_COMMAND,
-        AUTOPILOT_STATUS,
-        GROUND_TRUTH,
-        CAMERA_FRAME,
+        watched(FOLLOWER_STATE),
+        watched(MARKER),
+        watched(CARRIER_ESTIMATE),
+        watched(VELOCITY_REFERENCE),
+        watched(SETPOINT_SENT),
+        watched(SUPERVISOR_COMMAND),
+        watched(AUTOPILOT_STATUS),
+        watched(GROUND_TRUTH),
+        watched(CAMERA_FRAME),
     ],
     outputs: &[],
     after: &[],
@@ -250,13 +406,15 @@ pub const SUPERVISOR: ProcessSpec = ProcessSpec {
     // The first output of every flight process (ready = first sample out): the policy reads
     // the first four; marker and rate_thrust tell vision and control ready and alive
     // (`remora_supervisor::supervisor`).
+    // read on the tick: no listeners, publishers spend no wake-up on the supervisor
     inputs: &[
-        CARRIER_ESTIMATE,
-        AUTOPILOT_STATUS,
-        FOLLOWER_STATE,
-        VELOCITY_REFERENCE,
-        MARKER,
-        RATE_THRUST,
+        input(CARRIER_ESTIMATE, LATEST.polled(), ESTIMATE_AGE),
+        input(AUTOPILOT_STATUS, LATEST.polled(), STATUS_AGE),
+        input(FOLLOWER_STATE, LATEST.polled(), STATE_AGE),
+        input(VELOCITY_REFERENCE, LATEST.polled(), REFERENCE_AGE),
+        input(MARKER, LATEST.polled(), MARKER_AGE),
+        // a command answers a Follower state: as fresh as one
+        input(RATE_THRUST, LATEST.polled(), STATE_AGE),
     ],
     outputs: &[SUPERVISOR_COMMAND],
     after: &["mavlink"],
@@ -330,26 +488,124 @@ pub fn by_binary(binary: &str) -> Option<ProcessSpec> {
 mod tests {
     use super::*;
 
+    /// The processes that publish `topic` in `graph`.
+    fn producers(graph: &[ProcessSpec], topic: &str) -> Vec<&'static str> {
+        graph
+            .iter()
+            .filter(|p| p.writes(topic))
+            .map(|p| p.name)
+            .collect()
+    }
+
     #[test]
-    fn every_input_is_produced_and_starts_after_a_producer() {
+    fn every_input_has_one_producer_that_starts_before() {
         for render in [false, true] {
-            let graph = sitl_processes(render);
-            // The recorder records whatever is published, camera frames only when rendered.
-            for p in graph.iter().filter(|p| p.name != "recorder") {
-                for input in p.inputs {
-                    let producer = graph.iter().any(|q| q.outputs.contains(input))
-                        || SUPERVISOR.outputs.contains(input);
-                    assert!(producer, "{}: nobody publishes {input}", p.name);
+            let mut graph = sitl_processes(render);
+            graph.push(SUPERVISOR);
+            for p in &graph {
+                for input in p.input_topics() {
+                    let by = producers(&graph, input);
+                    if p.name == "recorder" && by.is_empty() {
+                        // the recorder records whatever is published (frames only rendered)
+                        continue;
+                    }
+                    assert_eq!(by.len(), 1, "{}: {input} is published by {by:?}", p.name);
                 }
                 for dep in p.after {
                     assert!(
-                        graph.iter().any(|q| q.name == *dep) || *dep == "supervisor",
+                        graph.iter().any(|q| q.name == *dep),
                         "{}: unknown dependency {dep}",
                         p.name
                     );
                 }
             }
         }
+        // on the vehicle the vision process reads its camera itself (V4L2), and the simulator's
+        // ground truth does not exist
+        let vehicle = vehicle_processes();
+        for p in vehicle.iter().filter(|p| p.name != "recorder") {
+            for input in p
+                .input_topics()
+                .filter(|t| *t != remora_msgs::TOPIC_CAMERA_FRAME)
+            {
+                let by = producers(&vehicle, input);
+                assert_eq!(by.len(), 1, "{}: {input} is published by {by:?}", p.name);
+            }
+        }
+    }
+
+    #[test]
+    fn every_topic_of_the_table_is_produced_and_recorded_and_no_other() {
+        for t in TOPICS {
+            assert!(
+                !producers(&all_processes(), t.name).is_empty(),
+                "nobody publishes {}",
+                t.name
+            );
+            assert!(RECORDER.reads(t.name), "the recorder misses {}", t.name);
+        }
+        for p in all_processes() {
+            for t in p
+                .inputs
+                .iter()
+                .map(|i| i.topic)
+                .chain(p.outputs.iter().copied())
+            {
+                assert_eq!(
+                    remora_msgs::topic_info(t.name),
+                    Some(t),
+                    "{}: {} is not in remora_msgs::TOPICS with this type",
+                    p.name,
+                    t.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn every_port_fits_its_topic_qos_and_names_a_valid_age() {
+        for p in all_processes() {
+            for i in p.inputs {
+                let qos = if is_frame(i.topic) {
+                    remora_bus::FRAME_QOS
+                } else {
+                    remora_bus::SAMPLE_QOS
+                };
+                assert!(
+                    (1..=qos.subscriber_max_buffer_size).contains(&i.options.buffer_size)
+                        && i.options.history <= qos.history_size,
+                    "{}: {} {:?}",
+                    p.name,
+                    i.topic.name,
+                    i.options
+                );
+                if let MaxAge::Seconds(s) = i.max_age {
+                    assert!(s > 0.0, "{}: {}", p.name, i.topic.name);
+                }
+            }
+            let names: Vec<_> = p.input_topics().collect();
+            for (k, n) in names.iter().enumerate() {
+                assert!(!names[k + 1..].contains(n), "{}: {n} twice", p.name);
+            }
+        }
+    }
+
+    #[test]
+    fn the_supervisor_reads_the_readiness_signal_of_every_vehicle_process() {
+        for p in vehicle_processes() {
+            if let Some(topic) = p.ready_topic()
+                && p.name != "supervisor"
+            {
+                assert!(SUPERVISOR.reads(topic), "{}: {topic}", p.name);
+            }
+        }
+    }
+
+    #[test]
+    fn frames_are_told_apart_by_type() {
+        assert!(is_frame(CAMERA_FRAME));
+        assert!(!is_frame(FOLLOWER_STATE));
+        assert!(!is_frame(SETPOINT_SENT));
     }
 
     #[test]

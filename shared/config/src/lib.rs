@@ -11,6 +11,7 @@
 mod config;
 pub mod deploy;
 pub mod graph;
+pub mod ports;
 mod scenario;
 pub mod service;
 mod toml_file;

@@ -122,7 +122,7 @@ pub fn usage(name: &str, extra: &[ExtraOption]) -> String {
     use std::fmt::Write;
     let mut u = String::new();
     if let Some(p) = crate::graph::by_binary(name) {
-        let list = |t: &[&str]| {
+        let list = |t: Vec<&str>| {
             if t.is_empty() {
                 "-".to_string()
             } else {
@@ -130,8 +130,8 @@ pub fn usage(name: &str, extra: &[ExtraOption]) -> String {
             }
         };
         let _ = writeln!(u, "{name}: {}", p.summary);
-        let _ = writeln!(u, "  reads  {}", list(p.inputs));
-        let _ = writeln!(u, "  writes {}", list(p.outputs));
+        let _ = writeln!(u, "  reads  {}", list(p.input_topics().collect()));
+        let _ = writeln!(u, "  writes {}", list(p.output_topics().collect()));
     }
     let _ = write!(
         u,

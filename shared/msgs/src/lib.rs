@@ -54,19 +54,113 @@ pub const TOPIC_CAMERA_FRAME: &str = "camera_frame";
 /// end point of latency profiling). Published after the send, never on the command's path.
 pub const TOPIC_SETPOINT_SENT: &str = "setpoint_sent";
 
-/// Every topic, for tools that walk the whole graph (recorder, supervisor liveness).
-pub const ALL_TOPICS: [&str; 10] = [
-    TOPIC_FOLLOWER_STATE,
-    TOPIC_MARKER,
-    TOPIC_CARRIER_ESTIMATE,
-    TOPIC_VELOCITY_REFERENCE,
-    TOPIC_RATE_THRUST,
-    TOPIC_SUPERVISOR_COMMAND,
-    TOPIC_AUTOPILOT_STATUS,
-    TOPIC_GROUND_TRUTH,
-    TOPIC_CAMERA_FRAME,
-    TOPIC_SETPOINT_SENT,
+/// A topic of the graph and the sample type it carries (untyped: for tables, the graph, the
+/// recorder's dispatch by type). Built from a [`Topic`] with [`Topic::info`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct TopicInfo {
+    /// The topic, `[a-z0-9_]`: the service `remora/<namespace>/<name>`.
+    pub name: &'static str,
+    /// The iceoryx2 type name of its samples (`remora.<Name>.v<N>`; camera frames: the
+    /// [`FrameHeader`]'s, the payload being the pixels).
+    pub type_name: &'static str,
+}
+
+/// A topic and, in its type, the sample it carries: `topic::FOLLOWER_STATE` is a
+/// `Topic<FollowerState>`, so a port opened on it is typed by the compiler
+/// (`remora_config::ports::Ports::input`).
+#[derive(Debug)]
+pub struct Topic<T> {
+    /// The topic's name.
+    pub name: &'static str,
+    /// The iceoryx2 type name of `T`.
+    pub type_name: &'static str,
+    sample: core::marker::PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Topic<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Topic<T> {}
+
+impl<T: Message> Topic<T> {
+    /// `T` on the topic `name`.
+    pub const fn new(name: &'static str) -> Self {
+        Self {
+            name,
+            type_name: T::TYPE_NAME,
+            sample: core::marker::PhantomData,
+        }
+    }
+}
+
+impl<T> Topic<T> {
+    /// Name and type name.
+    pub const fn info(&self) -> TopicInfo {
+        TopicInfo {
+            name: self.name,
+            type_name: self.type_name,
+        }
+    }
+}
+
+/// The typed topics of the graph: each topic's name and sample type, declared once. Adding a
+/// topic: its constant here and its entry in [`TOPICS`].
+pub mod topic {
+    use super::*;
+
+    pub const FOLLOWER_STATE: Topic<FollowerState> = Topic::new(TOPIC_FOLLOWER_STATE);
+    pub const MARKER: Topic<MarkerMeasurement> = Topic::new(TOPIC_MARKER);
+    pub const CARRIER_ESTIMATE: Topic<CarrierEstimate> = Topic::new(TOPIC_CARRIER_ESTIMATE);
+    pub const VELOCITY_REFERENCE: Topic<VelocityReference> = Topic::new(TOPIC_VELOCITY_REFERENCE);
+    pub const RATE_THRUST: Topic<RateThrustCommand> = Topic::new(TOPIC_RATE_THRUST);
+    pub const SUPERVISOR_COMMAND: Topic<SupervisorCommand> = Topic::new(TOPIC_SUPERVISOR_COMMAND);
+    pub const AUTOPILOT_STATUS: Topic<AutopilotStatus> = Topic::new(TOPIC_AUTOPILOT_STATUS);
+    pub const GROUND_TRUTH: Topic<GroundTruth> = Topic::new(TOPIC_GROUND_TRUTH);
+    /// `[u8]` pixels with a [`FrameHeader`] user header (`remora_bus::Bus::frame_publisher`).
+    pub const CAMERA_FRAME: Topic<FrameHeader> = Topic {
+        name: TOPIC_CAMERA_FRAME,
+        type_name: FRAME_TYPE_NAME,
+        sample: core::marker::PhantomData,
+    };
+    /// The bridge's record of each setpoint on the wire: the command as sent.
+    pub const SETPOINT_SENT: Topic<RateThrustCommand> = Topic::new(TOPIC_SETPOINT_SENT);
+}
+
+/// The iceoryx2 type name of [`FrameHeader`] (the user header of camera frames).
+pub const FRAME_TYPE_NAME: &str = "remora.FrameHeader.v1";
+
+/// Every topic of the graph with its sample type: the one table the graph's ports, the
+/// recorder and the tools that walk the whole graph read.
+pub const TOPICS: [TopicInfo; 10] = [
+    topic::FOLLOWER_STATE.info(),
+    topic::MARKER.info(),
+    topic::CARRIER_ESTIMATE.info(),
+    topic::VELOCITY_REFERENCE.info(),
+    topic::RATE_THRUST.info(),
+    topic::SUPERVISOR_COMMAND.info(),
+    topic::AUTOPILOT_STATUS.info(),
+    topic::GROUND_TRUTH.info(),
+    topic::CAMERA_FRAME.info(),
+    topic::SETPOINT_SENT.info(),
 ];
+
+/// Every topic's name, in [`TOPICS`] order.
+pub const ALL_TOPICS: [&str; TOPICS.len()] = {
+    let mut names = [""; TOPICS.len()];
+    let mut i = 0;
+    while i < TOPICS.len() {
+        names[i] = TOPICS[i].name;
+        i += 1;
+    }
+    names
+};
+
+/// The entry of [`TOPICS`] named `name`.
+pub fn topic_info(name: &str) -> Option<TopicInfo> {
+    TOPICS.iter().copied().find(|t| t.name == name)
+}
 
 /// Largest allowed deviation of a stored quaternion's norm from 1.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;

@@ -147,11 +147,44 @@ fn type_names_are_versioned_and_match_the_iceoryx2_attribute() {
     check_names::<AutopilotStatus>("AutopilotStatus", 1, "autopilot_status");
     check_names::<GroundTruth>("GroundTruth", 1, "ground_truth");
     assert_eq!(iceoryx_type_name::<FrameHeader>(), "remora.FrameHeader.v1");
+    assert_eq!(iceoryx_type_name::<FrameHeader>(), FRAME_TYPE_NAME);
     assert_eq!(TOPIC_CAMERA_FRAME, "camera_frame");
     let mut topics = ALL_TOPICS.to_vec();
     topics.sort();
     topics.dedup();
     assert_eq!(topics.len(), ALL_TOPICS.len(), "topics are distinct");
+}
+
+#[test]
+fn the_topic_table_names_each_topic_with_the_type_it_carries() {
+    fn typed<T: Message>(t: Topic<T>) -> TopicInfo {
+        assert_eq!(t.type_name, T::TYPE_NAME);
+        assert_eq!(iceoryx_type_name::<T>(), t.type_name);
+        t.info()
+    }
+    // a type's own topic carries that type
+    for t in [
+        typed(topic::FOLLOWER_STATE),
+        typed(topic::MARKER),
+        typed(topic::CARRIER_ESTIMATE),
+        typed(topic::VELOCITY_REFERENCE),
+        typed(topic::RATE_THRUST),
+        typed(topic::SUPERVISOR_COMMAND),
+        typed(topic::AUTOPILOT_STATUS),
+        typed(topic::GROUND_TRUTH),
+        typed(topic::SETPOINT_SENT),
+    ] {
+        assert_eq!(topic_info(t.name), Some(t), "{} is in TOPICS", t.name);
+    }
+    assert_eq!(
+        topic_info(TOPIC_CAMERA_FRAME).map(|t| t.type_name),
+        Some(FRAME_TYPE_NAME)
+    );
+    assert_eq!(topic::SETPOINT_SENT.type_name, RateThrustCommand::TYPE_NAME);
+    assert_eq!(topic_info("no_such_topic"), None);
+    for (t, name) in TOPICS.iter().zip(ALL_TOPICS) {
+        assert_eq!(t.name, name);
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

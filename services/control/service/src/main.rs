@@ -1,11 +1,13 @@
 //! remora-control: the inner loop (adaptive velocity layer and geometric attitude layer,
 //! docs/control.md) as a process of the graph.
 //!
-//! | dir | topic | type | rate | buffer / gate |
+//! Ports (`graph::CONTROL`, opened from it: buffering and age limits are there):
+//!
+//! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
-//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16); `inputs.follower_state_max_age_s` |
-//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | latest (1), wakes the loop; `inputs.velocity_reference_max_age_s` |
-//! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | latest (1), polled; `inputs.autopilot_status_max_age_s` |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | every admitted state is answered |
+//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | the newest; wakes the loop |
+//! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | the newest, polled |
 //! | out | `rate_thrust` | RateThrustCommand | one per fresh FollowerState + one per new capture | stamp = state's (+1 ns for a re-answer), origin = reference's, mode copied |
 //!
 //! A command answers every admitted FollowerState while the newest reference is fresh and valid;
@@ -27,10 +29,10 @@
 //! error, 2 on bad arguments or configuration.
 
 use anyhow::{Context, Result};
-use remora_bus::{Bus, InputGate, RejectionLog, SubscriberOptions, WaitSet, now_ns};
-use remora_config::{Config, InputLimits, service};
+use remora_bus::{Bus, RejectionLog, WaitSet, now_ns};
+use remora_config::{Config, graph, ports::Ports, service};
 use remora_control_service::{ControlService, StepOutcome, fresh};
-use remora_msgs::{AutopilotStatus, FollowerState, RateThrustCommand, VelocityReference};
+use remora_msgs::{AutopilotStatus, RateThrustCommand, VelocityReference, topic};
 use std::process::ExitCode;
 
 const NAME: &str = "remora-control";
@@ -42,20 +44,16 @@ fn main() -> ExitCode {
 
 fn run(config: &Config) -> Result<()> {
     let ns = &config.vehicle.namespace;
-    let limits = &config.inputs;
     let bus = Bus::open(ns, "control").context("opening the bus")?;
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream())?;
-    // the autopilot status is read when something else wakes the loop: no listener
-    let references = bus.subscriber::<VelocityReference>(SubscriberOptions::latest())?;
-    let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::latest().polled())?;
-    let mut commands = bus.publisher::<RateThrustCommand>()?;
-
-    let ref_age = InputLimits::ns(limits.velocity_reference_max_age_s);
-    let status_age = InputLimits::ns(limits.autopilot_status_max_age_s);
-    let state_age = InputLimits::ns(limits.follower_state_max_age_s);
-    let mut state_gate = InputGate::new("follower_state", state_age);
-    let mut ref_gate = InputGate::new("velocity_reference", ref_age);
-    let mut status_gate = InputGate::new("autopilot_status", status_age);
+    let mut ports = Ports::open(&bus, &graph::CONTROL, config)?;
+    let states = ports.input(topic::FOLLOWER_STATE)?;
+    let references = ports.input(topic::VELOCITY_REFERENCE)?;
+    let statuses = ports.input(topic::AUTOPILOT_STATUS)?;
+    let mut commands = ports.output(topic::RATE_THRUST)?;
+    ports.finish()?;
+    let ref_age = references.max_age_ns();
+    let status_age = statuses.max_age_ns();
+    let state_age = states.max_age_ns();
     let mut reference: Option<VelocityReference> = None;
     let mut status: Option<AutopilotStatus> = None;
     let mut law = ControlService::new(config.control.clone(), config.guidance.heading_enu_rad);
@@ -95,21 +93,14 @@ fn run(config: &Config) -> Result<()> {
             break;
         }
         let now = now_ns();
-        if let Some(rx) = references.latest()?
-            && ref_gate.admit(&rx, now).is_ok()
-        {
+        if let Some(rx) = references.latest(now)? {
             reference = Some(rx.sample);
         }
-        if let Some(rx) = statuses.latest()?
-            && status_gate.admit(&rx, now).is_ok()
-        {
+        if let Some(rx) = statuses.latest(now)? {
             status = Some(rx.sample);
         }
-        while let Some(rx) = states.receive()? {
+        while let Some(rx) = states.next()? {
             let now = now_ns();
-            if state_gate.admit(&rx, now).is_err() {
-                continue;
-            }
             let offboard = fresh(status.as_ref(), now, status_age).is_some_and(|s| s.is_offboard());
             let outcome = law.on_state(
                 &rx.sample,
@@ -150,7 +141,9 @@ fn run(config: &Config) -> Result<()> {
                 publish(&mut commands, command, test_delay)?;
             }
         }
-        if let Some(line) = rejection_log.line(&[&state_gate, &ref_gate, &status_gate], now) {
+        if let Some(line) =
+            rejection_log.line(&[states.gate(), references.gate(), statuses.gate()], now)
+        {
             eprintln!("{NAME}: {line}");
         }
     }

@@ -1,10 +1,12 @@
 //! remora-estimator: the Carrier estimator (paper §IV, docs/estimator.md, latency-exact fusion) as a
 //! process of the graph.
 //!
-//! | dir | topic | type | rate | buffer / gate |
+//! Ports (`graph::ESTIMATOR`, opened from it: buffering and age limits are there):
+//!
+//! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
-//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16), polled: drained on each wake-up; `inputs.follower_state_max_age_s` |
-//! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | stream (16); `inputs.marker_max_age_s` (capture → arrival) |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | every one, polled: drained on each wake-up |
+//! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | every one; wakes the loop (age: capture → arrival) |
 //! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
 //!
 //! Follower states go into the filter's history (drained before the markers of the same
@@ -19,10 +21,10 @@
 //! invalid estimator parameters, 2 on bad arguments or configuration.
 
 use anyhow::{Context, Result, anyhow};
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
-use remora_config::{Config, InputLimits, service};
+use remora_bus::{Bus, WaitSet, now_ns};
+use remora_config::{Config, graph, ports::Ports, service};
 use remora_estimator_service::{EstimatorService, MarkerOutcome};
-use remora_msgs::{CarrierEstimate, FollowerState, MarkerMeasurement};
+use remora_msgs::{CarrierEstimate, topic};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -35,20 +37,14 @@ fn main() -> ExitCode {
 
 fn run(config: &Config) -> Result<()> {
     let ns = &config.vehicle.namespace;
-    let limits = &config.inputs;
     let mut law = EstimatorService::new(config.estimator.clone())
         .map_err(|e| anyhow!("invalid estimator parameters:\n{e}"))?;
     let bus = Bus::open(ns, "estimator").context("opening the bus")?;
-    // drained on every wake-up (marker or tick): no listener, no wake-up per state
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream().polled())?;
-    let markers = bus.subscriber::<MarkerMeasurement>(SubscriberOptions::stream())?;
-    let mut estimates = bus.publisher::<CarrierEstimate>()?;
-
-    let mut state_gate = InputGate::new(
-        "follower_state",
-        InputLimits::ns(limits.follower_state_max_age_s),
-    );
-    let mut marker_gate = InputGate::new("marker", InputLimits::ns(limits.marker_max_age_s));
+    let mut ports = Ports::open(&bus, &graph::ESTIMATOR, config)?;
+    let markers = ports.input(topic::MARKER)?;
+    let states = ports.input(topic::FOLLOWER_STATE)?;
+    let mut estimates = ports.output(topic::CARRIER_ESTIMATE)?;
+    ports.finish()?;
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -75,24 +71,19 @@ fn run(config: &Config) -> Result<()> {
             break;
         }
         // states first: a marker of this wake-up needs the pose at its capture time
-        while let Some(rx) = states.receive()? {
-            if state_gate.admit(&rx, now_ns()).is_ok() {
-                law.on_follower_state(&rx.sample);
-            }
+        while let Some(rx) = states.next()? {
+            law.on_follower_state(&rx.sample);
         }
         let mut published = false;
         if wake.fired(on_marker) {
-            while let Some(rx) = markers.receive()? {
-                if marker_gate.admit(&rx, now_ns()).is_err() {
-                    continue;
-                }
+            while let Some(rx) = markers.next()? {
                 match law.on_marker(&rx.sample) {
                     MarkerOutcome::Accepted(fused) => {
                         if let remora_estimator::Fused::Initialised(reason) = fused {
                             eprintln!("{NAME}: filter initialised ({reason:?})");
                         }
                         let now = now_ns();
-                        if let Some(e) = law.estimate(now, marker_gate.counters().rejected()) {
+                        if let Some(e) = law.estimate(now, markers.gate().counters().rejected()) {
                             publish(&mut estimates, e)?;
                             published = true;
                         }
@@ -104,7 +95,7 @@ fn run(config: &Config) -> Result<()> {
         let now = now_ns();
         if wake.fired(tick)
             && !published
-            && let Some(e) = law.estimate(now, marker_gate.counters().rejected())
+            && let Some(e) = law.estimate(now, markers.gate().counters().rejected())
         {
             publish(&mut estimates, e)?;
         }
@@ -122,7 +113,7 @@ fn run(config: &Config) -> Result<()> {
             estimate.accepted,
             estimate.rejected,
             law.frames_without_marker(),
-            state_gate.counters().rejected() + marker_gate.counters().rejected(),
+            states.gate().counters().rejected() + markers.gate().counters().rejected(),
         );
         if counts != reported && now - last_report_ns >= REPORT_EVERY_NS {
             eprintln!(
@@ -132,10 +123,10 @@ fn run(config: &Config) -> Result<()> {
                 estimate.rejected_by,
                 law.frames_without_marker(),
                 estimate.follower_samples_rejected,
-                state_gate.topic(),
-                state_gate.counters(),
-                marker_gate.topic(),
-                marker_gate.counters(),
+                states.gate().topic(),
+                states.gate().counters(),
+                markers.gate().topic(),
+                markers.gate().counters(),
             );
             reported = counts;
             last_report_ns = now;

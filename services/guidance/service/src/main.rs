@@ -1,11 +1,13 @@
 //! remora-guidance: the outer loop (position layer and landing automaton, docs/control.md) as a
 //! process of the graph.
 //!
-//! | dir | topic | type | rate | buffer / gate |
+//! Ports (`graph::GUIDANCE`, opened from it: buffering and age limits are there):
+//!
+//! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
-//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | latest (1), wakes the loop; `inputs.carrier_estimate_max_age_s` |
-//! | in | `follower_state` | FollowerState | ≈200 Hz | latest (1), polled; `inputs.follower_state_max_age_s` |
-//! | in | `supervisor_command` | SupervisorCommand | 20 Hz | latest (1), polled; `inputs.supervisor_command_max_age_s` |
+//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | the newest; wakes the loop |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | the newest, polled |
+//! | in | `supervisor_command` | SupervisorCommand | 20 Hz | the newest, polled |
 //! | out | `velocity_reference` | VelocityReference | `guidance.rate_hz` ticks (50 Hz) + one per new capture | stamp = Follower state's, origin = estimate's |
 //!
 //! A step runs on every tick and, at once, on an estimate carrying a capture not yet used (the
@@ -25,10 +27,10 @@
 //! error, 2 on bad arguments or configuration.
 
 use anyhow::{Context, Result};
-use remora_bus::{Bus, InputGate, RejectionLog, SubscriberOptions, WaitSet, now_ns};
-use remora_config::{Config, InputLimits, service};
+use remora_bus::{Bus, RejectionLog, WaitSet, now_ns};
+use remora_config::{Config, graph, ports::Ports, service};
 use remora_guidance_service::{Decision, GuidanceService, Latest};
-use remora_msgs::{CarrierEstimate, FollowerState, SupervisorCommand, VelocityReference};
+use remora_msgs::topic;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -41,22 +43,16 @@ fn main() -> ExitCode {
 
 fn run(config: &Config) -> Result<()> {
     let ns = &config.vehicle.namespace;
-    let limits = &config.inputs;
     let bus = Bus::open(ns, "guidance").context("opening the bus")?;
-    let estimates = bus.subscriber::<CarrierEstimate>(SubscriberOptions::latest())?;
-    // read when an estimate or the tick wakes the loop: no listeners, no wake-ups of their own
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::latest().polled())?;
-    let commands = bus.subscriber::<SupervisorCommand>(SubscriberOptions::latest().polled())?;
-    let mut references = bus.publisher::<VelocityReference>()?;
-
-    let est_age = InputLimits::ns(limits.carrier_estimate_max_age_s);
-    let state_age = InputLimits::ns(limits.follower_state_max_age_s);
-    let cmd_age = InputLimits::ns(limits.supervisor_command_max_age_s);
-    let mut gates = [
-        InputGate::new("carrier_estimate", est_age),
-        InputGate::new("follower_state", state_age),
-        InputGate::new("supervisor_command", cmd_age),
-    ];
+    let mut ports = Ports::open(&bus, &graph::GUIDANCE, config)?;
+    let estimates = ports.input(topic::CARRIER_ESTIMATE)?;
+    let states = ports.input(topic::FOLLOWER_STATE)?;
+    let commands = ports.input(topic::SUPERVISOR_COMMAND)?;
+    let mut references = ports.output(topic::VELOCITY_REFERENCE)?;
+    ports.finish()?;
+    let est_age = estimates.max_age_ns();
+    let state_age = states.max_age_ns();
+    let cmd_age = commands.max_age_ns();
     let mut estimate = Latest::new(est_age);
     let mut state = Latest::new(state_age);
     let mut command = Latest::new(cmd_age);
@@ -87,20 +83,14 @@ fn run(config: &Config) -> Result<()> {
         }
         let now = now_ns();
         let mut new_capture = false;
-        if let Some(rx) = estimates.latest()?
-            && gates[0].admit(&rx, now).is_ok()
-        {
+        if let Some(rx) = estimates.latest(now)? {
             new_capture = law.is_new_capture(&rx.sample);
             estimate.set(rx.sample, rx.sample.header.stamp_ns);
         }
-        if let Some(rx) = states.latest()?
-            && gates[1].admit(&rx, now).is_ok()
-        {
+        if let Some(rx) = states.latest(now)? {
             state.set(rx.sample, rx.sample.header.stamp_ns);
         }
-        if let Some(rx) = commands.latest()?
-            && gates[2].admit(&rx, now).is_ok()
-        {
+        if let Some(rx) = commands.latest(now)? {
             command.set(rx.sample, rx.sample.header.stamp_ns);
         }
         if !wake.fired(tick) && !new_capture {
@@ -128,7 +118,9 @@ fn run(config: &Config) -> Result<()> {
             );
             last_mode = mode;
         }
-        if let Some(line) = rejection_log.line(&[&gates[0], &gates[1], &gates[2]], now) {
+        if let Some(line) =
+            rejection_log.line(&[estimates.gate(), states.gate(), commands.gate()], now)
+        {
             eprintln!("{NAME}: {line}");
         }
     }

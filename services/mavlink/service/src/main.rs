@@ -1,12 +1,14 @@
 //! remora-mavlink: the MAVLink bridge process between remora's graph (iceoryx2) and the
 //! autopilot (PX4 / ArduPilot over UDP or serial, MAVLink 2, optionally signed).
 //!
+//! Ports: `graph::MAVLINK`, opened from it (buffering and age limits are there).
+//!
 //! | reads | writes |
 //! |---|---|
-//! | `rate_thrust` RateThrustCommand (stream, buffer 16; gate max age = `mavlink.setpoint_timeout_s`) | SET_ATTITUDE_TARGET on the link, sent the moment a fresh valid command arrives (the "bytes on the socket" point of latency profiling) |
+//! | `rate_thrust` RateThrustCommand (every one; gate max age = `mavlink.setpoint_timeout_s`) | SET_ATTITUDE_TARGET on the link, sent the moment a fresh valid command arrives (the "bytes on the socket" point of latency profiling) |
 //! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
-//! | `supervisor_command` SupervisorCommand (latest; gate max age = `inputs.supervisor_command_max_age_s`) | COMMAND_LONG DO_SET_MODE (offboard / hold; ArduPilot: LAND on land), COMPONENT_ARM_DISARM (PX4: disarm on land); ArduPilot: SET_MESSAGE_INTERVAL for the state streams |
-//! | `carrier_estimate` CarrierEstimate (latest, polled on every wake-up; gate max age = `inputs.carrier_estimate_max_age_s`) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
+//! | `supervisor_command` SupervisorCommand (the newest) | COMMAND_LONG DO_SET_MODE (offboard / hold; ArduPilot: LAND on land), COMPONENT_ARM_DISARM (PX4: disarm on land); ArduPilot: SET_MESSAGE_INTERVAL for the state streams |
+//! | `carrier_estimate` CarrierEstimate (the newest, polled on every wake-up) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
 //! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz); HEARTBEAT (1 Hz) on the link |
 //!
 //! ```text
@@ -34,9 +36,9 @@
 //! the setpoint stream stops and the autopilot's own failsafe (PX4 COM_OF_LOSS_T) takes over.
 
 use anyhow::{Context, Result, anyhow};
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
-use remora_config::Config;
-use remora_config::service;
+use remora_bus::{Bus, InputGate, WaitSet, now_ns};
+use remora_config::ports::{PortError, Ports};
+use remora_config::{Config, graph, service};
 use remora_core::Vec3;
 use remora_mavlink::{
     AutopilotStatusIn, Bridge, DecodeCounters, Decoded, Decoder, Link, MavMessage,
@@ -44,7 +46,7 @@ use remora_mavlink::{
 use remora_mavlink_service::{
     StatusSchedule, SupervisorTracker, autopilot_status, carrier_in, follower_state, rate_thrust_in,
 };
-use remora_msgs::{CarrierEstimate, FollowerState, RateThrustCommand, SupervisorCommand};
+use remora_msgs::topic;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
@@ -86,16 +88,20 @@ fn spawn_receiver(
     shared: Arc<Shared>,
     to_main: mpsc::Sender<Decoded>,
 ) -> Result<std::thread::JoinHandle<()>> {
-    let namespace = config.vehicle.namespace.clone();
+    let config = config.clone();
     let mut decoder = Decoder::new(&config.mavlink);
     let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
     let handle = std::thread::Builder::new()
         .name("mavlink-rx".into())
         .spawn(move || {
-            let ports = Bus::open(&namespace, "mavlink-rx").and_then(|bus| {
-                let p = bus.publisher::<FollowerState>()?;
-                Ok((bus, p))
-            });
+            // this thread's own node: iceoryx2 ports are not Send
+            let ports = Bus::open(&config.vehicle.namespace, "mavlink-rx")
+                .map_err(PortError::from)
+                .and_then(|bus| {
+                    let p = Ports::open(&bus, &graph::MAVLINK, &config)?
+                        .output(topic::FOLLOWER_STATE)?;
+                    Ok((bus, p))
+                });
             let (_bus, mut states) = match ports {
                 Ok(p) => {
                     let _ = ready_tx.send(Ok(()));
@@ -155,23 +161,15 @@ fn run(config: Config) -> Result<()> {
     let link = Arc::new(Link::open(&params).context("opening the autopilot link")?);
 
     let bus = Bus::open(&namespace, "mavlink").context("opening the iceoryx2 bus")?;
-    let commands = bus
-        .subscriber::<RateThrustCommand>(SubscriberOptions::stream())
-        .context("rate_thrust subscriber")?;
-    let supervisor = bus
-        .subscriber::<SupervisorCommand>(SubscriberOptions::latest())
-        .context("supervisor_command subscriber")?;
-    // read on every wake-up (≥ 200 Hz with commands flowing, 100 Hz ticks otherwise): polled,
-    // so the estimator spends no wake-up on the bridge
-    let carrier = bus
-        .subscriber::<CarrierEstimate>(SubscriberOptions::latest().polled())
-        .context("carrier_estimate subscriber")?;
-    let mut status_pub = bus
-        .publisher::<remora_msgs::AutopilotStatus>()
-        .context("autopilot_status publisher")?;
-    let mut sent_pub = bus
-        .publisher_on::<RateThrustCommand>(remora_msgs::TOPIC_SETPOINT_SENT)
-        .context("setpoint_sent publisher")?;
+    let mut ports = Ports::open(&bus, &graph::MAVLINK, &config)?;
+    let commands = ports.input(topic::RATE_THRUST)?;
+    let supervisor = ports.input(topic::SUPERVISOR_COMMAND)?;
+    let carrier = ports.input(topic::CARRIER_ESTIMATE)?;
+    let mut status_pub = ports.output(topic::AUTOPILOT_STATUS)?;
+    let mut sent_pub = ports.output(topic::SETPOINT_SENT)?;
+    // published by the receive thread from its own node
+    ports.opened_elsewhere(topic::FOLLOWER_STATE)?;
+    ports.finish()?;
 
     let shared = Arc::new(Shared {
         stop: AtomicBool::new(false),
@@ -186,19 +184,7 @@ fn run(config: Config) -> Result<()> {
     let start = now_ns();
     let heartbeat_timeout_ns = secs_to_ns(params.heartbeat_timeout_s);
     let mut bridge = Bridge::new(params.clone(), start);
-    let mut command_gate = InputGate::new("rate_thrust", secs_to_ns(params.setpoint_timeout_s));
-    let mut supervisor_gate = InputGate::new(
-        "supervisor_command",
-        secs_to_ns(config.inputs.supervisor_command_max_age_s),
-    );
-    let mut carrier_gate = InputGate::new(
-        "carrier_estimate",
-        secs_to_ns(config.inputs.carrier_estimate_max_age_s),
-    );
-    let mut tracker = SupervisorTracker::new(
-        secs_to_ns(config.inputs.supervisor_command_max_age_s),
-        start,
-    );
+    let mut tracker = SupervisorTracker::new(supervisor.max_age_ns(), start);
     bridge.on_supervisor(tracker.current(start, false));
     let mut status = AutopilotStatusIn::default();
     let mut schedule = StatusSchedule::new(STATUS_PERIOD_NS);
@@ -300,19 +286,16 @@ fn run(config: Config) -> Result<()> {
         // Read the supervisor on every wake, not only when its event fired: after a stall of this
         // process the first wake may be the tick, and judging the supervisor stale from the
         // last sample read before the stall would hand back a landing that is going fine.
-        if let Some(rx) = supervisor.latest()?
-            && supervisor_gate.admit(&rx, now_ns()).is_ok()
-        {
+        if let Some(rx) = supervisor.latest(now_ns())? {
             tracker.on_command(rx.sample);
         }
         let now = now_ns();
         bridge.on_supervisor(tracker.current(now, status.offboard_active));
 
         if wake.fired(on_command) {
-            while let Some(rx) = commands.receive()? {
+            while let Some(rx) = commands.next()? {
                 let now = now_ns();
-                if command_gate.admit(&rx, now).is_ok()
-                    && let Some(m) = bridge.on_command(rate_thrust_in(&rx.sample), now)
+                if let Some(m) = bridge.on_command(rate_thrust_in(&rx.sample), now)
                     && send(&m, &mut send_errors_logged)
                 {
                     // publish() stamps publish_ns now: the wire time of latency profiling
@@ -328,8 +311,7 @@ fn run(config: Config) -> Result<()> {
             }
         }
 
-        if let Some(rx) = carrier.latest()?
-            && carrier_gate.admit(&rx, now_ns()).is_ok()
+        if let Some(rx) = carrier.latest(now_ns())?
             && let Some(p) = follower_position
             && let Some(c) = carrier_in(&rx.sample, &p)
         {
@@ -352,9 +334,9 @@ fn run(config: Config) -> Result<()> {
             if now.saturating_sub(last_log.0) >= LOG_PERIOD_NS {
                 let line = counters_line(
                     &bridge,
-                    &command_gate,
-                    &supervisor_gate,
-                    &carrier_gate,
+                    &commands.gate(),
+                    &supervisor.gate(),
+                    &carrier.gate(),
                     status_publish_errors,
                 );
                 if line != last_log.1 {
@@ -379,9 +361,9 @@ fn run(config: Config) -> Result<()> {
         "{NAME}: counters {}",
         counters_line(
             &bridge,
-            &command_gate,
-            &supervisor_gate,
-            &carrier_gate,
+            &commands.gate(),
+            &supervisor.gate(),
+            &carrier.gate(),
             status_publish_errors
         )
     );

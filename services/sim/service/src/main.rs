@@ -303,9 +303,11 @@ fn run(
         Arc::new(Link::open(&link_params(config)).context("sitl.endpoint / mavlink.signing")?);
     let namespace = &config.vehicle.namespace;
     let bus = Bus::open(namespace, "sim").context("iceoryx2 node")?;
-    let mut truth_out = bus
-        .publisher::<remora_msgs::GroundTruth>()
+    let mut ports = remora_config::ports::Ports::open(&bus, &remora_config::graph::SIM, config)?;
+    let mut truth_out = ports
+        .output(remora_msgs::topic::GROUND_TRUTH)
         .context("GroundTruth publisher")?;
+    ports.finish()?;
     install_signal_handlers().context("installing the SIGINT/SIGTERM handlers")?;
 
     // receive thread: blocking recv (Link's UDP timeout lets it notice the stop flag)
