@@ -29,6 +29,13 @@ SIDE_SPAN = (0.18, 0.82)
 #: cell wide), at most MAX_HALF_PX.
 HALF_CELL_FRACTION = 0.45
 MAX_HALF_PX = 3.0
+#: Shortest side located (px): the far, tilted marker's foreshortened side is 6–8 px at 3 m QVGA.
+MIN_SIDE_PX = 5.5
+#: Cells smaller than this (px) take the marker's darkest side level as their ink level.
+SMALL_CELL_PX = 4.0
+#: ... and, the marker's interior pixels at this quantile when darker (its black cells' level:
+#: chosen on the tuning seeds, corner offset within ±0.09 px at 2–3 m QVGA for blur σ 0.4–1.1 px).
+INK_QUANTILE = 0.15
 #: Samples along a profile.
 PROFILE_SAMPLES = 25
 
@@ -52,7 +59,7 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
         if found is None:
             return None
         und, sigma = found
-        c = _distort(und, k, dist)
+        c = distort(und, k, dist)
     return und, sigma
 
 
@@ -63,7 +70,7 @@ def _quantile(x: np.ndarray, q: float) -> float:
     return float(np.partition(flat, k)[k])
 
 
-def _distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
+def distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
     """Undistorted pixels -> distorted pixels."""
     if dist is None or not np.any(dist):
         return und
@@ -75,12 +82,12 @@ def _distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndar
 def _edges(gray, c, cells, k, dist):
     h, w = gray.shape[:2]
     centre = c.mean(axis=0)
-    lines = []
+    sides = []
     for i in range(4):
         a, b = c[i], c[(i + 1) % 4]
         side = b - a
         length = float(np.hypot(*side))
-        if length < 8.0:
+        if length < MIN_SIDE_PX:
             return None
         d = side / length
         n = np.array([d[1], -d[0]])
@@ -100,6 +107,26 @@ def _edges(gray, c, cells, k, dist):
         # profile is barely longer than the blur, its own ends are not yet at the plateaus)
         dark = _quantile(prof[:, : PROFILE_SAMPLES // 4], 0.1)
         light = _quantile(prof[:, -(PROFILE_SAMPLES // 4) :], 0.9)
+        sides.append((a, d, n, s, o, prof, dark, light, cell))
+    # Small cells (under SMALL_CELL_PX): the blur lightens the one-cell black border beside white
+    # bits, so a side's own dark level is too light and its half-way crossing lies outward
+    # (measured: +0.2 px at 2 m, +0.4 px at 3 m QVGA with σ 1.1 px blur). The ink is the darkest
+    # of the four sides' levels (a side beside black bits reaches it) or of the interior's
+    # INK_QUANTILE (its black cells), the paper the lightest side level.
+    ink = min(x[6] for x in sides)
+    paper = max(x[7] for x in sides)
+    if min(x[8] for x in sides) < SMALL_CELL_PX:
+        x0, y0 = np.floor(c.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(mask, np.round(c - [x0, y0]).astype(np.int32), 1)
+        inside = gray[y0:y1, x0:x1][mask > 0]
+        if inside.size:
+            ink = min(ink, _quantile(inside.astype(np.float64), INK_QUANTILE))
+    lines = []
+    for a, d, n, s, o, prof, dark, light, cell in sides:
+        if cell < SMALL_CELL_PX:
+            dark, light = ink, paper
         if light - dark < 20.0:
             return None
         f = (prof - dark) / (light - dark) - 0.5  # < 0 inside, > 0 outside

@@ -43,8 +43,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from . import smallmarker
 from .calibration import Calibration
-from .corners import edge_corners
+from .corners import distort, edge_corners
 from .layout import Layout
 
 FLAG_SUBPIXEL = 1 << 0
@@ -73,6 +74,8 @@ class DetectorStats:
     roi_hits: int = 0
     roi_misses: int = 0
     full_frame_searches: int = 0
+    small_candidates: int = 0  # rejected candidates template-decoded (smallmarker)
+    small_decoded: int = 0  # of which showed a layout marker
 
 
 # Shortest candidate perimeter, as a fraction of the frame's larger side (OpenCV's default: 0.03).
@@ -82,6 +85,10 @@ MIN_PERIMETER_RATE = 0.02
 #: (≈ 0.05 px, see corners.py), blur and noise beyond the fit's. Chosen on the tuning seeds'
 #: NEES (clean renders ≈ 0.5, harsh ones ≈ 6: conservative where it can be), not the held-out grid's.
 CORNER_SIGMA_PX = 0.1
+#: Contour-to-polygon tolerance, a fraction of the contour's perimeter (OpenCV's default: 0.03).
+POLYGON_ACCURACY_RATE = 0.06
+#: Rejected candidates template-decoded per search when ArUco found no layout marker.
+MAX_SMALL_CANDIDATES = 6
 #: Deck normal further than this from the expected one: the solution is refused (deg).
 MAX_NORMAL_ERROR_DEG = 25.0
 
@@ -93,6 +100,7 @@ class Detector:
     use_roi: bool = True
     roi_margin: float = 0.6
     roi_min_px: int = 32
+    decode_small: bool = True
     stats: DetectorStats = field(default_factory=DetectorStats)
 
     def __post_init__(self):
@@ -107,6 +115,10 @@ class Detector:
         # 0.13): small blurred markers (QVGA beyond 2 m) decode (tuning grid 38 -> 63 of 90)
         params.perspectiveRemovePixelPerCell = 8
         params.perspectiveRemoveIgnoredMarginPerCell = 0.3
+        # contours approximated to 6 % of their perimeter (default 3 %): the blurred outline of
+        # a marker 10–20 px across needs it to come out as a quad (tuning grid, QVGA 2–3 m: 17 of
+        # 480 markers had no candidate at 3 %, none at 6 %)
+        params.polygonalApproxAccuracyRate = POLYGON_ACCURACY_RATE
         self._params = params
         self._cells = self.layout.aruco_dictionary().markerSize + 2
         self._aruco = cv2.aruco.ArucoDetector(self.layout.aruco_dictionary(), params)
@@ -114,15 +126,16 @@ class Detector:
         self._k = self.calibration.camera_matrix
         self._d = self.calibration.distortion
         self._ids = {m.marker_id: m for m in self.layout.markers}
+        self._book = smallmarker.Codebook.of(self.layout.aruco_dictionary())
 
     def reset(self) -> None:
         """Forget the ROI (e.g. after a gap in the frames)."""
         self._roi = None
 
     def _find(self, gray: np.ndarray, roi):
+        """(corners, ids, rejected candidates) of ArUco in the frame or the ROI, frame pixels."""
         if roi is None:
-            corners, ids, _ = self._aruco.detectMarkers(gray)
-            return corners, ids
+            return self._aruco.detectMarkers(gray)
         x0, y0, x1, y1 = roi
         # ArUco's perimeter limits are fractions of the searched image's larger side: in a small
         # crop the same fraction admits far smaller candidates (noise contours), each then
@@ -131,13 +144,42 @@ class Detector:
         full = max(gray.shape[:2])
         self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE * full / max(x1 - x0, y1 - y0)
         self._aruco.setDetectorParameters(self._params)
-        corners, ids, _ = self._aruco.detectMarkers(gray[y0:y1, x0:x1])
+        corners, ids, rejected = self._aruco.detectMarkers(gray[y0:y1, x0:x1])
         self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE
         self._aruco.setDetectorParameters(self._params)
-        if ids is not None:
-            off = np.array([x0, y0], np.float32)
-            corners = tuple(c + off for c in corners)
-        return corners, ids
+        off = np.array([x0, y0], np.float32)
+        return tuple(c + off for c in corners), ids, tuple(c + off for c in rejected)
+
+    def _search(self, gray: np.ndarray, roi):
+        """The layout markers found in the frame or the ROI: ArUco's, else those decoded from
+        its rejected candidates (``smallmarker``)."""
+        corners, ids, rejected = self._find(gray, roi)
+        found = self._known(corners, ids)
+        if found or not self.decode_small:
+            return found
+        return self._decode_small(gray, rejected)
+
+    def _decode_small(self, gray: np.ndarray, rejected):
+        """Rejected candidates of a small marker's size, largest first (at most
+        ``MAX_SMALL_CANDIDATES``), edge-refined, then template-decoded: the first that shows a
+        layout marker."""
+        quads = []
+        for q in rejected:
+            q = q.reshape(4, 2).astype(np.float64)
+            side = min(float(np.hypot(*(q[(i + 1) % 4] - q[i]))) for i in range(4))
+            if smallmarker.MIN_SIDE_PX <= side <= smallmarker.MAX_SIDE_PX and cv2.isContourConvex(q.astype(np.float32)):
+                quads.append((cv2.contourArea(q.astype(np.float32)), q))
+        quads.sort(key=lambda a: -a[0])
+        for _, q in quads[:MAX_SMALL_CANDIDATES]:
+            self.stats.small_candidates += 1
+            refined = edge_corners(gray, q, self._cells, self._k, self._d)
+            if refined is not None:
+                q = distort(refined[0], self._k, self._d)
+            got = smallmarker.decode(gray, q, self._book, self._ids)
+            if got is not None:
+                self.stats.small_decoded += 1
+                return [(got[0], got[1])]
+        return []
 
     def detect(self, gray: np.ndarray, expected_normal_camera=None) -> Detection | None:
         """Finds the layout's markers in a GRAY8 frame (h, w) and returns the deck pose.
@@ -148,8 +190,7 @@ class Detector:
         used_roi = False
         found = None
         if self.use_roi and self._roi is not None:
-            corners, ids = self._find(gray, self._roi)
-            found = self._known(corners, ids)
+            found = self._search(gray, self._roi)
             if found:
                 self.stats.roi_hits += 1
                 used_roi = True
@@ -157,8 +198,7 @@ class Detector:
                 self.stats.roi_misses += 1
         if not found:
             self.stats.full_frame_searches += 1
-            corners, ids = self._find(gray, None)
-            found = self._known(corners, ids)
+            found = self._search(gray, None)
         if not found:
             self._roi = None
             return None
