@@ -69,6 +69,29 @@ pub struct Frame {
     pub capture_t_s: f64,
     /// The model's detection, `None`: no marker in this frame.
     pub detection: Option<CameraMeasurement>,
+    /// The marker's true image corners at the capture (px, ArUco's order:
+    /// `CameraModel::marker_corners_px`), `None` if not known.
+    pub corners_px: Option<[[f64; 2]; 4]>,
+    /// The camera's image size [width, height], px (the region a detection reports).
+    pub image_px: [u32; 2],
+    /// Its focal length, px (pin-hole, principal point at the image centre).
+    pub focal_px: f64,
+}
+
+/// The measured corners: the true ones moved by the image offset of the measured centre from
+/// the true one (`focal_px`, the principal point at the image centre), so that the corners and
+/// the published position tell the same story.
+fn measured_corners(
+    truth_px: [[f64; 2]; 4],
+    m: &CameraMeasurement,
+    focal_px: f64,
+) -> [[f64; 2]; 4] {
+    let project = |p: &remora_core::Vec3| [focal_px * p.x / p.z, focal_px * p.y / p.z];
+    let (a, b) = (
+        project(&m.marker_camera_m),
+        project(&m.truth_marker_camera_m),
+    );
+    truth_px.map(|[u, v]| [u + a[0] - b[0], v + a[1] - b[1]])
 }
 
 impl Frame {
@@ -84,7 +107,7 @@ impl Frame {
         let header = Header::stamped(t_ns, t_ns);
         match self.detection {
             Some(m) if !marker_lost(faults, self.capture_t_s) && m.marker_camera_m.z > 0.0 => {
-                MarkerMeasurement::detection(
+                let d = MarkerMeasurement::detection(
                     header,
                     0,
                     &m.marker_camera_m,
@@ -92,7 +115,14 @@ impl Frame {
                     0.0,
                     0.0,
                     0,
-                )
+                );
+                match self.corners_px {
+                    Some(c) if m.truth_marker_camera_m.z > 0.0 => {
+                        let [w, h] = self.image_px.map(f64::from);
+                        d.with_image(measured_corners(c, &m, self.focal_px), [0.0, 0.0, w, h])
+                    }
+                    _ => d,
+                }
             }
             _ => MarkerMeasurement::no_detection(header),
         }
@@ -104,48 +134,59 @@ impl Frame {
 pub struct FrameTracker {
     rate_hz: f64,
     latency_s: f64,
+    image_px: [u32; 2],
+    focal_px: f64,
     next_capture: u64,
-    /// Capture times of the frames in flight, oldest first.
-    pending: VecDeque<f64>,
+    /// Capture times of the frames in flight and the marker's true corners then, oldest first.
+    pending: VecDeque<(f64, Option<[[f64; 2]; 4]>)>,
 }
 
 impl FrameTracker {
     pub fn new(params: &CameraModelParams) -> Self {
+        let width = f64::from(params.resolution_px[0]);
         Self {
             rate_hz: params.rate_hz,
             latency_s: params.latency_s,
+            image_px: params.resolution_px,
+            focal_px: 0.5 * width / (0.5 * params.horizontal_fov_deg.to_radians()).tan(),
             next_capture: 0,
             pending: VecDeque::new(),
         }
     }
 
-    /// Call with every truth time `t_s` and what `CameraModel::sample` returned for it (after
-    /// the call); `out` receives the frames to publish now, oldest first.
+    /// Call with every truth time `t_s`, the marker's true image corners at `t_s`
+    /// (`CameraModel::marker_corners_px`) and what `CameraModel::sample` returned for it
+    /// (after the call); `out` receives the frames to publish now, oldest first.
     pub fn on_sample(
         &mut self,
         t_s: f64,
+        corners_px: Option<[[f64; 2]; 4]>,
         delivered: Option<CameraMeasurement>,
         out: &mut Vec<Frame>,
     ) {
         // the model's schedule (CameraModel::sample)
         if t_s + TIME_EPS_S >= self.next_capture as f64 / self.rate_hz {
             self.next_capture = ((t_s + TIME_EPS_S) * self.rate_hz).floor() as u64 + 1;
-            self.pending.push_back(t_s);
+            self.pending.push_back((t_s, corners_px));
         }
         match delivered {
             Some(m) => {
                 // frames captured before the delivered one were not detected
                 self.publish_undetected(out, |c| c < m.capture_t_s - TIME_EPS_S);
+                let mut corners_px = None;
                 if self
                     .pending
                     .front()
-                    .is_some_and(|&c| (c - m.capture_t_s).abs() <= TIME_EPS_S)
+                    .is_some_and(|&(c, _)| (c - m.capture_t_s).abs() <= TIME_EPS_S)
                 {
-                    self.pending.pop_front();
+                    corners_px = self.pending.pop_front().and_then(|(_, k)| k);
                 }
                 out.push(Frame {
                     capture_t_s: m.capture_t_s,
                     detection: Some(m),
+                    corners_px,
+                    image_px: self.image_px,
+                    focal_px: self.focal_px,
                 });
             }
             None => {
@@ -159,7 +200,7 @@ impl FrameTracker {
     /// Pops the oldest pending captures while `undetected(capture_t_s)` holds, each a frame
     /// without a detection.
     fn publish_undetected(&mut self, out: &mut Vec<Frame>, undetected: impl Fn(f64) -> bool) {
-        while let Some(&c) = self.pending.front() {
+        while let Some(&(c, _)) = self.pending.front() {
             if !undetected(c) {
                 break;
             }
@@ -167,6 +208,9 @@ impl FrameTracker {
             out.push(Frame {
                 capture_t_s: c,
                 detection: None,
+                corners_px: None,
+                image_px: self.image_px,
+                focal_px: self.focal_px,
             });
         }
     }
@@ -219,8 +263,9 @@ mod tests {
             let stamp = T0 + k * 5_000_000;
             let sample = gt(t, stamp, follower(t));
             let truth = sim_truth(&sample);
+            let corners = camera.marker_corners_px(&truth);
             let m = camera.sample(&truth);
-            frames.on_sample(t, m, &mut out);
+            frames.on_sample(t, corners, m, &mut out);
             for f in out.drain(..) {
                 published.push((stamp, f.message(faults, stamp, t)));
             }
@@ -262,6 +307,35 @@ mod tests {
         // a detection is the marker 1.5 m below (noise and bias aside)
         let (_, m) = out.iter().find(|(_, m)| m.is_detected()).unwrap();
         assert!((m.position_camera().unwrap().z - 1.5).abs() < 0.5);
+    }
+
+    #[test]
+    fn a_detection_carries_the_projected_corners_around_its_measured_centre() {
+        // GIVEN the default camera 1.5 m above the 0.15 m marker, noise and bias on
+        let params = CameraModelParams::default();
+        let out = run(&params, &[], 1.0, |_| Vec3::new(0.05, -0.03, 2.5));
+        let f = 0.5 * 320.0 / (30.0_f64.to_radians()).tan();
+        let mut n = 0;
+        for (_, m) in out.iter().filter(|(_, m)| m.is_detected()) {
+            m.validate().unwrap();
+            let c = m.corners().expect("a detection carries its corners");
+            assert_eq!(m.roi(), Some([0.0, 0.0, 320.0, 240.0]));
+            // THEN their centre is the measured centre's projection (the square is level and
+            // nearly fronto-parallel: centroid = centre's image to well under a pixel)
+            let p = m.position_camera().unwrap();
+            let (u, v) = (160.0 + f * p.x / p.z, 120.0 + f * p.y / p.z);
+            let cu = c.iter().map(|q| q[0]).sum::<f64>() / 4.0;
+            let cv = c.iter().map(|q| q[1]).sum::<f64>() / 4.0;
+            assert!(
+                (cu - u).abs() < 0.2 && (cv - v).abs() < 0.2,
+                "{cu},{cv} vs {u},{v}"
+            );
+            // and the sides are the marker seen from the true 1.5 m
+            let side = (c[1][0] - c[0][0]).hypot(c[1][1] - c[0][1]);
+            assert!((side - f * 0.15 / 1.5).abs() < 0.5, "side {side}");
+            n += 1;
+        }
+        assert!(n > 20, "{n} detections");
     }
 
     #[test]

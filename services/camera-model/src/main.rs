@@ -112,8 +112,9 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
                 * 1e-9;
             let mut truth = sim_truth(&gt);
             truth.time_s = camera_t;
+            let corners = camera.marker_corners_px(&truth);
             let delivered = camera.sample(&truth);
-            frames.on_sample(camera_t, delivered, &mut out);
+            frames.on_sample(camera_t, corners, delivered, &mut out);
             for mut frame in out.drain(..) {
                 let capture_world_s = (gt.sim_time_s - (camera_t - frame.capture_t_s)).max(0.0);
                 if marker_lost(&scenario.faults, capture_world_s) {

@@ -6,7 +6,7 @@
 //! | `/tf` | `foxglove.FrameTransforms` | follower_state (world → `follower` → `camera`), ground_truth (world → `deck_truth`, world → `follower_truth`), carrier_estimate (world → `deck_estimate`) | [`TF_RATE_HZ`] |
 //! | `/scene` | `foxglove.SceneUpdate` | deck disk and marker squares (truth and estimate), the approach cylinders r_m / r_t up to h_s, the commit disk (r_t at h_a), the predicted touchdown point | [`SCENE_RATE_HZ`] |
 //! | `/camera/image` | `foxglove.CompressedImage` | camera_frame pixels, JPEG | `image_rate_hz` (0 = none) |
-//! | `/camera/annotations` | `foxglove.ImageAnnotations` | marker: the measured deck centre reprojected into the image (ring and cross), marker id, range z and reprojection error; "no marker" otherwise | every processed frame |
+//! | `/camera/annotations` | `foxglove.ImageAnnotations` | marker: its four detected corners (an outline, the first corner ringed), the region it was found in (an orange outline), marker id, range z and reprojection error; without corners (a v2 log) the measured deck centre reprojected (ring and cross); "no marker" otherwise | every processed frame |
 //! | `/events` | `foxglove.Log` | supervisor state, guidance phase, estimator status, autopilot and contact changes with their context; new publishers (restarts); sample losses and rejections (summarised once per second per topic) | on change |
 //! | `/metrics` | `remora.FlightMetrics.v1` | ‖e⊥‖ true and estimated, phase, Carrier velocity estimate and truth, state_to_wire (max since the last message) | [`TF_RATE_HZ`] |
 //!
@@ -18,9 +18,9 @@
 //! FLU, `camera` OpenCV (x right, y down, z optical axis), the deck frames ENU-aligned at the
 //! deck centre (`deck_truth` with the Carrier's attitude).
 //!
-//! The annotations carry no detected corners nor the search ROI: `MarkerMeasurement` does not
-//! carry them (the centre is reprojected from `position_camera_m` with the pin-hole camera of
-//! `[vision] fov_deg` and the frame size).
+//! The corners and the region are `MarkerMeasurement::corners_px` / `roi_px` as the detector
+//! published them; without them the centre is reprojected from `position_camera_m` with the
+//! pin-hole camera of `[vision] fov_deg` and the frame size.
 
 use remora_config::Config;
 use remora_msgs::{
@@ -743,17 +743,44 @@ impl FoxgloveView {
         let mut points = Vec::new();
         if m.is_detected() {
             let [x, y, z] = m.position_camera_m;
-            let (u, v) = (f * x / z + 0.5 * w, f * y / z + 0.5 * h);
             let green = rgba(0.1, 1.0, 0.2, 1.0);
             let none = rgba(0.0, 0.0, 0.0, 0.0);
-            circles.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
-                "diameter": 14.0, "thickness": 2.0, "fill_color": none, "outline_color": green}));
-            let c = 6.0;
-            points.push(json!({"timestamp": time(ns), "type": 4,
-                "points": [{"x": u - c, "y": v}, {"x": u + c, "y": v}, {"x": u, "y": v - c}, {"x": u, "y": v + c}],
-                "outline_color": green, "outline_colors": [], "fill_color": none, "thickness": 2.0}));
-            texts.push(json!({"timestamp": time(ns), "position": {"x": u + 8.0, "y": v - 8.0},
-                "text": format!("deck centre · id {} · z {:.2} m · {:.2} px", m.marker_id, z, m.reprojection_error_px),
+            let label = format!(
+                "id {} · z {:.2} m · {:.2} px",
+                m.marker_id, z, m.reprojection_error_px
+            );
+            let (u, v) = if let Some(corners) = m.corners() {
+                // the detected corners (a closed outline), the first (the marker's top-left)
+                // ringed, and the region the detector found them in
+                let pts: Vec<Value> = corners
+                    .iter()
+                    .map(|[u, v]| json!({"x": u, "y": v}))
+                    .collect();
+                points.push(json!({"timestamp": time(ns), "type": 2, "points": pts,
+                    "outline_color": green, "outline_colors": [], "fill_color": none, "thickness": 2.0}));
+                circles.push(json!({"timestamp": time(ns), "position": {"x": corners[0][0], "y": corners[0][1]},
+                    "diameter": 6.0, "thickness": 1.5, "fill_color": none, "outline_color": green}));
+                if let Some([x0, y0, x1, y1]) = m.roi() {
+                    let orange = rgba(1.0, 0.6, 0.1, 0.8);
+                    points.push(json!({"timestamp": time(ns), "type": 2,
+                        "points": [{"x": x0, "y": y0}, {"x": x1, "y": y0}, {"x": x1, "y": y1}, {"x": x0, "y": y1}],
+                        "outline_color": orange, "outline_colors": [], "fill_color": none, "thickness": 1.0}));
+                }
+                let top = corners.iter().map(|c| c[1]).fold(f64::INFINITY, f64::min);
+                let left = corners.iter().map(|c| c[0]).fold(f64::INFINITY, f64::min);
+                (left, top - 4.0)
+            } else {
+                let (u, v) = (f * x / z + 0.5 * w, f * y / z + 0.5 * h);
+                circles.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
+                    "diameter": 14.0, "thickness": 2.0, "fill_color": none, "outline_color": green}));
+                let c = 6.0;
+                points.push(json!({"timestamp": time(ns), "type": 4,
+                    "points": [{"x": u - c, "y": v}, {"x": u + c, "y": v}, {"x": u, "y": v - c}, {"x": u, "y": v + c}],
+                    "outline_color": green, "outline_colors": [], "fill_color": none, "thickness": 2.0}));
+                (u + 8.0, v - 8.0)
+            };
+            texts.push(json!({"timestamp": time(ns), "position": {"x": u, "y": v},
+                "text": format!("deck centre · {label}"),
                 "font_size": 12.0, "text_color": green, "background_color": rgba(0.0, 0.0, 0.0, 0.5)}));
         } else {
             texts.push(
@@ -1338,6 +1365,15 @@ mod tests {
                 } else {
                     MarkerMeasurement::no_detection(h(k / 7 + 1, ns))
                 };
+                // every other detection carries its corners and region (v3), the others not
+                let m = if k % 28 == 14 {
+                    m.with_image(
+                        [[10.0, 2.0], [14.0, 2.0], [14.0, 6.0], [10.0, 6.0]],
+                        [6.0, 0.0, 18.0, 8.0],
+                    )
+                } else {
+                    m
+                };
                 m.feed("marker", &mut view, &mut out);
             }
             if k % 10 == 0 {
@@ -1415,6 +1451,53 @@ mod tests {
         let f = 16.0 / 30f64.to_radians().tan();
         let u = ann["circles"][0]["position"]["x"].as_f64().unwrap();
         assert!((u - (f * 0.1 + 16.0)).abs() < 1e-9, "{u}");
+    }
+
+    /// GIVEN a detection with its corners and region WHEN annotated THEN the outline is the four
+    /// corners in their order (a closed loop), the region is a second loop, and the first
+    /// corner is ringed; no reprojected centre is drawn.
+    #[test]
+    fn a_detection_with_corners_is_drawn_as_its_outline_and_region() {
+        let mut view = FoxgloveView::new(params());
+        let corners = [[100.5, 80.0], [140.0, 81.0], [139.0, 120.0], [99.0, 119.5]];
+        let m = MarkerMeasurement::detection(
+            Header::stamped(5, 5),
+            0,
+            &remora_core::Vec3::new(0.0, 0.0, 1.0),
+            &remora_core::Mat3::zeros(),
+            0.2,
+            0.8,
+            0,
+        )
+        .with_image(corners, [60.0, 40.0, 180.0, 160.0]);
+        let mut out = Vec::new();
+        view.marker(&m, &mut out);
+        let ann: Value = serde_json::from_slice(&out[0].json).unwrap();
+        conforms(&ann, &ChannelKind::Annotations.schema(), "annotations").unwrap();
+        let loops = ann["points"].as_array().unwrap();
+        assert_eq!(loops.len(), 2);
+        assert!(loops.iter().all(|l| l["type"] == 2), "LINE_LOOPs");
+        let xy = |p: &Value| [p["x"].as_f64().unwrap(), p["y"].as_f64().unwrap()];
+        let outline: Vec<[f64; 2]> = loops[0]["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(xy)
+            .collect();
+        assert_eq!(outline, corners);
+        let roi: Vec<[f64; 2]> = loops[1]["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(xy)
+            .collect();
+        assert_eq!(
+            roi,
+            [[60.0, 40.0], [180.0, 40.0], [180.0, 160.0], [60.0, 160.0]]
+        );
+        let ring = &ann["circles"][0];
+        assert_eq!(xy(&ring["position"]), corners[0]);
+        assert_eq!(ann["circles"].as_array().unwrap().len(), 1);
     }
 
     #[test]

@@ -153,6 +153,8 @@ fn marker(i: usize) -> MarkerMeasurement {
         header: Header::stamped(now_ns(), 1_000 + i as u64),
         position_camera_m: [0.01 * i as f64, -0.02, 1.5],
         covariance_camera_m2: [1e-6, 2e-7, 0.0, 2e-7, 1e-6, 0.0, 0.0, 0.0, 4e-5],
+        corners_px: [100.0, 80.0, 140.0, 80.5, 139.0, 120.0, 99.5, 119.0],
+        roi_px: [60.0, 40.0, 180.0, 160.0],
         reprojection_error_px: 0.25,
         quality: 0.5,
         marker_id: 7,

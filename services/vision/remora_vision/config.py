@@ -42,6 +42,7 @@ class Settings:
     deck_radius_m: float = 0.25
     mount: geometry.Mount = field(default_factory=geometry.Mount)
     marker_loss: list = field(default_factory=list)  # [(at_s, duration_s)]
+    follower_state_max_age_s: float = 0.05  # inputs.follower_state_max_age_s
     has_scenario: bool = False
 
     def source(self) -> str:
@@ -81,6 +82,7 @@ def load(config_path: str | None, scenario_path: str | None, namespace: str | No
         marker_size_m=float(v["marker_size_m"]),
         mount=geometry.Mount(np.asarray(est["camera_rotation_body"], float),
                              np.asarray(est["camera_offset_body_m"], float)),
+        follower_state_max_age_s=float(cfg["inputs"]["follower_state_max_age_s"]),
     )
     if scen is not None:
         s.has_scenario = True

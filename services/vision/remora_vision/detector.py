@@ -63,8 +63,13 @@ class Detection:
     marker_id: int
     flags: int
     marker_ids: tuple[int, ...]  # every layout marker used
-    corners_px: np.ndarray  # (n, 4, 2) distorted image corners of the used markers
+    corners_px: np.ndarray  # (n, 4, 2) distorted image corners of the used markers (ArUco's)
     used_roi: bool
+    #: (4, 2) image corners (distorted px, ArUco's order) of the marker the pose came from:
+    #: the edge-located ones when found, else ArUco's
+    marker_corners_px: np.ndarray = field(default_factory=lambda: np.zeros((4, 2)))
+    #: the region the marker was found in, (x0, y0, x1, y1) px, x1/y1 exclusive
+    roi_px: tuple = (0, 0, 0, 0)
 
 
 @dataclass
@@ -206,6 +211,7 @@ class Detector:
         if det is None:
             self._roi = None
             return None
+        det.roi_px = self._roi if used_roi else (0, 0, w, h)
         self.stats.detections += 1
         if self.use_roi:
             self._roi = self._grow(det.corners_px, w, h)
@@ -316,6 +322,7 @@ class Detector:
             marker_ids=ids_used,
             corners_px=np.stack([und_of[mid][1] for mid in ids_used]),
             used_roi=used_roi,
+            marker_corners_px=distort(und_of[marker_id][2], self._k, self._d),
         )
 
 

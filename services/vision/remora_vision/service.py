@@ -6,7 +6,8 @@
 
 | reads | writes |
 |---|---|
-| camera: V4L2 / video file / image folder / ``remora/<ns>/camera_frame`` (SITL) | ``remora/<ns>/marker`` MarkerMeasurement, one per processed frame, detected or not |
+| camera: V4L2 / video file / image folder / ``remora/<ns>/camera_frame`` (SITL) | ``remora/<ns>/marker`` MarkerMeasurement, one per processed frame, detected or not (with the marker's corners and the region it was found in) |
+| ``remora/<ns>/follower_state`` FollowerState (polled once per frame; gated: valid, in sequence, ``inputs.follower_state_max_age_s``) | — (the attitude prior: the deck normal expected at each capture, ``prior.py``) |
 
 ``stamp_ns`` = ``origin_ns`` = the frame's capture time. A frame without the marker, a corrupt
 frame, and every ``frame_timeout_s`` without any frame (dead camera, dead SITL camera) each give a
@@ -29,6 +30,7 @@ from . import calibration as calib_mod
 from . import config as config_mod
 from .calibration import Calibration, CalibrationError
 from .detector import Detector
+from .prior import AttitudePrior
 from .sources import Captured, Status
 
 NAME = "remora_vision"
@@ -45,9 +47,10 @@ class LoopStats:
     status: str = ""
 
 
-def process(captured: Captured, detector: Detector, calib: Calibration, stats: LoopStats, now_ns):
+def process(captured: Captured, detector: Detector, calib: Calibration, stats: LoopStats, now_ns, prior=None):
     """One step of the loop, pure apart from `now_ns`: returns (keyword arguments of
-    MarkerPublisher.publish, status, detail)."""
+    MarkerPublisher.publish, status, detail). `prior`: an ``AttitudePrior`` (the deck normal
+    expected at the capture, for IPPE's ambiguity) or None."""
     if captured.status is Status.OK:
         img = captured.image
         h, w = img.shape[:2]
@@ -62,8 +65,9 @@ def process(captured: Captured, detector: Detector, calib: Calibration, stats: L
             stats.corrupt += 1
             return dict(stamp_ns=captured.capture_ns or now_ns(), detected=False), "corrupt", f"frame dtype {img.dtype}"
         stats.frames += 1
+        normal = prior.normal_at(captured.capture_ns) if prior is not None else None
         t0 = time.perf_counter()
-        det = detector.detect(img)
+        det = detector.detect(img, normal)
         stats.detect_s.append(time.perf_counter() - t0)
         if det is None:
             return dict(stamp_ns=captured.capture_ns, detected=False), "no marker", ""
@@ -75,6 +79,8 @@ def process(captured: Captured, detector: Detector, calib: Calibration, stats: L
                 detected=True,
                 position_camera_m=(x, y, z),
                 covariance_camera_m2=[float(v) for v in det.covariance_camera_m2.ravel()],
+                corners_px=[float(v) for v in det.marker_corners_px.ravel()],
+                roi_px=[float(v) for v in det.roi_px],
                 reprojection_error_px=det.reprojection_error_px,
                 quality=det.quality,
                 marker_id=det.marker_id,
@@ -93,16 +99,20 @@ def process(captured: Captured, detector: Detector, calib: Calibration, stats: L
 
 
 def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames=None, timeout_s=0.5, log=None,
-        alive=lambda: None):
+        alive=lambda: None, prior=None, states=lambda: ()):
     """The loop: read, detect, publish, until the source ends, `stop()` or `max_frames`.
-    `alive()` is called on every turn (at least every `timeout_s`): the systemd watchdog."""
+    `alive()` is called on every turn (at least every `timeout_s`): the systemd watchdog.
+    `states()`: the FollowerStates (dicts) admitted since the last call, fed to `prior` every turn."""
     stats = LoopStats()
     last_summary = time.monotonic()
     last_detail = None
     while not stop():
         alive()
         captured = source.read(timeout_s)
-        sample, status, detail = process(captured, detector, calib, stats, now_ns)
+        if prior is not None:
+            for state in states():
+                prior.add(state)
+        sample, status, detail = process(captured, detector, calib, stats, now_ns, prior)
         del captured  # release the shared-memory sample before waiting for the next
         if (status, detail) != (stats.status, last_detail) and log is not None and status != "end":
             log(f"status {status}" + (f": {detail}" if detail else ""))
@@ -117,7 +127,8 @@ def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames
             last_summary = time.monotonic()
             d = sorted(stats.detect_s[-300:])
             p50 = d[len(d) // 2] * 1e3 if d else 0.0
-            log(f"frames {stats.frames} detections {stats.detections} corrupt {stats.corrupt} no-frame {stats.no_frame} detect p50 {p50:.2f} ms")
+            att = f" attitude prior {prior.used}/{prior.used + prior.missing}" if prior is not None else ""
+            log(f"frames {stats.frames} detections {stats.detections} corrupt {stats.corrupt} no-frame {stats.no_frame} detect p50 {p50:.2f} ms{att}")
     return stats
 
 
@@ -190,10 +201,13 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    bus = publisher = source = None
+    bus = publisher = source = follower = prior = None
     try:
         bus = _bus.Bus(s.namespace, "vision")
         publisher = bus.marker_publisher()
+        # the attitude prior: the Follower's attitude at each capture (IPPE's ambiguity)
+        follower = bus.follower_state_subscriber(s.follower_state_max_age_s)
+        prior = AttitudePrior(s.mount, int(s.follower_state_max_age_s * 1e9))
         if source_kind == "shm":
             source = sources.ShmSource(bus)
         elif source_kind == "v4l2":
@@ -208,10 +222,15 @@ def main(argv=None) -> int:
         sd_notify.notify("READY=1")
         watchdog = sd_notify.Watchdog()
         stats = run(source, detector, calib, publisher.publish, _bus.now_ns, max_frames=args.max_frames,
-                    timeout_s=float(s.vision["frame_timeout_s"]), log=log, alive=watchdog.kick)
-        log(f"done: frames {stats.frames}, detections {stats.detections}, published {stats.published}")
+                    timeout_s=float(s.vision["frame_timeout_s"]), log=log, alive=watchdog.kick,
+                    prior=prior, states=follower.drain)
+        log(f"done: frames {stats.frames}, detections {stats.detections}, published {stats.published}, "
+            f"attitude prior on {prior.used} of {prior.used + prior.missing} frames, follower_state {follower.counters()}")
         return 0
     except _Shutdown:
+        if prior is not None:
+            log(f"stopped: attitude prior on {prior.used} of {prior.used + prior.missing} frames, "
+                f"follower_state {follower.counters()}")
         return 0
     except (FileNotFoundError, ValueError) as e:
         log(f"error: {e}")
@@ -222,6 +241,6 @@ def main(argv=None) -> int:
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.SIG_DFL)
-        for port in (source, publisher, bus):
+        for port in (source, follower, publisher, bus):
             if port is not None:
                 port.close()

@@ -4,6 +4,7 @@ and the two processes (render camera -> vision) end to end over iceoryx2."""
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -31,6 +32,7 @@ def test_marker_from_python_arrives_in_rust_field_for_field(namespace):
         pos = (0.1 + 0.2, -1.0 / 3.0, math.sqrt(2.0))
         sent = [
             dict(stamp_ns=t - 30_000_000, origin_ns=t - 31_000_000, detected=True, position_camera_m=pos,
+                 corners_px=[100.25, 80.5, 140.0, 81.0, 139.5, 120.125, 99.0, 119.0], roi_px=[60.0, 40.0, 180.0, 160.0],
                  reprojection_error_px=0.123456789, quality=0.87654321, marker_id=42, flags=_bus.MARKER_FLAG_SUBPIXEL | _bus.MARKER_FLAG_AT_BORDER),
             dict(stamp_ns=t, detected=False),
         ]
@@ -46,6 +48,14 @@ def test_marker_from_python_arrives_in_rust_field_for_field(namespace):
             pub.publish(stamp_ns=t, detected=False, position_camera_m=(0.0, 0.0, 1.0))
         with pytest.raises(ValueError, match="flags"):
             pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, 1.0), flags=1 << 7)
+        with pytest.raises(ValueError, match="corners_px must be 8 numbers"):
+            pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, 1.0), corners_px=[1.0] * 6)
+        with pytest.raises(ValueError, match="corners_px"):
+            pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, 1.0), corners_px=[float("nan")] * 8)
+        with pytest.raises(ValueError, match="roi_px"):
+            pub.publish(stamp_ns=t, detected=True, position_camera_m=(0.0, 0.0, 1.0), roi_px=[50.0, 0.0, 10.0, 10.0])
+        with pytest.raises(ValueError):  # a non-detection carries no corners
+            pub.publish(stamp_ns=t, detected=False, corners_px=[1.0] * 8)
         assert pub.last_seq == 0
         before = _bus.now_ns()
         for s in sent:
@@ -57,13 +67,15 @@ def test_marker_from_python_arrives_in_rust_field_for_field(namespace):
     got = [json.loads(line) for line in out.splitlines()]
     assert len(got) == 2
     a, b = got
-    assert a["type"] == "remora.MarkerMeasurement.v2"
+    assert a["type"] == "remora.MarkerMeasurement.v3"
     assert a["header"]["seq"] == 1 and b["header"]["seq"] == 2
     assert a["header"]["stamp_ns"] == sent[0]["stamp_ns"] and a["header"]["origin_ns"] == sent[0]["origin_ns"]
     assert before <= a["header"]["publish_ns"] <= b["header"]["publish_ns"] <= after
     assert a["header"]["publish_ns"] <= a["received_ns"]
     assert a["position_camera_m"] == list(pos)  # exact f64, not approximately
     assert a["reprojection_error_px"] == 0.123456789 and a["quality"] == 0.87654321
+    assert a["corners_px"] == sent[0]["corners_px"] and a["roi_px"] == sent[0]["roi_px"]
+    assert b["corners_px"] == [0.0] * 8 and b["roi_px"] == [0.0] * 4
     assert (a["marker_id"], a["flags"], a["detected"], a["reserved"]) == (42, 5, 1, [0] * 7)
     assert b["header"]["stamp_ns"] == b["header"]["origin_ns"] == t
     assert (b["detected"], b["position_camera_m"], b["marker_id"], b["quality"]) == (0, [0.0, 0.0, 0.0], 0, 0.0)
@@ -140,6 +152,36 @@ def test_a_polled_ground_truth_subscriber_receives_all_and_refuses_to_wait(names
             polled.close()
 
 
+def test_follower_states_pass_a_gate_and_bad_ones_are_counted(namespace):
+    with _bus.Bus(namespace, "pytest") as bus:
+        pub = bus.follower_state_publisher()
+        sub = bus.follower_state_subscriber(0.05)
+        try:
+            with pytest.raises(ValueError, match="max_age_s"):
+                bus.follower_state_subscriber(0.0)
+            q = [math.cos(0.1), math.sin(0.1), 0.0, 0.0]
+            now = _bus.now_ns()
+            pub.publish(stamp_ns=now, attitude_enu_flu=q)
+            pub.publish(stamp_ns=now, attitude_enu_flu=[float("nan"), 0.0, 0.0, 0.0], validate=False)
+            pub.publish(stamp_ns=now, attitude_enu_flu=[2.0, 0.0, 0.0, 0.0], validate=False)  # not unit
+            pub.publish(stamp_ns=now - 1_000_000_000, attitude_enu_flu=q)  # 1 s old
+            pub.publish(stamp_ns=now + 1, attitude_enu_flu=q, position_enu_m=[1.0, 2.0, 3.0])
+            with pytest.raises(ValueError, match="FollowerState not published"):
+                pub.publish(stamp_ns=now, attitude_enu_flu=[0.0, 0.0, 0.0, 0.0])
+            got = sub.drain()
+            assert [g["stamp_ns"] for g in got] == [now, now + 1]
+            assert got[0]["attitude_enu_flu"] == q and got[1]["position_enu_m"] == [1.0, 2.0, 3.0]
+            c = sub.counters()
+            assert (c["accepted"], c["nonfinite"], c["out_of_range"], c["stale"], c["rejected"]) == (2, 1, 1, 1, 3)
+            assert sub.drain() == [] and sub.latest() is None
+            pub.publish(stamp_ns=_bus.now_ns(), attitude_enu_flu=q)
+            pub.publish(stamp_ns=_bus.now_ns(), attitude_enu_flu=[1.0, 0.0, 0.0, 0.0])
+            assert sub.latest()["attitude_enu_flu"] == [1.0, 0.0, 0.0, 0.0]
+        finally:
+            pub.close()
+            sub.close()
+
+
 def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
     """GroundTruth (this test) -> python -m remora_vision.render -> frames -> python -m
     remora_vision -> MarkerMeasurement (this test): the SITL chain with real pixels."""
@@ -148,6 +190,7 @@ def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
     procs = []
     with _bus.Bus(namespace, "pytest") as bus:
         gt = bus.ground_truth_publisher()
+        states = bus.follower_state_publisher()  # the bridge's FollowerState: the attitude prior
         markers = bus.marker_subscriber(64)
         try:
             for module in ("remora_vision.render", "remora_vision"):
@@ -159,6 +202,7 @@ def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
             while time.monotonic() - t0 < 20 and len([m for m in got if m["detected"]]) < 20:
                 now = _bus.now_ns()
                 gt.publish(ground_truth(k * 0.01, now))
+                states.publish(stamp_ns=now, attitude_enu_flu=[1.0, 0.0, 0.0, 0.0])
                 k += 1
                 if markers.wait(0.01):
                     while (m := markers.receive()) is not None:
@@ -169,6 +213,7 @@ def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
                 p.terminate()
             errs = [p.communicate(timeout=10)[1][-3000:] for p in procs]
         gt.close()
+        states.close()
         markers.close()
     assert [p.returncode for p in procs] == [0, 0], errs
     det = [m for m in got if m["detected"]]
@@ -177,6 +222,17 @@ def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
     # from the camera: camera x = -body y = -ENU y -> -0.03; camera y = -body x -> +0.05
     pos = np.array([m["position_camera_m"] for m in det])
     assert np.all(np.abs(pos - [-0.03, 0.05, 1.2]) < [0.02, 0.02, 0.06]), pos.mean(axis=0)
+    # the corners: the 0.15 m marker seen from 1.2 m (f = 160 / tan 30° px), around the centre
+    f = 160.0 / math.tan(math.radians(30.0))
+    for m in det:
+        c = np.array(m["corners_px"]).reshape(4, 2)
+        sides = np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)
+        assert np.all(np.abs(sides - f * 0.15 / 1.2) < 1.5), sides
+        x0, y0, x1, y1 = m["roi_px"]
+        assert x0 <= c[:, 0].min() and c[:, 0].max() <= x1 and y0 <= c[:, 1].min() and c[:, 1].max() <= y1
+    # the vision process used the Follower's attitude on (nearly) every frame
+    used = re.search(r"attitude prior on (\d+) of (\d+) frames", errs[1])
+    assert used and int(used.group(1)) >= 20 and int(used.group(1)) >= 0.9 * int(used.group(2)), errs[1]
     for m in det:
         assert m["stamp_ns"] == m["origin_ns"] and m["stamp_ns"] <= m["publish_ns"]
         # capture -> published: the render's latency_s (0.03 s) plus detection, well under 0.5 s

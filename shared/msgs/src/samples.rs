@@ -119,7 +119,7 @@ pub const MARKER_FLAGS_KNOWN: u32 =
 /// Published by vision on [`crate::TOPIC_MARKER`] once per processed frame, detected or not,
 /// so that a missing marker and a dead vision process can be told apart.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("remora.MarkerMeasurement.v2")]
+#[type_name("remora.MarkerMeasurement.v3")]
 #[repr(C)]
 pub struct MarkerMeasurement {
     /// Common header; `stamp_ns` = `origin_ns` = capture time of the processed frame.
@@ -133,6 +133,18 @@ pub struct MarkerMeasurement {
     /// draws). All zeros = not estimated (consumers then use their own floor); zeros when
     /// `detected == 0`.
     pub covariance_camera_m2: [f64; 9],
+    /// The four image corners of the marker the pose came from, distorted image pixels (x
+    /// right, y down, the top-left pixel's centre at (0, 0)), in ArUco's order (the marker's
+    /// top-left, top-right, bottom-right, bottom-left): `[u0, v0, u1, v1, u2, v2, u3, v3]`.
+    /// Finite. All zeros = not given (and when `detected == 0`). Absent in a v2 log: read as
+    /// zeros.
+    #[serde(default)]
+    pub corners_px: [f64; 8],
+    /// The image region the marker was found in, px: `[x0, y0, x1, y1]` (x1, y1 exclusive),
+    /// the tracker's region of interest or the whole frame. Finite, 0 ≤ x0 ≤ x1, 0 ≤ y0 ≤ y1.
+    /// All zeros = not given (and when `detected == 0`). Absent in a v2 log: read as zeros.
+    #[serde(default)]
+    pub roi_px: [f64; 4],
     /// RMS reprojection error of the marker corners under the estimated pose, px (≥ 0);
     /// 0 when `detected == 0`.
     pub reprojection_error_px: f64,
@@ -150,7 +162,7 @@ pub struct MarkerMeasurement {
 }
 impl_message!(
     MarkerMeasurement,
-    "remora.MarkerMeasurement.v2",
+    "remora.MarkerMeasurement.v3",
     crate::TOPIC_MARKER
 );
 
@@ -171,6 +183,8 @@ impl MarkerMeasurement {
             header,
             position_camera_m: array3(position_camera),
             covariance_camera_m2: array9_row_major(covariance_camera),
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
             reprojection_error_px,
             quality,
             marker_id,
@@ -179,12 +193,43 @@ impl MarkerMeasurement {
             reserved: [0; 7],
         }
     }
+    /// This detection with its image corners (px, ArUco's order, see
+    /// [`MarkerMeasurement::corners_px`]) and the region it was found in (`[x0, y0, x1, y1]`,
+    /// px).
+    pub fn with_image(self, corners_px: [[f64; 2]; 4], roi_px: [f64; 4]) -> Self {
+        Self {
+            corners_px: [
+                corners_px[0][0],
+                corners_px[0][1],
+                corners_px[1][0],
+                corners_px[1][1],
+                corners_px[2][0],
+                corners_px[2][1],
+                corners_px[3][0],
+                corners_px[3][1],
+            ],
+            roi_px,
+            ..self
+        }
+    }
+    /// `Some(the four image corners, px, ArUco's order)` if detected and given.
+    pub fn corners(&self) -> Option<[[f64; 2]; 4]> {
+        let c = &self.corners_px;
+        (self.detected == 1 && c.iter().any(|&v| v != 0.0))
+            .then(|| [[c[0], c[1]], [c[2], c[3]], [c[4], c[5]], [c[6], c[7]]])
+    }
+    /// `Some([x0, y0, x1, y1], px)`: the region the marker was found in, if detected and given.
+    pub fn roi(&self) -> Option<[f64; 4]> {
+        (self.detected == 1 && self.roi_px.iter().any(|&v| v != 0.0)).then_some(self.roi_px)
+    }
     /// A processed frame in which no marker was found.
     pub fn no_detection(header: Header) -> Self {
         Self {
             header,
             position_camera_m: [0.0; 3],
             covariance_camera_m2: [0.0; 9],
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
             reprojection_error_px: 0.0,
             quality: 0.0,
             marker_id: 0,
@@ -209,6 +254,16 @@ impl MarkerMeasurement {
     fn check(&self) -> Result<(), SampleError> {
         finite("position_camera_m", &self.position_camera_m)?;
         covariance("covariance_camera_m2", &self.covariance_camera_m2)?;
+        finite("corners_px", &self.corners_px)?;
+        finite("roi_px", &self.roi_px)?;
+        let [x0, y0, x1, y1] = self.roi_px;
+        if !(0.0 <= x0 && x0 <= x1 && 0.0 <= y0 && y0 <= y1) {
+            return Err(SampleError::OutOfRange {
+                field: "roi_px",
+                value: if x0 < 0.0 || x0 > x1 { x0 } else { y0 },
+                expected: "[x0, y0, x1, y1] with 0 <= x0 <= x1 and 0 <= y0 <= y1",
+            });
+        }
         non_negative("reprojection_error_px", self.reprojection_error_px)?;
         in_range("quality", self.quality, 0.0, 1.0, "[0, 1]")?;
         boolean("detected", self.detected)?;

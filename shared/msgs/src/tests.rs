@@ -32,10 +32,12 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         attitude_enu_flu: [f64; 4],
         body_rate_flu_rad_s: [f64; 3],
     });
-    assert_layout!(MarkerMeasurement, size = 160, {
+    assert_layout!(MarkerMeasurement, size = 256, {
         header: Header,
         position_camera_m: [f64; 3],
         covariance_camera_m2: [f64; 9],
+        corners_px: [f64; 8],
+        roi_px: [f64; 4],
         reprojection_error_px: f64,
         quality: f64,
         marker_id: u32,
@@ -139,7 +141,7 @@ fn check_names<T: Message>(name: &str, version: u32, topic: &str) {
 #[test]
 fn type_names_are_versioned_and_match_the_iceoryx2_attribute() {
     check_names::<FollowerState>("FollowerState", 1, "follower_state");
-    check_names::<MarkerMeasurement>("MarkerMeasurement", 2, "marker");
+    check_names::<MarkerMeasurement>("MarkerMeasurement", 3, "marker");
     check_names::<CarrierEstimate>("CarrierEstimate", 1, "carrier_estimate");
     check_names::<VelocityReference>("VelocityReference", 1, "velocity_reference");
     check_names::<RateThrustCommand>("RateThrustCommand", 1, "rate_thrust");
@@ -336,6 +338,8 @@ fn validate_rejects_nan_and_inf_in_every_float_group() {
         |s, v| s.covariance_camera_m2[4] = v,
         "covariance_camera_m2",
     );
+    rejects_nonfinite(marker(), |s, v| s.corners_px[5] = v, "corners_px");
+    rejects_nonfinite(marker(), |s, v| s.roi_px[2] = v, "roi_px");
     rejects_nonfinite(estimate(), |s, v| s.position_enu_m[0] = v, "position_enu_m");
     rejects_nonfinite(
         estimate(),
@@ -467,6 +471,44 @@ fn validate_rejects_out_of_range_values_and_undefined_enums() {
     let mut m = marker();
     m.position_camera_m[2] = -1.0;
     assert_out_of_range(m, "position_camera_m[2]");
+}
+
+/// GIVEN a detection with its image corners and region WHEN read back THEN the accessors give
+/// them in ArUco's order; a region with x0 > x1, y0 > y1 or a negative origin is refused; a
+/// detection without them and a non-detection give None.
+#[test]
+fn marker_corners_and_roi_round_trip_and_the_roi_is_ordered() {
+    let corners = [[10.5, 20.0], [40.0, 21.0], [41.0, 50.25], [9.0, 49.0]];
+    let m = marker().with_image(corners, [0.0, 4.0, 64.0, 70.0]);
+    m.validate().unwrap();
+    assert_eq!(m.corners(), Some(corners));
+    assert_eq!(m.roi(), Some([0.0, 4.0, 64.0, 70.0]));
+    assert_eq!(
+        m.corners_px,
+        [10.5, 20.0, 40.0, 21.0, 41.0, 50.25, 9.0, 49.0]
+    );
+    assert_eq!(marker().corners(), None);
+    assert_eq!(marker().roi(), None);
+    assert_eq!(MarkerMeasurement::no_detection(hdr()).corners(), None);
+    for bad in [
+        [5.0, 0.0, 4.0, 10.0],
+        [0.0, 11.0, 4.0, 10.0],
+        [-1.0, 0.0, 4.0, 10.0],
+    ] {
+        assert_out_of_range(marker().with_image(corners, bad), "roi_px");
+    }
+}
+
+/// GIVEN a v2 log line (a MarkerMeasurement without `corners_px` and `roi_px`) WHEN it is read
+/// THEN it parses, the two fields zero (not given): `remora report` reads old logs.
+#[test]
+fn a_v2_marker_without_corners_still_parses() {
+    let mut v = serde_json::to_value(marker()).unwrap();
+    let map = v.as_object_mut().unwrap();
+    assert!(map.remove("corners_px").is_some() && map.remove("roi_px").is_some());
+    let back: MarkerMeasurement = serde_json::from_value(v).unwrap();
+    assert_eq!(back, marker());
+    assert_eq!(back.corners(), None);
 }
 
 /// GIVEN a detection's covariance WHEN it is made asymmetric or indefinite THEN validate names

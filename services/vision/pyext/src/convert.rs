@@ -16,6 +16,11 @@ pub struct MarkerFields {
     pub position_camera_m: [f64; 3],
     /// Its covariance, camera frame, m², row-major 3 × 3 (zeros = not estimated).
     pub covariance_camera_m2: [f64; 9],
+    /// The marker's four image corners, px, ArUco's order, `[u0, v0, …, u3, v3]` (zeros = not
+    /// given).
+    pub corners_px: [f64; 8],
+    /// The region it was found in, `[x0, y0, x1, y1]`, px (zeros = not given).
+    pub roi_px: [f64; 4],
     pub reprojection_error_px: f64,
     pub quality: f64,
     pub marker_id: u32,
@@ -33,6 +38,8 @@ impl MarkerFields {
                 header,
                 position_camera_m: self.position_camera_m,
                 covariance_camera_m2: self.covariance_camera_m2,
+                corners_px: self.corners_px,
+                roi_px: self.roi_px,
                 reprojection_error_px: self.reprojection_error_px,
                 quality: self.quality,
                 marker_id: self.marker_id,
@@ -47,6 +54,8 @@ impl MarkerFields {
             let given = MarkerMeasurement {
                 position_camera_m: self.position_camera_m,
                 covariance_camera_m2: self.covariance_camera_m2,
+                corners_px: self.corners_px,
+                roi_px: self.roi_px,
                 reprojection_error_px: self.reprojection_error_px,
                 quality: self.quality,
                 marker_id: self.marker_id,
@@ -80,6 +89,8 @@ pub fn marker_json(m: &MarkerMeasurement) -> Value {
         "header": header_json(&m.header),
         "position_camera_m": m.position_camera_m,
         "covariance_camera_m2": m.covariance_camera_m2,
+        "corners_px": m.corners_px,
+        "roi_px": m.roi_px,
         "reprojection_error_px": m.reprojection_error_px,
         "quality": m.quality,
         "marker_id": m.marker_id,
@@ -120,6 +131,8 @@ mod tests {
             detected: true,
             position_camera_m: [0.1, -0.2, 1.5],
             covariance_camera_m2: [4e-6, 1e-6, 0.0, 1e-6, 4e-6, 0.0, 0.0, 0.0, 1e-4],
+            corners_px: [150.0, 110.0, 170.0, 110.0, 170.0, 130.0, 150.0, 130.0],
+            roi_px: [120.0, 80.0, 200.0, 160.0],
             reprojection_error_px: 0.3,
             quality: 0.9,
             marker_id: 7,
@@ -152,6 +165,8 @@ mod tests {
             f.detected = false;
             f.position_camera_m = [0.0, 0.0, bad];
             f.covariance_camera_m2 = [0.0; 9];
+            f.corners_px = [0.0; 8];
+            f.roi_px = [0.0; 4];
             f.reprojection_error_px = 0.0;
             f.quality = 0.0;
             f.marker_id = 0;
@@ -169,6 +184,8 @@ mod tests {
             detected: false,
             position_camera_m: [0.0; 3],
             covariance_camera_m2: [0.0; 9],
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
             reprojection_error_px: 0.0,
             quality: 0.0,
             marker_id: 0,
@@ -194,6 +211,19 @@ mod tests {
         assert!(f.to_sample().is_err());
         let mut f = detection();
         f.covariance_camera_m2[4] = f64::NAN;
+        assert!(f.to_sample().is_err());
+    }
+
+    #[test]
+    fn corners_and_roi_convert_and_bad_ones_are_refused() {
+        let m = detection().to_sample().unwrap();
+        assert_eq!(m.corners_px, detection().corners_px);
+        assert_eq!(m.roi_px, detection().roi_px);
+        let mut f = detection();
+        f.corners_px[3] = f64::NAN;
+        assert!(matches!(f.to_sample(), Err(SampleError::NonFinite { .. })));
+        let mut f = detection();
+        f.roi_px = [200.0, 80.0, 120.0, 160.0]; // x0 > x1
         assert!(f.to_sample().is_err());
     }
 

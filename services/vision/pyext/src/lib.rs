@@ -5,10 +5,12 @@
 //! | Python | reads / writes | topic |
 //! |---|---|---|
 //! | `Bus(namespace, node)` | one iceoryx2 node; `close()` drops it (no dead node at exit) | |
-//! | `Bus.marker_publisher()` | writes `MarkerMeasurement`, validated (non-finite → `ValueError`, nothing sent) | `marker` |
+//! | `Bus.marker_publisher()` | writes `MarkerMeasurement` (v3: with the corners and ROI), validated (non-finite → `ValueError`, nothing sent) | `marker` |
 //! | `Bus.marker_subscriber()` | reads `MarkerMeasurement` as a dict (tests, tools) | `marker` |
 //! | `Bus.ground_truth_subscriber()` | reads `GroundTruth` as a dict (the SITL camera; `polled=True`: no listener, drained on its own clock) | `ground_truth` |
 //! | `Bus.ground_truth_publisher()` | writes `GroundTruth` from a dict (tests) | `ground_truth` |
+//! | `Bus.follower_state_subscriber(max_age_s)` | reads `FollowerState` (polled; `drain()` = every sample its input gate admitted since the last call, `latest()` = the newest: valid, in sequence, not stale; `counters()`) — the vision process's attitude prior | `follower_state` |
+//! | `Bus.follower_state_publisher()` | writes `FollowerState` (tests) | `follower_state` |
 //! | `Bus.frame_publisher(max_frame_bytes)` | writes camera frames (`[u8]` + `FrameHeader`) | `camera_frame` |
 //! | `Bus.frame_subscriber()` | reads frames; a `Frame` is a numpy-compatible read-only view on the sample (`__array_interface__`, zero copy) | `camera_frame` |
 //! | `now_ns()` | CLOCK_MONOTONIC ns (= `time.monotonic_ns()`), the clock of every stamp | |

@@ -12,8 +12,10 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use remora_bus::iceoryx2::port::listener::ListenerWaitError;
-use remora_bus::{FramePublisherOptions, SubscriberOptions};
-use remora_msgs::{FrameHeader, GroundTruth, Header, MarkerMeasurement, PixelFormat};
+use remora_bus::{FramePublisherOptions, InputGate, SubscriberOptions};
+use remora_msgs::{
+    FollowerState, FrameHeader, GroundTruth, Header, MarkerMeasurement, PixelFormat,
+};
 use std::time::{Duration, Instant};
 
 create_exception!(
@@ -144,6 +146,38 @@ impl Bus {
         Ok(GroundTruthSubscriber { inner: Some(inner) })
     }
 
+    /// Subscriber of FollowerState on `follower_state`, polled (no listener: the vision loop
+    /// takes the newest state on its own clock, once per frame). Every received sample passes an
+    /// input gate (validated, in sequence, no older than `max_age_s` on arrival); refused ones
+    /// are counted (`counters()`), never returned.
+    #[pyo3(signature = (max_age_s, buffer_size = 16))]
+    fn follower_state_subscriber(
+        &self,
+        max_age_s: f64,
+        buffer_size: usize,
+    ) -> PyResult<FollowerStateSubscriber> {
+        if !(max_age_s.is_finite() && max_age_s > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "follower_state_subscriber: max_age_s must be > 0 s (got {max_age_s})"
+            )));
+        }
+        let inner = self
+            .bus()?
+            .subscriber::<FollowerState>(buffer(buffer_size).polled())
+            .map_err(bus_err)?;
+        Ok(FollowerStateSubscriber {
+            inner: Some(inner),
+            gate: InputGate::new("follower_state", (max_age_s * 1e9) as u64),
+        })
+    }
+
+    /// Publisher of FollowerState on `follower_state` (tests and tools; the MAVLink bridge
+    /// publishes it).
+    fn follower_state_publisher(&self) -> PyResult<FollowerStatePublisher> {
+        let inner = self.bus()?.publisher::<FollowerState>().map_err(bus_err)?;
+        Ok(FollowerStatePublisher { inner: Some(inner) })
+    }
+
     /// Publisher of GroundTruth on `ground_truth` (tests and tools; the simulator publishes it).
     fn ground_truth_publisher(&self) -> PyResult<GroundTruthPublisher> {
         let inner = self.bus()?.publisher::<GroundTruth>().map_err(bus_err)?;
@@ -220,9 +254,12 @@ impl MarkerPublisher {
     /// undefined flags, z ≤ 0 for a detection, a covariance that is not 9 numbers (row-major
     /// 3 × 3, camera frame, m²) or not symmetric positive semi-definite, or non-zero fields for a
     /// non-detection.
+    /// `corners_px`: the marker's four image corners (8 numbers, px, ArUco's order: u0, v0, …,
+    /// u3, v3); `roi_px`: the region it was found in (x0, y0, x1, y1, px); both default to zeros
+    /// (not given).
     #[pyo3(signature = (*, stamp_ns, detected, position_camera_m = (0.0, 0.0, 0.0),
-        covariance_camera_m2 = None, reprojection_error_px = 0.0, quality = 0.0, marker_id = 0,
-        flags = 0, origin_ns = None))]
+        covariance_camera_m2 = None, corners_px = None, roi_px = None, reprojection_error_px = 0.0,
+        quality = 0.0, marker_id = 0, flags = 0, origin_ns = None))]
     #[allow(clippy::too_many_arguments)]
     fn publish(
         &mut self,
@@ -230,6 +267,8 @@ impl MarkerPublisher {
         detected: bool,
         position_camera_m: (f64, f64, f64),
         covariance_camera_m2: Option<Vec<f64>>,
+        corners_px: Option<Vec<f64>>,
+        roi_px: Option<Vec<f64>>,
         reprojection_error_px: f64,
         quality: f64,
         marker_id: u32,
@@ -241,22 +280,21 @@ impl MarkerPublisher {
             .as_mut()
             .ok_or_else(|| closed("marker publisher"))?;
         let (x, y, z) = position_camera_m;
-        let covariance: [f64; 9] = match covariance_camera_m2 {
-            None => [0.0; 9],
-            Some(v) => v.try_into().map_err(|v: Vec<f64>| {
-                PyValueError::new_err(format!(
-                    "MarkerMeasurement not published: covariance_camera_m2 must be 9 numbers \
-                     (row-major 3 x 3, m^2), got {}",
-                    v.len()
-                ))
-            })?,
-        };
+        let covariance: [f64; 9] = fixed(
+            covariance_camera_m2,
+            "covariance_camera_m2",
+            "row-major 3 x 3, m^2",
+        )?;
+        let corners: [f64; 8] = fixed(corners_px, "corners_px", "u0, v0, ..., u3, v3, px")?;
+        let roi: [f64; 4] = fixed(roi_px, "roi_px", "x0, y0, x1, y1, px")?;
         let sample = MarkerFields {
             stamp_ns,
             origin_ns: origin_ns.unwrap_or(stamp_ns),
             detected,
             position_camera_m: [x, y, z],
             covariance_camera_m2: covariance,
+            corners_px: corners,
+            roi_px: roi,
             reprojection_error_px,
             quality,
             marker_id,
@@ -281,6 +319,19 @@ impl MarkerPublisher {
     }
 }
 
+/// `N` numbers from an optional list (None: zeros), else ValueError naming `field`.
+fn fixed<const N: usize>(v: Option<Vec<f64>>, field: &str, what: &str) -> PyResult<[f64; N]> {
+    match v {
+        None => Ok([0.0; N]),
+        Some(v) => v.try_into().map_err(|v: Vec<f64>| {
+            PyValueError::new_err(format!(
+                "MarkerMeasurement not published: {field} must be {N} numbers ({what}), got {}",
+                v.len()
+            ))
+        }),
+    }
+}
+
 fn marker_dict<'py>(
     py: Python<'py>,
     m: &MarkerMeasurement,
@@ -291,6 +342,8 @@ fn marker_dict<'py>(
     d.set_item("received_ns", received_ns)?;
     d.set_item("position_camera_m", m.position_camera_m.to_vec())?;
     d.set_item("covariance_camera_m2", m.covariance_camera_m2.to_vec())?;
+    d.set_item("corners_px", m.corners_px.to_vec())?;
+    d.set_item("roi_px", m.roi_px.to_vec())?;
     d.set_item("reprojection_error_px", m.reprojection_error_px)?;
     d.set_item("quality", m.quality)?;
     d.set_item("marker_id", m.marker_id)?;
@@ -416,6 +469,129 @@ impl GroundTruthSubscriber {
             .as_ref()
             .ok_or_else(|| closed("ground-truth subscriber"))?;
         wait_sliced(py, timeout_s, |d| s.wait(d))
+    }
+
+    fn close(&mut self) {
+        self.inner = None;
+    }
+}
+
+fn follower_state_dict<'py>(
+    py: Python<'py>,
+    f: &FollowerState,
+    received_ns: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    header_dict(&d, &f.header)?;
+    d.set_item("received_ns", received_ns)?;
+    d.set_item("position_enu_m", f.position_enu_m.to_vec())?;
+    d.set_item("velocity_enu_m_s", f.velocity_enu_m_s.to_vec())?;
+    d.set_item("attitude_enu_flu", f.attitude_enu_flu.to_vec())?;
+    d.set_item("body_rate_flu_rad_s", f.body_rate_flu_rad_s.to_vec())?;
+    Ok(d)
+}
+
+/// Receives FollowerState as dicts, through an input gate.
+#[pyclass(unsendable, module = "remora_vision._bus")]
+struct FollowerStateSubscriber {
+    inner: Option<remora_bus::Subscriber<FollowerState>>,
+    gate: InputGate,
+}
+
+#[pymethods]
+impl FollowerStateSubscriber {
+    /// Drains the buffer and returns the newest admitted sample as a dict (keys: the header's,
+    /// `received_ns`, `position_enu_m`, `velocity_enu_m_s`, `attitude_enu_flu` [w, x, y, z]
+    /// FLU → ENU, `body_rate_flu_rad_s`), or None if nothing new was admitted.
+    fn latest<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("follower-state subscriber"))?;
+        let mut newest = None;
+        while let Some(rx) = s.receive().map_err(bus_err)? {
+            if self.gate.admit(&rx, now_ns()).is_ok() {
+                newest = Some(rx);
+            }
+        }
+        match newest {
+            Some(rx) => Ok(Some(follower_state_dict(py, &rx.sample, rx.received_ns)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Drains the buffer and returns every admitted sample as a dict, oldest first.
+    fn drain<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("follower-state subscriber"))?;
+        let mut out = Vec::new();
+        while let Some(rx) = s.receive().map_err(bus_err)? {
+            if self.gate.admit(&rx, now_ns()).is_ok() {
+                out.push(follower_state_dict(py, &rx.sample, rx.received_ns)?);
+            }
+        }
+        Ok(out)
+    }
+
+    /// The gate's counts: `accepted`, `nonfinite`, `out_of_range`, `out_of_order`, `stale`,
+    /// `future`, `rejected` (their sum).
+    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.gate.counters();
+        let d = PyDict::new(py);
+        d.set_item("accepted", c.accepted)?;
+        d.set_item("nonfinite", c.nonfinite)?;
+        d.set_item("out_of_range", c.out_of_range)?;
+        d.set_item("out_of_order", c.out_of_order)?;
+        d.set_item("stale", c.stale)?;
+        d.set_item("future", c.future)?;
+        d.set_item("rejected", c.rejected())?;
+        Ok(d)
+    }
+
+    fn close(&mut self) {
+        self.inner = None;
+    }
+}
+
+/// Publishes FollowerState (tests and tools).
+#[pyclass(unsendable, module = "remora_vision._bus")]
+struct FollowerStatePublisher {
+    inner: Option<remora_bus::Publisher<FollowerState>>,
+}
+
+#[pymethods]
+impl FollowerStatePublisher {
+    /// Publishes one state; `validate`: refuse an invalid one with ValueError (default). With
+    /// `validate=False` it is sent as given (tests of the subscriber's gate).
+    #[pyo3(signature = (*, stamp_ns, attitude_enu_flu, position_enu_m = [0.0; 3],
+        velocity_enu_m_s = [0.0; 3], body_rate_flu_rad_s = [0.0; 3], validate = true))]
+    fn publish(
+        &mut self,
+        stamp_ns: u64,
+        attitude_enu_flu: [f64; 4],
+        position_enu_m: [f64; 3],
+        velocity_enu_m_s: [f64; 3],
+        body_rate_flu_rad_s: [f64; 3],
+        validate: bool,
+    ) -> PyResult<u64> {
+        let publisher = self
+            .inner
+            .as_mut()
+            .ok_or_else(|| closed("follower-state publisher"))?;
+        let s = FollowerState {
+            header: Header::stamped(stamp_ns, 0),
+            position_enu_m,
+            velocity_enu_m_s,
+            attitude_enu_flu,
+            body_rate_flu_rad_s,
+        };
+        if validate {
+            s.validate()
+                .map_err(|e| PyValueError::new_err(format!("FollowerState not published: {e}")))?;
+        }
+        publisher.publish(s).map_err(bus_err)
     }
 
     fn close(&mut self) {
@@ -722,6 +898,8 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<MarkerSubscriber>()?;
     m.add_class::<GroundTruthPublisher>()?;
     m.add_class::<GroundTruthSubscriber>()?;
+    m.add_class::<FollowerStatePublisher>()?;
+    m.add_class::<FollowerStateSubscriber>()?;
     m.add_class::<FramePublisher>()?;
     m.add_class::<FrameSubscriber>()?;
     m.add_class::<Frame>()?;
@@ -742,5 +920,6 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TOPIC_MARKER", remora_msgs::TOPIC_MARKER)?;
     m.add("TOPIC_CAMERA_FRAME", remora_msgs::TOPIC_CAMERA_FRAME)?;
     m.add("TOPIC_GROUND_TRUTH", remora_msgs::TOPIC_GROUND_TRUTH)?;
+    m.add("TOPIC_FOLLOWER_STATE", remora_msgs::TOPIC_FOLLOWER_STATE)?;
     Ok(())
 }
