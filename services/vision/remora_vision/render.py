@@ -18,7 +18,7 @@ Image formation (``Renderer``, pure: pose and time in, pixels out):
   ``supersample`` x resolution then area-averaged; rays that miss the deck plane (or the camera
   below it) see the ground;
 - optics blur (Gaussian), motion blur along the image motion during the exposure (body rate and
-  relative velocity), an auto-exposure swing (gain varies with period ``exposure_period_s``),
+  relative velocity; the streak at most ``MAX_MOTION_BLUR_PX``), an auto-exposure swing (gain varies with period ``exposure_period_s``),
   Gaussian sensor noise; saturation by clipping;
 - the marker leaves the field of view by the geometry itself; ``[[faults]] kind =
   "marker_loss"`` hides the markers during its interval (sim time).
@@ -40,6 +40,9 @@ import numpy as np
 from . import config as config_mod
 from . import geometry
 from .layout import Layout, deck_texture
+
+#: Longest motion-blur streak rendered, px (longer ones are drawn this long, same direction).
+MAX_MOTION_BLUR_PX = 64.0
 
 
 @dataclass
@@ -197,6 +200,13 @@ class Renderer:
         if p.motion_blur:
             dx, dy = image_motion_px
             n = math.hypot(dx, dy)
+            if not math.isfinite(n):
+                raise ValueError(f"render: image motion must be finite (got {image_motion_px})")
+            if n > MAX_MOTION_BLUR_PX:
+                # a streak longer than the image smears it all the same: bound the kernel (its
+                # size is the streak's, and a wild body rate would allocate gigabytes)
+                dx, dy = dx * MAX_MOTION_BLUR_PX / n, dy * MAX_MOTION_BLUR_PX / n
+                n = MAX_MOTION_BLUR_PX
             if n > 0.7:
                 k = int(math.ceil(n)) | 1
                 kern = np.zeros((k, k), np.float32)
