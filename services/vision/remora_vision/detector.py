@@ -8,6 +8,12 @@ Pure: no clock, no port. ``Detector.detect(gray)`` returns a ``Detection`` or No
   re-located from the marker's edges (``corners.edge_corners``): ArUco's sub-pixel corners lie
   ≈ 0.2–0.4 px inside the true ones (range biased long, up to +12 cm at 3 m QVGA); ArUco's
   corners are kept when an edge cannot be located.
+- Far (small) markers: ArUco finds their quad but cannot read 2–3 px cells; when it returns no
+  layout marker, its rejected candidates of 5.5–40 px (largest first, at most
+  ``MAX_SMALL_CANDIDATES``) are edge-refined (``corners.edge_corners``) and template-decoded
+  against the whole dictionary (``smallmarker.decode``: accepted only when one layout code
+  explains the pixels far better than every other code and rotation). Contours are approximated
+  to ``POLYGON_ACCURACY_RATE`` of their perimeter so that a blurred 10–20 px outline is a quad.
 - Region of interest: the last detection's bounding box, grown by ``roi_margin`` times its size
   (at least ``roi_min_px``), is searched first; a miss there falls back to the full frame in the
   same call, and a miss in the full frame clears the ROI.
@@ -30,7 +36,8 @@ Pure: no clock, no port. ``Detector.detect(gray)`` returns a ``Detection`` or No
   translation, ``cv2.projectPoints``), its translation block; σ² = σ₀² + the corners' own
   variance (from the scatter of the edge points about their lines: blur, noise, contrast), σ₀ =
   ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ.
-- Reported: the RMS reprojection error of the used corners (px), the id of the marker the pose
+- Reported: the marker's image corners (the edge-located ones, distorted back to image pixels)
+  and the region it was found in (the ROI, or the whole frame), the RMS reprojection error of the used corners (px), the id of the marker the pose
   came from (the one with the most pixels), flags (SUBPIXEL; AMBIGUOUS; AT_BORDER when a corner
   lies within 2 px of the image border) and a quality in [0, 1]: exp(-reprojection_error / 1 px).
 """

@@ -3,6 +3,7 @@ resolutions), used by the tests and to regenerate the table of services/vision/R
 
     .venv/bin/python -m remora_vision.evaluate [--frames N] [--markdown]
     .venv/bin/python -m remora_vision.evaluate --held-out [--frames N] [--seed S]
+    .venv/bin/python -m remora_vision.evaluate --nested [--frames N] [--seed S]
 
 Each frame: a level deck, the Follower's camera ``height`` above it, tilted by ``tilt`` about a
 random horizontal axis, random yaw, the deck centre at a random point of the central half of
@@ -198,14 +199,16 @@ def _turned(v: np.ndarray, rng, max_deg: float) -> np.ndarray:
     return geometry.axis_angle(a, math.radians(rng.uniform(0, max_deg))) @ v
 
 
-def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, tilt_deg: float, frames: int, prior: bool = True) -> Cell:
-    """One (height, tilt) cell of the held-out grid (conditions in the module doc)."""
+def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, tilt_deg: float, frames: int, prior: bool = True,
+                  require_ids=None, centre_fraction: float = 0.5) -> Cell:
+    """One (height, tilt) cell of the held-out grid (conditions in the module doc); `require_ids`:
+    the markers that must be in full view (default: all)."""
     from .detector import FLAG_AMBIGUOUS
 
     cell = Cell()
     p = renderer.p
     for _ in range(frames):
-        pose = random_pose(renderer, rng, height_m, tilt_deg)
+        pose = random_pose(renderer, rng, height_m, tilt_deg, centre_fraction, require_ids=require_ids)
         if pose is None:
             continue
         p.noise_std = rng.uniform(1.0, 5.0)
@@ -234,7 +237,8 @@ def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, 
     return cell
 
 
-def held_out_grid(frames: int = 10, resolutions=((320, 240), (640, 480)), heights=HELD_OUT_HEIGHTS_M, tilts=TILTS_DEG, layout: Layout | None = None, seed: int = HELD_OUT_SEED, prior: bool = True):
+def held_out_grid(frames: int = 10, resolutions=((320, 240), (640, 480)), heights=HELD_OUT_HEIGHTS_M, tilts=TILTS_DEG, layout: Layout | None = None, seed: int = HELD_OUT_SEED, prior: bool = True,
+                  require_ids=None, centre_fraction: float = 0.5):
     """{(w, h): {(height, tilt): Cell}} on the held-out conditions."""
     layout = layout or Layout.single(0.15)
     out = {}
@@ -242,8 +246,20 @@ def held_out_grid(frames: int = 10, resolutions=((320, 240), (640, 480)), height
         renderer = Renderer(render_params(w, h, seed + k, exposure_variation=0.0), layout)
         detector = Detector(renderer.calibration(), layout)
         rng = np.random.default_rng(seed + k)
-        out[(w, h)] = {(hm, t): held_out_cell(renderer, detector, rng, hm, t, frames, prior) for hm in heights for t in tilts}
+        out[(w, h)] = {(hm, t): held_out_cell(renderer, detector, rng, hm, t, frames, prior, require_ids, centre_fraction)
+                       for hm in heights for t in tilts}
     return out
+
+
+NESTED_HEIGHTS_M = (0.12, 0.15, 0.2, 0.25, 0.3, 0.4)
+NESTED_BANDS_M = ((0.12, 0.2), (0.25, 0.4))
+
+
+def nested_grid(frames: int = 10, seed: int = HELD_OUT_SEED):
+    """The held-out conditions on the nested layout's final descent: 0.12–0.4 m, tilts 0–10°,
+    the centre marker (id 1) in full view near the image centre (central fifth)."""
+    return held_out_grid(frames, heights=NESTED_HEIGHTS_M, tilts=(0.0, 5.0, 10.0), layout=Layout.nested(0.15, 0.05),
+                         seed=seed, require_ids=[1], centre_fraction=0.2)
 
 
 def held_out_markdown(result: dict, bands=HELD_OUT_BANDS_M) -> str:
@@ -271,7 +287,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=None, help="first seed (default 7; held out: 1000)")
     ap.add_argument("--held-out", action="store_true", help="the held-out grid (module doc) instead of the default renders")
     ap.add_argument("--no-prior", action="store_true", help="held out: no deck-normal prior (IPPE ambiguity unresolved)")
+    ap.add_argument("--nested", action="store_true", help="held out, nested layout, 0.12–0.4 m (nested_grid)")
     args = ap.parse_args(argv)
+    if args.nested:
+        seed = HELD_OUT_SEED if args.seed is None else args.seed
+        print(held_out_markdown(nested_grid(args.frames, seed=seed), bands=NESTED_BANDS_M))
+        return 0
     if args.held_out:
         seed = HELD_OUT_SEED if args.seed is None else args.seed
         print(held_out_markdown(held_out_grid(args.frames, seed=seed, prior=not args.no_prior)))
