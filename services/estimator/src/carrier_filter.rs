@@ -162,6 +162,11 @@ impl CarrierFilter {
         each!(self, e => e.estimate_at(now_s))
     }
 
+    /// Whether the manoeuvre detector declares the Carrier manoeuvring.
+    pub fn manoeuvring(&self) -> bool {
+        each!(self, e => e.manoeuvring())
+    }
+
     /// Forgets the track; see [`Estimator::reset`].
     pub fn reset(&mut self) {
         each!(self, e => e.reset())

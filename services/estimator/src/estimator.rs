@@ -10,6 +10,7 @@
 
 use crate::filter::{Kalman, PositionMeasurement, TrackFilter};
 use crate::history::{FollowerHistory, FollowerSample, HistoryError};
+use crate::manoeuvre::ManoeuvreDetector;
 use crate::model::{ConstantVelocity, MotionModel};
 use crate::params::EstimatorParams;
 use remora_core::check::{Checker, InvalidValues};
@@ -226,6 +227,8 @@ struct Track<S> {
     t_s: f64,
     /// The filter state x̂⁺, P⁺ (per mode for an IMM).
     state: S,
+    /// The manoeuvre detector on this track's innovations.
+    manoeuvre: ManoeuvreDetector,
     /// Measurements used since (re-)initialisation (1 after initialisation).
     fused: u32,
 }
@@ -321,6 +324,14 @@ impl<F: TrackFilter> Estimator<F> {
         self.track.as_ref().map(|t| (t.t_s, &t.state))
     }
 
+    /// Whether the manoeuvre detector declares the Carrier manoeuvring ([`crate::manoeuvre`]);
+    /// false without a track.
+    pub fn manoeuvring(&self) -> bool {
+        self.track
+            .as_ref()
+            .is_some_and(|t| t.manoeuvre.manoeuvring(&self.params.manoeuvre))
+    }
+
     /// Forgets the track (the next measurement initialises); keeps the Follower history and
     /// the counts.
     pub fn reset(&mut self) {
@@ -395,6 +406,7 @@ impl<F: TrackFilter> Estimator<F> {
             self.track = Some(Track {
                 t_s: m.capture_s,
                 state,
+                manoeuvre: ManoeuvreDetector::default(),
                 fused: 1,
             });
             self.reject_streak = 0;
@@ -404,7 +416,8 @@ impl<F: TrackFilter> Estimator<F> {
         let track = self.track.as_ref().expect("initialised above");
 
         // Prediction to the capture time (eqs. 43–44).
-        let predicted = self.filter.predict(&track.state, m.capture_s - track.t_s);
+        let dt_s = m.capture_s - track.t_s;
+        let mut predicted = self.filter.predict(&track.state, dt_s);
 
         // The measurement, linear in the Carrier position: y = H p + c, H = C_bc R_fᵀ.
         let measurement = PositionMeasurement {
@@ -413,10 +426,30 @@ impl<F: TrackFilter> Estimator<F> {
             offset: self.camera.measure(&follower, &Vec3::zeros()),
             r,
         };
-        // Gate (eq. 47) on the normalised innovation squared zᵀ Z⁻¹ z.
-        let Some(nis) = self.filter.nis(&predicted, &measurement) else {
+        // The manoeuvre detector reads the innovation against the nominal prediction; while it
+        // fires, the prediction carries the manoeuvre noise too.
+        let Some(nominal_nis) = self.filter.nis(&predicted, &measurement) else {
             return Err(Rejection::NonFinite);
         };
+        let mp = &self.params.manoeuvre;
+        let mut manoeuvre = track.manoeuvre;
+        manoeuvre.observe(mp, nominal_nis, dt_s);
+        if let Some(t) = self.track.as_mut() {
+            t.manoeuvre = manoeuvre;
+        }
+        let track = self.track.as_ref().expect("initialised above");
+        let nis = if manoeuvre.manoeuvring(mp) {
+            predicted = self
+                .filter
+                .add_manoeuvre_noise(&predicted, mp.accel_psd_m2_s3, dt_s);
+            let Some(nis) = self.filter.nis(&predicted, &measurement) else {
+                return Err(Rejection::NonFinite);
+            };
+            nis
+        } else {
+            nominal_nis
+        };
+        // Gate (eq. 47) on the normalised innovation squared zᵀ Z⁻¹ z.
         if nis > self.params.gate_chi2 {
             self.reject_streak = self.reject_streak.saturating_add(1);
             return Err(Rejection::Gated { nis });
@@ -430,6 +463,7 @@ impl<F: TrackFilter> Estimator<F> {
         self.track = Some(Track {
             t_s: m.capture_s,
             state,
+            manoeuvre,
             fused,
         });
         self.reject_streak = 0;
@@ -462,9 +496,14 @@ impl<F: TrackFilter> Estimator<F> {
             e.status = EstimatorStatus::Lost;
             return e;
         }
-        let predicted = self
-            .filter
-            .predict(&track.state, (now_s - track.t_s).max(0.0));
+        let ahead_s = (now_s - track.t_s).max(0.0);
+        let mut predicted = self.filter.predict(&track.state, ahead_s);
+        let mp = &self.params.manoeuvre;
+        if track.manoeuvre.manoeuvring(mp) {
+            predicted = self
+                .filter
+                .add_manoeuvre_noise(&predicted, mp.accel_psd_m2_s3, ahead_s);
+        }
         let (x, p) = self.filter.moments(&predicted);
         e.position_enu_m = x.fixed_rows::<3>(0).into_owned();
         e.velocity_enu_m_s = x.fixed_rows::<3>(3).into_owned();
@@ -1180,5 +1219,122 @@ mod tests {
         // THEN construction fails naming the key
         let err = CarrierEstimator::new(p).unwrap_err();
         assert_eq!(err.0[0].key, "coast_after_s");
+    }
+
+    /// A level Follower 2 m above the point `carrier`(t) and the Carrier itself, 30 Hz
+    /// measurements with σ = 1 cm noise and that covariance; returns, per measurement, the
+    /// capture time, whether the detector fired, and the velocity error (m/s).
+    fn fly_manoeuvre(
+        params: EstimatorParams,
+        carrier: impl Fn(f64) -> (Vec3, Vec3),
+        duration_s: f64,
+    ) -> Vec<(f64, bool, f64)> {
+        let mut est = crate::CarrierFilter::new(params).unwrap();
+        let mut rng = Rng(7);
+        let sigma = 0.01;
+        let follower = |t: f64| {
+            let (p, v) = carrier(t);
+            FollowerSample {
+                t_s: t,
+                position_enu_m: p + Vec3::new(0.0, 0.0, 2.0),
+                velocity_enu_m_s: v,
+                attitude: Quat::identity(),
+            }
+        };
+        let mut out = Vec::new();
+        let mut i = 0;
+        let mut k = 0;
+        while follower_time(i) <= duration_s {
+            let now = follower_time(i);
+            est.push_follower(follower(now)).unwrap();
+            let t = k as f64 / 30.0;
+            if t <= now {
+                let m = MarkerObservation {
+                    capture_s: t,
+                    position_camera_m: est.camera().measure(&follower(t), &carrier(t).0)
+                        + rng.normal3(sigma),
+                    covariance_camera_m2: Mat3::identity() * sigma * sigma,
+                };
+                let _ = est.fuse(&m);
+                let e = est.estimate_at(t);
+                out.push((
+                    t,
+                    est.manoeuvring(),
+                    (e.velocity_enu_m_s - carrier(t).1).norm(),
+                ));
+                k += 1;
+            }
+            i += 1;
+        }
+        out
+    }
+
+    /// 0.4 m/s east, then at t = 5 s a 135° corner (towards north-west) flown in 0.5 s.
+    fn corner(t: f64) -> (Vec3, Vec3) {
+        let v0 = Vec3::new(0.4, 0.0, 0.0);
+        let v1 = Vec3::new(-0.4, 0.4, 0.0).normalize() * 0.4;
+        let (t0, t1) = (5.0, 5.5);
+        let p0 = Vec3::new(0.0, 0.0, 1.0);
+        if t < t0 {
+            (p0 + v0 * t, v0)
+        } else if t < t1 {
+            let s = (t - t0) / (t1 - t0);
+            let v = v0 + (v1 - v0) * s;
+            (p0 + v0 * t0 + (v0 + (v1 - v0) * (s / 2.0)) * (t - t0), v)
+        } else {
+            (
+                p0 + v0 * t0 + (v0 + v1) * 0.5 * (t1 - t0) + v1 * (t - t1),
+                v1,
+            )
+        }
+    }
+
+    #[test]
+    fn the_manoeuvre_detector_fires_on_a_corner_not_on_a_steady_circle_and_catches_up() {
+        // GIVEN the default filter (the IMM) told the measurement noise (r_meas below it)
+        let params = EstimatorParams {
+            r_meas: 1e-5,
+            ..EstimatorParams::default()
+        };
+        // WHEN the Carrier flies a steady circle (r = 1 m, ω = 0.4 rad/s)
+        let circle = |t: f64| {
+            let (s, c) = (0.4 * t).sin_cos();
+            (Vec3::new(c, s, 1.0), Vec3::new(-0.4 * s, 0.4 * c, 0.0))
+        };
+        let steady = fly_manoeuvre(params.clone(), circle, 20.0);
+        // THEN the detector stays quiet once the track has settled
+        let false_alarms = steady.iter().filter(|(t, m, _)| *t > 3.0 && *m).count();
+        assert_eq!(false_alarms, 0);
+        // WHEN it turns a 135° corner THEN it fires within 0.5 s of the corner's start,
+        // not before it, and is quiet again 3 s after it
+        let run = fly_manoeuvre(params.clone(), corner, 12.0);
+        let fired: Vec<f64> = run.iter().filter(|r| r.1).map(|r| r.0).collect();
+        assert!(!fired.is_empty());
+        assert!(fired[0] > 5.0 && fired[0] < 5.5, "{fired:?}");
+        assert!(fired.iter().all(|t| *t < 8.5), "{fired:?}");
+        // AND its mean velocity error over the 2 s from the corner's start is well below the
+        // detector-off filter's
+        let off = EstimatorParams {
+            manoeuvre: crate::ManoeuvreParams {
+                enabled: false,
+                ..Default::default()
+            },
+            ..params
+        };
+        let base = fly_manoeuvre(off, corner, 12.0);
+        let mean_err = |r: &[(f64, bool, f64)]| {
+            let w: Vec<f64> = r
+                .iter()
+                .filter(|x| x.0 > 5.0 && x.0 < 7.0)
+                .map(|x| x.2)
+                .collect();
+            w.iter().sum::<f64>() / w.len() as f64
+        };
+        let (with, without) = (mean_err(&run), mean_err(&base));
+        assert!(
+            with < 0.6 * without,
+            "mean velocity error {with} vs {without} m/s"
+        );
+        assert!(base.iter().all(|r| !r.1));
     }
 }

@@ -69,6 +69,26 @@ pub trait TrackFilter {
 
     /// The (combined) position and velocity mean and covariance.
     fn moments(&self, s: &Self::State) -> Moments;
+
+    /// `s` with the covariance of a white acceleration of spectral density `psd_m2_s3`
+    /// (m²/s³, per axis) over `dt_s` added to its position and velocity (every mode of an IMM):
+    /// the manoeuvre noise of [`crate::manoeuvre`].
+    fn add_manoeuvre_noise(&self, s: &Self::State, psd_m2_s3: f64, dt_s: f64) -> Self::State;
+}
+
+/// P + q·[[dt³/3, dt²/2], [dt²/2, dt]] on each axis's position and velocity.
+fn gaussian_add_accel_noise<const N: usize>(g: &Gaussian<N>, q: f64, dt: f64) -> Gaussian<N> {
+    let mut out = *g;
+    if dt <= 0.0 || q <= 0.0 || !q.is_finite() {
+        return out;
+    }
+    for i in 0..3 {
+        out.p[(i, i)] += q * dt.powi(3) / 3.0;
+        out.p[(i, i + 3)] += q * dt * dt / 2.0;
+        out.p[(i + 3, i)] += q * dt * dt / 2.0;
+        out.p[(i + 3, i + 3)] += q * dt;
+    }
+    out
 }
 
 /// A Kalman filter's state: mean and covariance.
@@ -179,6 +199,10 @@ impl<M: MotionModel<N>, const N: usize> TrackFilter for Kalman<M, N> {
 
     fn moments(&self, s: &Gaussian<N>) -> Moments {
         gaussian_moments(s)
+    }
+
+    fn add_manoeuvre_noise(&self, s: &Gaussian<N>, psd: f64, dt_s: f64) -> Gaussian<N> {
+        gaussian_add_accel_noise(s, psd, dt_s)
     }
 }
 
@@ -308,6 +332,13 @@ impl<A: MotionModel<N>, B: MotionModel<N>, const N: usize> TrackFilter for Imm<A
 
     fn moments(&self, s: &ImmState<N>) -> Moments {
         gaussian_moments(&s.combined())
+    }
+
+    fn add_manoeuvre_noise(&self, s: &ImmState<N>, psd: f64, dt_s: f64) -> ImmState<N> {
+        ImmState {
+            modes: s.modes.map(|g| gaussian_add_accel_noise(&g, psd, dt_s)),
+            probabilities: s.probabilities,
+        }
     }
 }
 

@@ -10,7 +10,9 @@
 //! - re-initialisation after loss or after a streak of gated-out measurements;
 //! - motion models beside the paper's constant velocity, chosen by `estimator.model`
 //!   ([`CarrierFilter`]): constant acceleration, a coordinated turn (EKF, turn rate in the
-//!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md).
+//!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md);
+//! - a **manoeuvre detector** on the innovations ([`manoeuvre`]) that raises the process noise
+//!   while the Carrier manoeuvres (corners, braking, climbs).
 //!
 //! No clock, no I/O, no allocation per step: times are passed in (s, f64), matrices are
 //! fixed-size, the history is a fixed-capacity ring.
@@ -23,6 +25,7 @@ mod carrier_filter;
 mod estimator;
 mod filter;
 mod history;
+pub mod manoeuvre;
 mod model;
 mod params;
 
@@ -33,6 +36,7 @@ pub use estimator::{
 };
 pub use filter::{Gaussian, Imm, ImmState, Kalman, Moments, PositionMeasurement, TrackFilter};
 pub use history::{FOLLOWER_HISTORY_CAPACITY, FollowerHistory, FollowerSample, HistoryError};
+pub use manoeuvre::{ManoeuvreDetector, ManoeuvreParams};
 pub use model::{
     ConstantAcceleration, ConstantVelocity, CoordinatedTurn, MotionModel, StraightWithTurnRate,
     TURN_RATE,

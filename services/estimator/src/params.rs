@@ -196,6 +196,9 @@ pub struct EstimatorParams {
     pub ct: CoordinatedTurnParams,
     /// IMM mode transitions and initial probabilities (used when `model = "imm"`).
     pub imm: ImmParams,
+    /// The manoeuvre detector (every model): process noise raised while the innovations say
+    /// the Carrier manoeuvres.
+    pub manoeuvre: crate::manoeuvre::ManoeuvreParams,
     /// Velocity process noise variance per nominal step (m²/s² added to each velocity axis every
     /// `1 / rate_hz` seconds), the paper's Q = diag(0, q_v I). For a step of `dt` seconds it is
     /// scaled by `dt · rate_hz`. Paper: 1e-4. Valid: finite, > 0.
@@ -255,6 +258,7 @@ impl Default for EstimatorParams {
             ca: ConstantAccelerationParams::default(),
             ct: CoordinatedTurnParams::default(),
             imm: ImmParams::default(),
+            manoeuvre: Default::default(),
             q_v: 1e-4,
             r_meas: 1e-2,
             gate_chi2: 7.815,
@@ -355,6 +359,7 @@ impl EstimatorParams {
         c.section("ca", |s| self.ca.validate(s));
         c.section("ct", |s| self.ct.validate(s));
         c.section("imm", |s| self.imm.validate(s));
+        c.section("manoeuvre", |s| self.manoeuvre.validate(s));
     }
 }
 
@@ -406,6 +411,7 @@ mod tests {
                 turn_accel_psd_m2_s3: 0.0,
                 initial_probabilities: [1.0, 0.0],
             },
+            manoeuvre: Default::default(),
             q_v: -1.0,
             r_meas: 0.0,
             gate_chi2: f64::NAN,

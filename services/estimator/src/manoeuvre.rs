@@ -1,0 +1,174 @@
+//! The manoeuvre detector: a fading-memory average of the normalised innovations squared (NIS)
+//! of the marker measurements, and the manoeuvre process noise it switches on.
+//!
+//! Reads: the NIS zᵀ Z⁻¹ z of each measurement against the nominal prediction (gated ones
+//! included). Writes: whether the Carrier manoeuvres, and so whether the prediction to the next
+//! measurement adds the manoeuvre noise ([`crate::TrackFilter::add_manoeuvre_noise`]).
+//!
+//! With a consistent filter the NIS is χ² with 3 degrees of freedom (mean 3). A Carrier that
+//! turns a corner, brakes or climbs faster than the motion model's noise allows gives a run of
+//! large innovations; the average ε̄ then rises past `nis_threshold` within a few measurements,
+//! while one outlier (capped at `nis_cap` in the average) does not. While ε̄ is above the
+//! threshold the filter predicts with a white acceleration of spectral density
+//! `accel_psd_m2_s3` added on each axis, so its gain rises and the estimate catches up with the
+//! manoeuvre; as it does, the nominal innovations shrink and ε̄ decays below the threshold.
+//! (Bar-Shalom, Li, Kirubarajan, *Estimation with Applications to Tracking and Navigation*,
+//! §11.2: manoeuvre detection and noise level switching.)
+
+use remora_core::check::Checker;
+use serde::{Deserialize, Serialize};
+
+/// `[estimator.manoeuvre]`: the manoeuvre detector and its process noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ManoeuvreParams {
+    /// Whether the detector runs (false: the paper's fixed process noise). Default true.
+    pub enabled: bool,
+    /// Time constant of the fading NIS average, s, in [0.01, 10]: each measurement of age dt
+    /// after the previous one weighs 1 − exp(−dt/τ). Default 0.3 s (≈ 9 measurements at 30 Hz,
+    /// ≈ 1 at 4 Hz).
+    pub nis_time_constant_s: f64,
+    /// ε̄ above which the Carrier is declared manoeuvring (dimensionless, > 0). Default 6:
+    /// twice the mean of χ²(3).
+    pub nis_threshold: f64,
+    /// Largest NIS one measurement contributes to the average (dimensionless, ≥ nis_threshold):
+    /// an outlier alone cannot declare a manoeuvre. Default 20.
+    pub nis_cap: f64,
+    /// Spectral density of the white acceleration added on each axis while manoeuvring,
+    /// m²/s³, > 0. Default 1.0.
+    pub accel_psd_m2_s3: f64,
+}
+
+impl Default for ManoeuvreParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            nis_time_constant_s: 0.3,
+            nis_threshold: 6.0,
+            nis_cap: 20.0,
+            accel_psd_m2_s3: 1.0,
+        }
+    }
+}
+
+impl ManoeuvreParams {
+    /// Records every invalid value in `c`, keyed by field name.
+    pub fn validate(&self, c: &mut Checker) {
+        c.in_range("nis_time_constant_s", self.nis_time_constant_s, 0.01, 10.0);
+        c.positive("nis_threshold", self.nis_threshold);
+        c.positive("nis_cap", self.nis_cap);
+        c.positive("accel_psd_m2_s3", self.accel_psd_m2_s3);
+        if self.nis_cap.is_finite()
+            && self.nis_threshold.is_finite()
+            && self.nis_cap < self.nis_threshold
+        {
+            c.fail(
+                "nis_cap",
+                format!(
+                    "must be >= nis_threshold = {} (got {})",
+                    self.nis_threshold, self.nis_cap
+                ),
+            );
+        }
+    }
+}
+
+/// The detector's state: the fading NIS average.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManoeuvreDetector {
+    /// ε̄ (dimensionless); starts at the χ²(3) mean.
+    average: f64,
+}
+
+/// The mean NIS of a consistent filter with a 3-D measurement.
+const CONSISTENT_NIS: f64 = 3.0;
+
+impl Default for ManoeuvreDetector {
+    fn default() -> Self {
+        Self {
+            average: CONSISTENT_NIS,
+        }
+    }
+}
+
+impl ManoeuvreDetector {
+    /// ε̄ (dimensionless).
+    pub fn average(&self) -> f64 {
+        self.average
+    }
+
+    /// Whether the Carrier is declared manoeuvring (always false when disabled).
+    pub fn manoeuvring(&self, p: &ManoeuvreParams) -> bool {
+        p.enabled && self.average > p.nis_threshold
+    }
+
+    /// Takes the NIS of one measurement taken `dt_s` ≥ 0 after the previous one. A non-finite
+    /// NIS counts as the cap.
+    pub fn observe(&mut self, p: &ManoeuvreParams, nis: f64, dt_s: f64) {
+        let x = if nis.is_finite() {
+            nis.clamp(0.0, p.nis_cap)
+        } else {
+            p.nis_cap
+        };
+        let w = 1.0 - (-dt_s.max(0.0) / p.nis_time_constant_s).exp();
+        self.average += w * (x - self.average);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_of_large_innovations_fires_and_one_outlier_does_not() {
+        let p = ManoeuvreParams::default();
+        let dt = 1.0 / 30.0;
+        // GIVEN consistent innovations (NIS ≈ 3): no manoeuvre
+        let mut d = ManoeuvreDetector::default();
+        for k in 0..300 {
+            d.observe(&p, [1.0, 3.0, 5.0][k % 3], dt);
+            assert!(!d.manoeuvring(&p));
+        }
+        // WHEN one outlier of any size arrives THEN still none
+        d.observe(&p, 1e9, dt);
+        assert!(!d.manoeuvring(&p), "{}", d.average());
+        // WHEN a run of large innovations (a corner) arrives THEN it fires within 5 frames
+        let mut d = ManoeuvreDetector::default();
+        let fired = (0..30).position(|_| {
+            d.observe(&p, 20.0, dt);
+            d.manoeuvring(&p)
+        });
+        assert!(fired.is_some_and(|k| k < 5), "{fired:?}");
+        // AND decays once the innovations are consistent again
+        let cleared = (0..60).position(|_| {
+            d.observe(&p, 3.0, dt);
+            !d.manoeuvring(&p)
+        });
+        assert!(cleared.is_some_and(|k| k < 30), "{cleared:?}");
+        // Disabled: never.
+        let off = ManoeuvreParams {
+            enabled: false,
+            ..p.clone()
+        };
+        assert!(!d.manoeuvring(&off) && !ManoeuvreDetector { average: 1e9 }.manoeuvring(&off));
+    }
+
+    #[test]
+    fn validate_names_bad_keys() {
+        let p = ManoeuvreParams {
+            nis_time_constant_s: 0.0,
+            nis_threshold: 10.0,
+            nis_cap: 5.0,
+            accel_psd_m2_s3: f64::NAN,
+            enabled: true,
+        };
+        let mut c = Checker::new();
+        p.validate(&mut c);
+        let err = c.finish().unwrap_err();
+        let keys: Vec<&str> = err.0.iter().map(|e| e.key.as_str()).collect();
+        assert_eq!(keys, ["nis_time_constant_s", "accel_psd_m2_s3", "nis_cap"]);
+        let mut c = Checker::new();
+        ManoeuvreParams::default().validate(&mut c);
+        assert!(c.finish().is_ok());
+    }
+}
