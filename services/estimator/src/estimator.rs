@@ -426,26 +426,14 @@ impl<F: TrackFilter> Estimator<F> {
             offset: self.camera.measure(&follower, &Vec3::zeros()),
             r,
         };
-        // The manoeuvre detector reads the innovation against the nominal prediction and the
-        // vision's own covariance (floored at its own floor, not r_meas); while it fires, the
-        // prediction carries the manoeuvre noise too.
-        let mp = &self.params.manoeuvre;
+        // The manoeuvre detector reads the innovation against the nominal prediction; while it
+        // fires, the prediction carries the manoeuvre noise too.
         let Some(nominal_nis) = self.filter.nis(&predicted, &measurement) else {
             return Err(Rejection::NonFinite);
         };
-        let detector_nis = measurement_noise(&m.covariance_camera_m2, mp.measurement_floor_m2)
-            .and_then(|r| {
-                self.filter
-                    .nis(&predicted, &PositionMeasurement { r, ..measurement })
-            })
-            .unwrap_or(f64::INFINITY);
+        let mp = &self.params.manoeuvre;
         let mut manoeuvre = track.manoeuvre;
-        let whitened = measurement_noise(&m.covariance_camera_m2, mp.measurement_floor_m2)
-            .and_then(|r| {
-                self.filter
-                    .whitened_innovation(&predicted, &PositionMeasurement { r, ..measurement })
-            });
-        manoeuvre.observe(mp, detector_nis, whitened, dt_s);
+        manoeuvre.observe(mp, nominal_nis, dt_s);
         if let Some(t) = self.track.as_mut() {
             t.manoeuvre = manoeuvre;
         }

@@ -70,11 +70,6 @@ pub trait TrackFilter {
     /// The (combined) position and velocity mean and covariance.
     fn moments(&self, s: &Self::State) -> Moments;
 
-    /// The whitened innovation L⁻¹ z of `m` against the (combined) prediction `s` (S = L Lᵀ):
-    /// standard normal per component for a consistent filter; None if S is not positive
-    /// definite.
-    fn whitened_innovation(&self, s: &Self::State, m: &PositionMeasurement) -> Option<Vec3>;
-
     /// `s` with the covariance of a white acceleration of spectral density `psd_m2_s3`
     /// (m²/s³, per axis) over `dt_s` added to its position and velocity (every mode of an IMM):
     /// the manoeuvre noise of [`crate::manoeuvre`].
@@ -136,13 +131,6 @@ fn gaussian_nis<const N: usize>(g: &Gaussian<N>, m: &PositionMeasurement) -> Opt
     let (z, chol) = innovation(g, m)?;
     let nis = z.dot(&chol.solve(&z));
     nis.is_finite().then_some(nis)
-}
-
-/// L⁻¹ z of one Gaussian.
-fn gaussian_whitened<const N: usize>(g: &Gaussian<N>, m: &PositionMeasurement) -> Option<Vec3> {
-    let (z, chol) = innovation(g, m)?;
-    let w = chol.l().solve_lower_triangular(&z)?;
-    w.iter().all(|v| v.is_finite()).then_some(w)
 }
 
 /// Kalman update of one Gaussian (Joseph form, symmetrised); also returns NIS and ln det S.
@@ -211,10 +199,6 @@ impl<M: MotionModel<N>, const N: usize> TrackFilter for Kalman<M, N> {
 
     fn moments(&self, s: &Gaussian<N>) -> Moments {
         gaussian_moments(s)
-    }
-
-    fn whitened_innovation(&self, s: &Gaussian<N>, m: &PositionMeasurement) -> Option<Vec3> {
-        gaussian_whitened(s, m)
     }
 
     fn add_manoeuvre_noise(&self, s: &Gaussian<N>, psd: f64, dt_s: f64) -> Gaussian<N> {
@@ -348,10 +332,6 @@ impl<A: MotionModel<N>, B: MotionModel<N>, const N: usize> TrackFilter for Imm<A
 
     fn moments(&self, s: &ImmState<N>) -> Moments {
         gaussian_moments(&s.combined())
-    }
-
-    fn whitened_innovation(&self, s: &ImmState<N>, m: &PositionMeasurement) -> Option<Vec3> {
-        gaussian_whitened(&s.combined(), m)
     }
 
     fn add_manoeuvre_noise(&self, s: &ImmState<N>, psd: f64, dt_s: f64) -> ImmState<N> {

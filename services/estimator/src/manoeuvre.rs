@@ -1,8 +1,8 @@
 //! The manoeuvre detector: a fading-memory average of the normalised innovations squared (NIS)
 //! of the marker measurements, and the manoeuvre process noise it switches on.
 //!
-//! Reads: the NIS zᵀ Z⁻¹ z of each measurement against the nominal prediction and the
-//! vision's own covariance (gated ones included). Writes: whether the Carrier manoeuvres, and so whether the prediction to the next
+//! Reads: the NIS zᵀ Z⁻¹ z of each measurement against the nominal prediction (gated ones
+//! included). Writes: whether the Carrier manoeuvres, and so whether the prediction to the next
 //! measurement adds the manoeuvre noise ([`crate::TrackFilter::add_manoeuvre_noise`]).
 //!
 //! With a consistent filter the NIS is χ² with 3 degrees of freedom (mean 3). A Carrier that
@@ -15,7 +15,6 @@
 //! (Bar-Shalom, Li, Kirubarajan, *Estimation with Applications to Tracking and Navigation*,
 //! §11.2: manoeuvre detection and noise level switching.)
 
-use remora_core::Vec3;
 use remora_core::check::Checker;
 use serde::{Deserialize, Serialize};
 
@@ -32,20 +31,9 @@ pub struct ManoeuvreParams {
     /// ε̄ above which the Carrier is declared manoeuvring (dimensionless, > 0). Default 6:
     /// twice the mean of χ²(3).
     pub nis_threshold: f64,
-    /// Threshold of the bias test (dimensionless, > 0): the fading average w̄ of the whitened
-    /// innovations (L⁻¹ z, S = L Lᵀ, same time constant) normalised by its variance under a
-    /// consistent filter, ‖w̄‖² (2 − α)/α with α = 1 − exp(−dt/τ), is χ²(3); a lagging estimate
-    /// makes the innovations point the same way, which this test sees long before their size
-    /// (the NIS average) does. Default 16.3: the χ²(3) 0.999 quantile.
-    pub bias_threshold: f64,
     /// Largest NIS one measurement contributes to the average (dimensionless, ≥ nis_threshold):
     /// an outlier alone cannot declare a manoeuvre. Default 20.
     pub nis_cap: f64,
-    /// Floor of each principal variance of the measurement covariance the detector tests the
-    /// innovation against, m², > 0: the vision's own covariance raised to this (not to
-    /// `estimator.r_meas`, which is deliberately pessimistic for the update and would hide a
-    /// lag of 0.1 m: NIS ≈ 1). Default 1e-3 (σ ≈ 3 cm).
-    pub measurement_floor_m2: f64,
     /// Spectral density of the white acceleration added on each axis while manoeuvring,
     /// m²/s³, > 0. Default 1.0.
     pub accel_psd_m2_s3: f64,
@@ -57,9 +45,7 @@ impl Default for ManoeuvreParams {
             enabled: true,
             nis_time_constant_s: 0.3,
             nis_threshold: 6.0,
-            bias_threshold: 16.3,
             nis_cap: 20.0,
-            measurement_floor_m2: 1e-3,
             accel_psd_m2_s3: 1.0,
         }
     }
@@ -70,9 +56,7 @@ impl ManoeuvreParams {
     pub fn validate(&self, c: &mut Checker) {
         c.in_range("nis_time_constant_s", self.nis_time_constant_s, 0.01, 10.0);
         c.positive("nis_threshold", self.nis_threshold);
-        c.positive("bias_threshold", self.bias_threshold);
         c.positive("nis_cap", self.nis_cap);
-        c.positive("measurement_floor_m2", self.measurement_floor_m2);
         c.positive("accel_psd_m2_s3", self.accel_psd_m2_s3);
         if self.nis_cap.is_finite()
             && self.nis_threshold.is_finite()
@@ -89,15 +73,11 @@ impl ManoeuvreParams {
     }
 }
 
-/// The detector's state: the fading averages of the NIS and of the whitened innovation.
+/// The detector's state: the fading NIS average.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ManoeuvreDetector {
     /// ε̄ (dimensionless); starts at the χ²(3) mean.
     average: f64,
-    /// w̄ (dimensionless, per component).
-    bias: Vec3,
-    /// ‖w̄‖² (2 − α)/α of the last step.
-    bias_statistic: f64,
 }
 
 /// The mean NIS of a consistent filter with a 3-D measurement.
@@ -107,8 +87,6 @@ impl Default for ManoeuvreDetector {
     fn default() -> Self {
         Self {
             average: CONSISTENT_NIS,
-            bias: Vec3::zeros(),
-            bias_statistic: 0.0,
         }
     }
 }
@@ -119,37 +97,21 @@ impl ManoeuvreDetector {
         self.average
     }
 
-    /// The bias test's statistic ‖w̄‖² (2 − α)/α (dimensionless).
-    pub fn bias_statistic(&self) -> f64 {
-        self.bias_statistic
-    }
-
     /// Whether the Carrier is declared manoeuvring (always false when disabled).
     pub fn manoeuvring(&self, p: &ManoeuvreParams) -> bool {
-        p.enabled && (self.average > p.nis_threshold || self.bias_statistic > p.bias_threshold)
+        p.enabled && self.average > p.nis_threshold
     }
 
-    /// Takes the NIS and the whitened innovation (`None`: not computable) of one measurement
-    /// taken `dt_s` ≥ 0 after the previous one. A non-finite NIS counts as the cap; a whitened
-    /// innovation is clamped to ±√cap per component (one outlier cannot fire the bias test).
-    pub fn observe(&mut self, p: &ManoeuvreParams, nis: f64, whitened: Option<Vec3>, dt_s: f64) {
+    /// Takes the NIS of one measurement taken `dt_s` ≥ 0 after the previous one. A non-finite
+    /// NIS counts as the cap.
+    pub fn observe(&mut self, p: &ManoeuvreParams, nis: f64, dt_s: f64) {
         let x = if nis.is_finite() {
             nis.clamp(0.0, p.nis_cap)
         } else {
             p.nis_cap
         };
-        let alpha = 1.0 - (-dt_s.max(0.0) / p.nis_time_constant_s).exp();
-        self.average += alpha * (x - self.average);
-        if let Some(w) = whitened.filter(|w| w.iter().all(|c| c.is_finite())) {
-            let lim = p.nis_cap.sqrt();
-            let w = w.map(|c| c.clamp(-lim, lim));
-            self.bias += (w - self.bias) * alpha;
-        }
-        self.bias_statistic = if alpha > 0.0 {
-            self.bias.norm_squared() * (2.0 - alpha) / alpha
-        } else {
-            self.bias_statistic
-        };
+        let w = 1.0 - (-dt_s.max(0.0) / p.nis_time_constant_s).exp();
+        self.average += w * (x - self.average);
     }
 }
 
@@ -164,22 +126,22 @@ mod tests {
         // GIVEN consistent innovations (NIS ≈ 3): no manoeuvre
         let mut d = ManoeuvreDetector::default();
         for k in 0..300 {
-            d.observe(&p, [1.0, 3.0, 5.0][k % 3], None, dt);
+            d.observe(&p, [1.0, 3.0, 5.0][k % 3], dt);
             assert!(!d.manoeuvring(&p));
         }
         // WHEN one outlier of any size arrives THEN still none
-        d.observe(&p, 1e9, Some(Vec3::new(1e9, 0.0, 0.0)), dt);
+        d.observe(&p, 1e9, dt);
         assert!(!d.manoeuvring(&p), "{}", d.average());
         // WHEN a run of large innovations (a corner) arrives THEN it fires within 5 frames
         let mut d = ManoeuvreDetector::default();
         let fired = (0..30).position(|_| {
-            d.observe(&p, 20.0, None, dt);
+            d.observe(&p, 20.0, dt);
             d.manoeuvring(&p)
         });
         assert!(fired.is_some_and(|k| k < 5), "{fired:?}");
         // AND decays once the innovations are consistent again
         let cleared = (0..60).position(|_| {
-            d.observe(&p, 3.0, None, dt);
+            d.observe(&p, 3.0, dt);
             !d.manoeuvring(&p)
         });
         assert!(cleared.is_some_and(|k| k < 30), "{cleared:?}");
@@ -188,35 +150,7 @@ mod tests {
             enabled: false,
             ..p.clone()
         };
-        let fired = ManoeuvreDetector {
-            average: 1e9,
-            ..Default::default()
-        };
-        assert!(!d.manoeuvring(&off) && !fired.manoeuvring(&off));
-    }
-
-    #[test]
-    fn innovations_that_keep_one_direction_fire_the_bias_test_before_the_nis_average() {
-        let p = ManoeuvreParams::default();
-        let dt = 1.0 / 30.0;
-        // GIVEN white innovations of unit variance (a deterministic ±1 pattern): no manoeuvre
-        let mut d = ManoeuvreDetector::default();
-        for k in 0..300 {
-            let s = |i: usize| if (k * 7 + i * 3) % 5 < 2 { 1.0 } else { -1.0 };
-            let w = Vec3::new(s(0), s(1), s(2)) * 0.8;
-            d.observe(&p, w.norm_squared(), Some(w), dt);
-            assert!(!d.manoeuvring(&p), "{k}: {}", d.bias_statistic());
-        }
-        // WHEN a lag makes every innovation 1.5σ along x (NIS 2.25: the NIS average never fires)
-        let mut d = ManoeuvreDetector::default();
-        let w = Vec3::new(1.5, 0.0, 0.0);
-        let fired = (0..60).position(|_| {
-            d.observe(&p, w.norm_squared(), Some(w), dt);
-            d.manoeuvring(&p)
-        });
-        // THEN the bias test fires within 10 frames (0.33 s)
-        assert!(fired.is_some_and(|k| k < 10), "{fired:?}");
-        assert!(d.average() < p.nis_threshold);
+        assert!(!d.manoeuvring(&off) && !ManoeuvreDetector { average: 1e9 }.manoeuvring(&off));
     }
 
     #[test]
@@ -224,10 +158,8 @@ mod tests {
         let p = ManoeuvreParams {
             nis_time_constant_s: 0.0,
             nis_threshold: 10.0,
-            bias_threshold: 16.3,
             nis_cap: 5.0,
             accel_psd_m2_s3: f64::NAN,
-            measurement_floor_m2: 1e-3,
             enabled: true,
         };
         let mut c = Checker::new();

@@ -56,16 +56,6 @@ pub struct GuidanceParams {
     /// much (README "Landing envelope", 2100 runs: 0.25 m lands 1614 and crashes 2, 0.35 m
     /// 1719 and 7, no check 1720 and 7; the 4 Hz camera 0.51 / 0.97 / 0.98).
     pub commit_radius_m: f64,
-    /// Tracking quality for the descent, m/s, > 0 (not in the paper): while the larger
-    /// horizontal standard deviation of the estimated Carrier velocity is above this, guidance
-    /// holds (no descent, approach inhibited, as a supervisor hold: h_s = the height reached,
-    /// not below h_s_floor) and resumes once it is back below. The estimator's manoeuvre
-    /// detector raises that deviation while the Carrier turns a corner, brakes or climbs
-    /// faster than its model (docs/estimator.md), so the Follower does not descend into the
-    /// stretch where the marker leaves the image on an estimate that lags the Carrier.
-    /// Default 0.25: above the steady values with vision (lockstep p99 0.18 m/s with the 4 Hz
-    /// camera, 0.20 on the ω = 0.6 circle), below the detector's (0.34–0.65 on a corner).
-    pub hold_velocity_std_m_s: f64,
     /// Constant heading set-point h_d, rad, ENU yaw (0 = body x towards east, counter-clockwise
     /// positive); passed through to the attitude layer. Finite.
     pub heading_enu_rad: f64,
@@ -101,17 +91,9 @@ impl GuidanceParams {
             r_t: 0.015,
             h_s_floor: 0.3,
             commit_radius_m: 0.35,
-            hold_velocity_std_m_s: 0.25,
             heading_enu_rad: 0.0,
             rate_hz: 50.0,
         }
-    }
-
-    /// Whether an estimate whose larger horizontal velocity standard deviation is `std_m_s`
-    /// (m/s) tracks too poorly to descend on ([`GuidanceParams::hold_velocity_std_m_s`]); an
-    /// unknown (NaN) deviation is poor.
-    pub fn tracking_too_poor_to_descend(&self, std_m_s: f64) -> bool {
-        !(std_m_s <= self.hold_velocity_std_m_s)
     }
 
     /// Records every invalid value in `c`, keyed by field name (the caller wraps the keys in a
@@ -127,7 +109,6 @@ impl GuidanceParams {
         c.positive("r_t", self.r_t);
         c.positive("h_s_floor", self.h_s_floor);
         c.positive("commit_radius_m", self.commit_radius_m);
-        c.positive("hold_velocity_std_m_s", self.hold_velocity_std_m_s);
         c.finite("heading_enu_rad", &[self.heading_enu_rad]);
         c.positive("rate_hz", self.rate_hz);
         c.less_than("r_m", self.r_m, "r_t", self.r_t);

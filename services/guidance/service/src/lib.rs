@@ -272,10 +272,6 @@ impl GuidanceService {
         let out = match (decision, command, follower) {
             (Decision::Track { hold }, Some(_), Some(f)) => {
                 let e = estimate.expect("decide() tracks only with an estimate");
-                // No descent either while the estimate tracks the Carrier too poorly (the
-                // estimator's manoeuvre detector raises its velocity deviation).
-                let v_std = e.velocity_std_m_s[0].max(e.velocity_std_m_s[1]);
-                let hold = hold || self.guidance.params().tracking_too_poor_to_descend(v_std);
                 if hold && !self.guidance.is_held() {
                     self.guidance.hold();
                 } else if !hold && self.guidance.is_held() {
