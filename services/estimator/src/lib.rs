@@ -13,6 +13,9 @@
 //!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md);
 //! - a **manoeuvre detector** on the innovations ([`manoeuvre`]) that raises the process noise
 //!   while the Carrier manoeuvres (corners, braking, climbs).
+//! - the Carrier's own **telemetry** as a second source ([`telemetry`]): its own track, noise
+//!   and latency, a bias relative to the marker, gates; the estimate when no marker track is
+//!   usable.
 //!
 //! No clock, no I/O, no allocation per step: times are passed in (s, f64), matrices are
 //! fixed-size, the history is a fixed-capacity ring.
@@ -28,6 +31,7 @@ mod history;
 pub mod manoeuvre;
 mod model;
 mod params;
+pub mod telemetry;
 
 pub use carrier_filter::{CaEstimator, CarrierFilter, CtEstimator, ImmEstimator};
 pub use estimator::{

@@ -199,6 +199,9 @@ pub struct EstimatorParams {
     /// The manoeuvre detector (every model): process noise raised while the innovations say
     /// the Carrier manoeuvres.
     pub manoeuvre: crate::manoeuvre::ManoeuvreParams,
+    /// The Carrier's own telemetry (`carrier_telemetry`): noise, gates, bias
+    /// (docs/estimator.md "Telemetry"). Unused while no telemetry arrives.
+    pub telemetry: crate::telemetry::TelemetryParams,
     /// Velocity process noise variance per nominal step (m²/s² added to each velocity axis every
     /// `1 / rate_hz` seconds), the paper's Q = diag(0, q_v I). For a step of `dt` seconds it is
     /// scaled by `dt · rate_hz`. Paper: 1e-4. Valid: finite, > 0.
@@ -259,6 +262,7 @@ impl Default for EstimatorParams {
             ct: CoordinatedTurnParams::default(),
             imm: ImmParams::default(),
             manoeuvre: Default::default(),
+            telemetry: crate::telemetry::TelemetryParams::default(),
             q_v: 1e-4,
             r_meas: 1e-2,
             gate_chi2: 7.815,
@@ -360,6 +364,7 @@ impl EstimatorParams {
         c.section("ct", |s| self.ct.validate(s));
         c.section("imm", |s| self.imm.validate(s));
         c.section("manoeuvre", |s| self.manoeuvre.validate(s));
+        c.section("telemetry", |s| self.telemetry.validate(s));
     }
 }
 
@@ -412,6 +417,7 @@ mod tests {
                 initial_probabilities: [1.0, 0.0],
             },
             manoeuvre: Default::default(),
+            telemetry: crate::telemetry::TelemetryParams::default(),
             q_v: -1.0,
             r_meas: 0.0,
             gate_chi2: f64::NAN,
