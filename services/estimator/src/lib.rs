@@ -11,6 +11,8 @@
 //! - motion models beside the paper's constant velocity, chosen by `estimator.model`
 //!   ([`CarrierFilter`]): constant acceleration, a coordinated turn (EKF, turn rate in the
 //!   state) and an IMM of constant velocity and coordinated turn (docs/estimator-models.md);
+//! - a **manoeuvre detector** on the innovations ([`manoeuvre`]) that raises the process noise
+//!   while the Carrier manoeuvres (corners, braking, climbs).
 //! - the Carrier's own **telemetry** as a second source ([`telemetry`]): its own track, noise
 //!   and latency, a bias relative to the marker, gates; the estimate when no marker track is
 //!   usable.
@@ -26,6 +28,7 @@ mod carrier_filter;
 mod estimator;
 mod filter;
 mod history;
+pub mod manoeuvre;
 mod model;
 mod params;
 pub mod telemetry;
@@ -37,6 +40,7 @@ pub use estimator::{
 };
 pub use filter::{Gaussian, Imm, ImmState, Kalman, Moments, PositionMeasurement, TrackFilter};
 pub use history::{FOLLOWER_HISTORY_CAPACITY, FollowerHistory, FollowerSample, HistoryError};
+pub use manoeuvre::{ManoeuvreDetector, ManoeuvreParams};
 pub use model::{
     ConstantAcceleration, ConstantVelocity, CoordinatedTurn, MotionModel, StraightWithTurnRate,
     TURN_RATE,

@@ -196,6 +196,9 @@ pub struct EstimatorParams {
     pub ct: CoordinatedTurnParams,
     /// IMM mode transitions and initial probabilities (used when `model = "imm"`).
     pub imm: ImmParams,
+    /// The manoeuvre detector (every model): process noise raised while the innovations say
+    /// the Carrier manoeuvres.
+    pub manoeuvre: crate::manoeuvre::ManoeuvreParams,
     /// The Carrier's own telemetry (`carrier_telemetry`): noise, gates, bias
     /// (docs/estimator.md "Telemetry"). Unused while no telemetry arrives.
     pub telemetry: crate::telemetry::TelemetryParams,
@@ -258,6 +261,7 @@ impl Default for EstimatorParams {
             ca: ConstantAccelerationParams::default(),
             ct: CoordinatedTurnParams::default(),
             imm: ImmParams::default(),
+            manoeuvre: Default::default(),
             telemetry: crate::telemetry::TelemetryParams::default(),
             q_v: 1e-4,
             r_meas: 1e-2,
@@ -359,6 +363,7 @@ impl EstimatorParams {
         c.section("ca", |s| self.ca.validate(s));
         c.section("ct", |s| self.ct.validate(s));
         c.section("imm", |s| self.imm.validate(s));
+        c.section("manoeuvre", |s| self.manoeuvre.validate(s));
         c.section("telemetry", |s| self.telemetry.validate(s));
     }
 }
@@ -411,6 +416,7 @@ mod tests {
                 turn_accel_psd_m2_s3: 0.0,
                 initial_probabilities: [1.0, 0.0],
             },
+            manoeuvre: Default::default(),
             telemetry: crate::telemetry::TelemetryParams::default(),
             q_v: -1.0,
             r_meas: 0.0,
