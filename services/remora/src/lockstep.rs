@@ -12,6 +12,8 @@
 //!   (answers it at once with its newest fresh reference);
 //! - MarkerMeasurement (the camera model at its capture time, delivered after its latency) →
 //!   estimator: an accepted fusion publishes a CarrierEstimate at once;
+//! - CarrierTelemetry (the scenario's `[carrier.telemetry]`, stamped at its validity time,
+//!   delivered after its latency, from system id [`CARRIER_SYSTEM_ID`]) → estimator;
 //! - CarrierEstimate (also on the estimator's tick when nothing was published in that step)
 //!   → guidance: a new capture makes guidance step at once; supervisor (latest);
 //! - VelocityReference (guidance's tick and new-capture steps) → control (latest; a new
@@ -23,7 +25,7 @@
 //!   world clock starts, so the autopilot engages at once).
 //!
 //! Events of one physics step run in this order: state (and control's answer), markers,
-//! estimator tick, supervisor tick, guidance tick. The rate/thrust command acts on the physics
+//! telemetry, estimator tick, supervisor tick, guidance tick. The rate/thrust command acts on the physics
 //! until the next one. The readiness the supervisor waits for is that of the bridge,
 //! estimator, guidance and control (the camera model is not a process here).
 //!
@@ -41,8 +43,8 @@ use remora_core::{Quat, Vec3};
 use remora_estimator_service::{EstimatorService, MarkerOutcome};
 use remora_guidance_service::{GuidanceService, Latest};
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierStatus, GuidanceMode, Header, LandedState,
-    MarkerMeasurement, SupervisorCommand, VelocityReference,
+    AutopilotStatus, CarrierEstimate, CarrierStatus, CarrierTelemetry, GuidanceMode, Header,
+    LandedState, MarkerMeasurement, SupervisorCommand, VelocityReference,
 };
 use remora_sim::{CameraModel, ContactEvent, FollowerState, RateThrustCommand, World};
 use remora_supervisor::policy::Phase;
@@ -50,6 +52,9 @@ use remora_supervisor::supervisor::{Sample, Supervisor};
 
 /// Rate of the Follower state stream, Hz (control answers every state).
 pub const CONTROL_RATE_HZ: f64 = 250.0;
+
+/// The MAVLink system id the simulated Carrier's telemetry comes from.
+pub const CARRIER_SYSTEM_ID: u8 = 2;
 
 /// Added to every stamp: simulated time t s is stamped `CLOCK_OFFSET_NS + t · 1e9` ns.
 pub const CLOCK_OFFSET_NS: u64 = 1_000_000_000;
@@ -118,6 +123,57 @@ struct Graph<'a> {
     truth: remora_sim::GroundTruth,
     t_s: f64,
     counts: SampleCounts,
+    /// The newest published estimate (for the trace).
+    last_estimate: Option<CarrierEstimate>,
+}
+
+/// One run's time series for a plot (`remora sim --trace FILE`): every
+/// [`TRACE_PERIOD_S`] the Follower, the Carrier's truth, the published estimate and the
+/// supervisor's phase; and every telemetry and marker fix as delivered (ENU, m).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Trace {
+    pub scenario: String,
+    pub seed: u64,
+    /// s.
+    pub t: Vec<f64>,
+    pub follower_m: Vec<[f64; 3]>,
+    pub carrier_m: Vec<[f64; 3]>,
+    pub estimate_m: Vec<[f64; 3]>,
+    /// The CarrierEstimate status name ("initializing", "tracking", "coasting", "lost",
+    /// "telemetry"; "none" before the first).
+    pub estimate_status: Vec<&'static str>,
+    /// The supervisor's phase, `Phase`'s name in snake_case.
+    pub phase: Vec<String>,
+    /// Telemetry fixes: [validity t, x, y, z] as reported.
+    pub telemetry_fixes: Vec<[f64; 4]>,
+    /// Marker fixes: [capture t, x, y, z], the measurement put into ENU with the Follower's
+    /// true pose at delivery (a few cm off while moving: the plot's only).
+    pub marker_fixes: Vec<[f64; 4]>,
+}
+
+/// Period of the [`Trace`]'s series, s.
+pub const TRACE_PERIOD_S: f64 = 0.05;
+
+fn status_name(e: Option<&CarrierEstimate>) -> &'static str {
+    match e.and_then(|e| e.status()) {
+        None => "none",
+        Some(CarrierStatus::Initializing) => "initializing",
+        Some(CarrierStatus::Tracking) => "tracking",
+        Some(CarrierStatus::Coasting) => "coasting",
+        Some(CarrierStatus::Lost) => "lost",
+        Some(CarrierStatus::Telemetry) => "telemetry",
+    }
+}
+
+fn snake(name: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in name.chars().enumerate() {
+        if c.is_uppercase() && i > 0 {
+            out.push('_');
+        }
+        out.push(c.to_ascii_lowercase());
+    }
+    out
 }
 
 /// Samples published on the lockstep's bus in one run (what a test of the glue counts).
@@ -125,6 +181,9 @@ struct Graph<'a> {
 pub struct SampleCounts {
     pub follower_state: u64,
     pub marker: u64,
+    pub carrier_telemetry: u64,
+    /// Telemetry samples the estimator refused (stale, jump, disagreeing, …).
+    pub carrier_telemetry_rejected: u64,
     pub carrier_estimate: u64,
     pub velocity_reference: u64,
     pub rate_thrust: u64,
@@ -221,6 +280,14 @@ impl Graph<'_> {
         false
     }
 
+    /// A telemetry fix reaches the estimator at `now`.
+    fn publish_telemetry(&mut self, t: CarrierTelemetry, now: u64) {
+        self.counts.carrier_telemetry += 1;
+        if t.validate().is_err() || self.estimator.on_telemetry(&t, now).is_err() {
+            self.counts.carrier_telemetry_rejected += 1;
+        }
+    }
+
     fn publish_estimate(&mut self, e: CarrierEstimate, now: u64) {
         self.counts.carrier_estimate += 1;
         let t = &self.truth;
@@ -233,6 +300,7 @@ impl Graph<'_> {
         self.supervisor.receive(Sample::CarrierEstimate(e), now);
         let new_capture = self.guidance.is_new_capture(&e);
         self.g_estimate.set(e, e.header.stamp_ns);
+        self.last_estimate = Some(e);
         if new_capture {
             self.counts.guidance_new_capture_steps += 1;
             self.guidance_step(now);
@@ -311,6 +379,25 @@ pub fn run(setup: &Setup, seed: u64) -> anyhow::Result<RunMetrics> {
 
 /// One run with `seed`; its metrics and the samples its bus carried.
 pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, SampleCounts)> {
+    run_inner(setup, seed, None)
+}
+
+/// One run with `seed`; its metrics and its [`Trace`].
+pub fn run_traced(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Trace)> {
+    let mut trace = Trace {
+        scenario: setup.scenario.name.clone(),
+        seed,
+        ..Default::default()
+    };
+    let (m, _) = run_inner(setup, seed, Some(&mut trace))?;
+    Ok((m, trace))
+}
+
+fn run_inner(
+    setup: &Setup,
+    seed: u64,
+    mut trace: Option<&mut Trace>,
+) -> anyhow::Result<(RunMetrics, SampleCounts)> {
     let scenario = &setup.scenario;
     let config = &setup.config;
     let physics_hz = setup.world.physics_rate_hz;
@@ -328,6 +415,11 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
     let mut world =
         World::new(&setup.world, start, seed).map_err(|e| anyhow::anyhow!("world model: {e}"))?;
     let mut camera = CameraModel::new(&setup.camera, seed);
+    let mut telemetry = scenario
+        .carrier
+        .telemetry
+        .as_ref()
+        .map(|p| remora_sim::TelemetryModel::new(p, seed));
     let limits = &config.inputs;
     let ns = remora_config::InputLimits::ns;
     let mut g = Graph {
@@ -356,6 +448,7 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
         truth: world.truth(),
         t_s: 0.0,
         counts: SampleCounts::default(),
+        last_estimate: None,
     };
     let vision = scenario.state_source == StateSource::Vision;
     let steps = (scenario.duration_s * physics_hz).ceil() as u64;
@@ -387,7 +480,38 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
                         0,
                     )
                 };
+                if let Some(tr) = trace.as_deref_mut()
+                    && !marker_lost(scenario, m.capture_t_s)
+                {
+                    let mount = remora_estimator::CameraMount::from_params(&config.estimator);
+                    let t = &g.truth;
+                    let p = mount.invert(
+                        &remora_estimator::FollowerSample {
+                            t_s: m.capture_t_s,
+                            position_enu_m: t.follower_position_m,
+                            velocity_enu_m_s: t.follower_velocity_m_s,
+                            attitude: t.follower_attitude,
+                        },
+                        &m.marker_camera_m,
+                    );
+                    tr.marker_fixes.push([m.capture_t_s, p.x, p.y, p.z]);
+                }
                 published = g.publish_marker(frame, now);
+            }
+            if let Some(f) = telemetry.as_mut().and_then(|m| m.sample(&g.truth))
+                && vision
+            {
+                let sample = CarrierTelemetry::new(
+                    Header::stamped(stamp_ns(f.valid_t_s), 0),
+                    &f.position_m,
+                    &f.velocity_m_s,
+                    CARRIER_SYSTEM_ID,
+                );
+                g.publish_telemetry(sample, now);
+                if let Some(tr) = trace.as_deref_mut() {
+                    let p = f.position_m;
+                    tr.telemetry_fixes.push([f.valid_t_s, p.x, p.y, p.z]);
+                }
             }
             if step % estimator_div == 0 && !published {
                 let e = if vision {
@@ -421,6 +545,20 @@ pub fn run_counted(setup: &Setup, seed: u64) -> anyhow::Result<(RunMetrics, Samp
             if step % guidance_div == 0 {
                 g.guidance_step(now);
             }
+        }
+        if let Some(tr) = trace.as_deref_mut()
+            && step % divider(physics_hz, 1.0 / TRACE_PERIOD_S) == 0
+        {
+            let t_ = &g.truth;
+            let e = g.last_estimate;
+            tr.t.push(t);
+            tr.follower_m.push(t_.follower_position_m.into());
+            tr.carrier_m.push(t_.carrier_position_m.into());
+            tr.estimate_m
+                .push(e.map_or([f64::NAN; 3], |e| e.position_enu_m));
+            tr.estimate_status.push(status_name(e.as_ref()));
+            tr.phase
+                .push(snake(&format!("{:?}", g.supervisor.policy().phase())));
         }
         if g.armed {
             g.observer.relative_vertical_velocity(
