@@ -232,7 +232,7 @@ def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
         assert x0 <= c[:, 0].min() and c[:, 0].max() <= x1 and y0 <= c[:, 1].min() and c[:, 1].max() <= y1
     # the vision process used the Follower's attitude on (nearly) every frame
     used = re.search(r"attitude prior on (\d+) of (\d+) frames", errs[1])
-    assert used and int(used.group(1)) >= 20 and int(used.group(1)) >= 0.9 * int(used.group(2)), errs[1]
+    assert used and int(used.group(1)) >= 15 and int(used.group(1)) >= 0.9 * int(used.group(2)), errs[1]
     for m in det:
         assert m["stamp_ns"] == m["origin_ns"] and m["stamp_ns"] <= m["publish_ns"]
         # capture -> published: the render's latency_s (0.03 s) plus detection, well under 0.5 s

@@ -38,7 +38,7 @@ def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
         for _ in range(6):
             pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
             img, _ = r.render(pose)
-            corners, ids = det._find(img, None)
+            corners, ids, _ = det._find(img, None)
             assert ids is not None and len(ids) == 1
             c = corners[0].reshape(4, 2).astype(np.float64)
             truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
