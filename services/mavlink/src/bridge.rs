@@ -82,6 +82,16 @@ pub struct CarrierIn {
     pub follower_position_enu: Vec3,
 }
 
+/// A heartbeat received this soon after an acknowledged mode change may predate the change:
+/// its mode flags are ignored, ns (100 ms).
+pub const ACK_GRACE_NS: u64 = 100_000_000;
+
+/// `s` with `mode` (offboard or hold) active.
+fn assume_mode(s: &mut AutopilotStatusIn, mode: FlightMode) {
+    s.offboard_active = mode == FlightMode::Offboard;
+    s.hold_active = mode == FlightMode::Hold;
+}
+
 /// What the bridge did, for logs and tests.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct BridgeCounters {
@@ -126,6 +136,10 @@ pub struct Bridge {
     stream_start_ns: Option<u64>,
     next_heartbeat_ns: u64,
     status: AutopilotStatusIn,
+    /// The mode the autopilot acknowledged (COMMAND_ACK accepted for the pending DO_SET_MODE)
+    /// and when: assumed active until a heartbeat received [`ACK_GRACE_NS`] after the ack
+    /// tells the mode.
+    acked_mode: Option<(FlightMode, u64)>,
     supervisor: SupervisorIn,
     landing: bool,
     mode_retry: Option<(FlightMode, Retry)>,
@@ -161,6 +175,7 @@ impl Bridge {
             stream_start_ns: None,
             next_heartbeat_ns: now_ns,
             status: AutopilotStatusIn::default(),
+            acked_mode: None,
             supervisor: SupervisorIn::default(),
             landing: false,
             mode_retry: None,
@@ -256,13 +271,34 @@ impl Bridge {
         self.last_state_ns = Some(now_ns);
     }
 
-    /// The autopilot's latest status (from [`crate::decode::Decoder`]).
+    /// The autopilot's latest status (from [`crate::decode::Decoder`]). A heartbeat received
+    /// less than [`ACK_GRACE_NS`] after an acknowledged mode change may have been sent before
+    /// the change: its mode flags do not override the acknowledged mode.
     pub fn on_status(&mut self, s: &AutopilotStatusIn) {
-        self.status = *s;
+        let mut s = *s;
+        if let Some((mode, acked_ns)) = self.acked_mode {
+            let before = s
+                .last_heartbeat_ns
+                .is_none_or(|t| t < acked_ns.saturating_add(ACK_GRACE_NS));
+            if before {
+                assume_mode(&mut s, mode);
+            } else {
+                self.acked_mode = None;
+            }
+        }
+        self.status = s;
+    }
+
+    /// The status as the bridge knows it: the last heartbeat's, with a mode change the
+    /// autopilot acknowledged since (published at once, not on the next 1 Hz heartbeat).
+    pub fn status(&self) -> AutopilotStatusIn {
+        self.status
     }
 
     /// A COMMAND_ACK: counted when a command was refused (retries continue on their period).
-    pub fn on_ack(&mut self, a: &CommandAckIn) {
+    /// An accepted DO_SET_MODE of the pending offboard or hold request makes that mode the
+    /// status's at once; returns true then (the status changed: publish it).
+    pub fn on_ack(&mut self, a: &CommandAckIn) -> bool {
         let relevant = matches!(
             a.command,
             MavCmd::MAV_CMD_DO_SET_MODE | MavCmd::MAV_CMD_COMPONENT_ARM_DISARM
@@ -273,6 +309,16 @@ impl Bridge {
         );
         if relevant && !ok {
             self.counters.commands_rejected += 1;
+        }
+        let accepted =
+            a.command == MavCmd::MAV_CMD_DO_SET_MODE && a.result == MavResult::MAV_RESULT_ACCEPTED;
+        match self.mode_retry {
+            Some((mode @ (FlightMode::Offboard | FlightMode::Hold), _)) if accepted => {
+                self.acked_mode = Some((mode, a.received_ns));
+                assume_mode(&mut self.status, mode);
+                true
+            }
+            _ => false,
         }
     }
 
@@ -599,6 +645,39 @@ mod tests {
                 .count(),
             100
         );
+    }
+
+    #[test]
+    fn an_accepted_mode_request_is_the_status_at_once_until_a_later_heartbeat_tells() {
+        let mut b = Bridge::new(MavlinkParams::default(), 0);
+        b.on_supervisor(SupervisorIn {
+            wish: SupervisorWish::Offboard,
+            disarm_on_land: true,
+        });
+        let ack = |t_ms: u64, result| CommandAckIn {
+            received_ns: t_ms * MS,
+            command: MavCmd::MAV_CMD_DO_SET_MODE,
+            result,
+        };
+        // an ack with nothing pending changes nothing
+        assert!(!b.on_ack(&ack(10, MavResult::MAV_RESULT_ACCEPTED)));
+        let sent = run(&mut b, 0, 1300, |now| live_status(now, true, false));
+        assert_eq!(offboard_requests(&sent).len(), 1, "offboard requested");
+        // refused: counted, the status stays as the heartbeat said
+        assert!(!b.on_ack(&ack(1300, MavResult::MAV_RESULT_TEMPORARILY_REJECTED)));
+        assert!(!b.status().offboard_active);
+        assert_eq!(b.counters().commands_rejected, 1);
+        // accepted: offboard at once, no further request
+        assert!(b.on_ack(&ack(1310, MavResult::MAV_RESULT_ACCEPTED)));
+        assert!(b.status().offboard_active && !b.status().hold_active);
+        // a heartbeat received within the grace may predate the change: ignored
+        b.on_status(&live_status(1350 * MS, true, false));
+        assert!(b.status().offboard_active);
+        let sent = run(&mut b, 1350, 1400, |now| live_status(now, true, false));
+        assert!(offboard_requests(&sent).is_empty());
+        // a later heartbeat is the autopilot's word
+        b.on_status(&live_status(1500 * MS, true, false));
+        assert!(!b.status().offboard_active);
     }
 
     #[test]

@@ -9,7 +9,7 @@
 //! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
 //! | `supervisor_command` SupervisorCommand (the newest) | COMMAND_LONG DO_SET_MODE (offboard / hold; ArduPilot: LAND on land), COMPONENT_ARM_DISARM (PX4: disarm on land); ArduPilot: SET_MESSAGE_INTERVAL for the state streams |
 //! | `carrier_estimate` CarrierEstimate (the newest, polled on every wake-up) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
-//! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz); HEARTBEAT (1 Hz) on the link |
+//! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz; a mode change the autopilot acknowledged, COMMAND_ACK accepted, at once); HEARTBEAT (1 Hz) on the link |
 //!
 //! ```text
 //! remora-mavlink [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]
@@ -268,14 +268,21 @@ fn run(config: Config) -> Result<()> {
             break Ok(());
         }
 
-        // Decoded status and acks from the receive thread.
+        // Decoded status and acks from the receive thread. An acknowledged mode change is
+        // the status at once (published below, not on the autopilot's next 1 Hz heartbeat).
+        let mut mode_acked = false;
         while let Ok(d) = from_rx.try_recv() {
             match d {
                 Decoded::Status(s) => {
-                    status = s;
                     bridge.on_status(&s);
+                    status = bridge.status();
                 }
-                Decoded::CommandAck(a) => bridge.on_ack(&a),
+                Decoded::CommandAck(a) => {
+                    if bridge.on_ack(&a) {
+                        status = bridge.status();
+                        mode_acked = true;
+                    }
+                }
                 Decoded::FollowerState(s) => {
                     follower_position = Some(s.position_enu);
                     bridge.on_state(s.received_ns);
@@ -323,11 +330,13 @@ fn run(config: Config) -> Result<()> {
             let _ = send(&m, &mut send_errors_logged);
         }
 
-        if wake.fired(on_tick) {
+        if wake.fired(on_tick) || mode_acked {
             let sample = autopilot_status(&status, now, heartbeat_timeout_ns);
             if schedule.due(&sample, now) && status_pub.publish(sample).is_err() {
                 status_publish_errors += 1;
             }
+        }
+        if wake.fired(on_tick) {
             if receiver.is_finished() {
                 break Err(anyhow!("the receive thread stopped"));
             }

@@ -200,7 +200,9 @@ fn main() -> Result<()> {
         while let Ok(d) = rx.try_recv() {
             match d {
                 Decoded::Status(s) => bridge.on_status(&s),
-                Decoded::CommandAck(a) => bridge.on_ack(&a),
+                Decoded::CommandAck(a) => {
+                    bridge.on_ack(&a);
+                }
                 Decoded::FollowerState(s) => last_state = Some(s),
             }
         }
