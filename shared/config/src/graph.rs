@@ -305,11 +305,14 @@ pub const CONTROL: ProcessSpec = ProcessSpec {
 };
 
 /// The recorder's inputs: every topic of [`TOPICS`], lossless (the service maximum: 64
-/// samples, 320 ms of a 200 Hz topic; camera frames 4), no age limit.
+/// samples, 320 ms of a 200 Hz topic; camera frames 4), polled (no listener: the recorder
+/// drains them all every `remora_recorder::DRAIN_INTERVAL`, and no publisher spends a wake-up
+/// on it), no age limit.
 const RECORDED: [InPort; TOPICS.len()] = {
     let lossless = InPort {
         topic: FOLLOWER_STATE,
-        options: SubscriberOptions::lossless(remora_bus::SAMPLE_QOS.subscriber_max_buffer_size),
+        options: SubscriberOptions::lossless(remora_bus::SAMPLE_QOS.subscriber_max_buffer_size)
+            .polled(),
         max_age: MaxAge::Unlimited,
     };
     let mut ports = [lossless; TOPICS.len()];
@@ -318,7 +321,8 @@ const RECORDED: [InPort; TOPICS.len()] = {
         ports[i].topic = TOPICS[i];
         if is_frame(TOPICS[i]) {
             ports[i].options =
-                SubscriberOptions::lossless(remora_bus::FRAME_QOS.subscriber_max_buffer_size);
+                SubscriberOptions::lossless(remora_bus::FRAME_QOS.subscriber_max_buffer_size)
+                    .polled();
         }
         i += 1;
     }

@@ -59,6 +59,11 @@ pub struct CarrierSpec {
     pub deck_radius: f64,
     /// deg: amplitude of the deck's roll/pitch wobble. Default: the world model's.
     pub wobble_deg: Option<f64>,
+    /// `[carrier.telemetry]`: the Carrier's own telemetry (GNSS grade) on the link; absent =
+    /// none. Keys `rate_hz`, `latency_s`, `position_std_m`, `bias_m = [x, y, z]`,
+    /// `velocity_std_m_s`, `dropout_prob` (remora_sim::telemetry::TelemetryParams; each
+    /// defaults to 5 Hz, 0.2 s, 1 m, [0, 0, 0], 0.1 m/s, 0).
+    pub telemetry: Option<remora_sim::telemetry::TelemetryParams>,
 }
 
 /// `[follower]`: initial state.
@@ -281,6 +286,11 @@ impl Scenario {
         }
         c.positive("duration_s", self.duration_s);
         c.section("carrier", |s| self.carrier.validate(s));
+        let mut carrier_alone = Checker::new();
+        self.carrier.validate(&mut carrier_alone);
+        if carrier_alone.finish().is_ok() && self.duration_s.is_finite() && self.duration_s > 0.0 {
+            c.section("carrier", |s| self.check_deck_above_ground(s));
+        }
         c.section("follower", |s| {
             s.finite("position", &self.follower.position)
         });
@@ -298,6 +308,34 @@ impl Scenario {
     }
 }
 
+impl Scenario {
+    /// The deck may not dip below the ground plane z = 0 at any time of the run (a deck at
+    /// ground level, like ArduPilot's ship, is flat: `wobble_deg = 0`). The Follower would
+    /// otherwise hit the ground through the deck's lowered rim and count as crashed.
+    fn check_deck_above_ground(&self, c: &mut Checker) {
+        let carrier = remora_sim::Carrier::new(&self.world_params().carrier);
+        const STEP_S: f64 = 0.02;
+        let steps = (self.duration_s / STEP_S).ceil() as usize;
+        let lowest = (0..=steps)
+            .map(|k| {
+                let t = (k as f64 * STEP_S).min(self.duration_s);
+                (t, carrier.lowest_deck_point_m(t))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((t, z)) = lowest.filter(|(_, z)| *z < 0.0) {
+            c.fail(
+                "center",
+                format!(
+                    "the deck dips {:.3} m below the ground plane (z = 0) at t = {t:.2} s: \
+                     raise the Carrier or lower wobble_deg (a deck at ground level needs \
+                     wobble_deg = 0)",
+                    -z
+                ),
+            );
+        }
+    }
+}
+
 fn required<'a, T>(c: &mut Checker, key: &str, value: &'a Option<T>, kind: &str) -> Option<&'a T> {
     if value.is_none() {
         c.fail(key, format!("is required for trajectory = \"{kind}\""));
@@ -311,6 +349,9 @@ impl CarrierSpec {
         c.finite("phase", &[self.phase]);
         if let Some(w) = self.wobble_deg {
             c.in_range("wobble_deg", w, 0.0, 15.0);
+        }
+        if let Some(t) = &self.telemetry {
+            c.section("telemetry", |s| t.validate(s));
         }
         let kind = format!("{:?}", self.trajectory).to_lowercase();
         match self.trajectory {
@@ -559,6 +600,55 @@ dropout_prob = 0.0
             msg.contains("carrier.deck_radius: must be a finite number > 0"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn carrier_telemetry_is_optional_and_checked_with_key_and_range() {
+        let s = Scenario::from_toml_str(DOC_EXAMPLE, "s").unwrap();
+        assert!(s.carrier.telemetry.is_none());
+        let text = DOC_EXAMPLE.replace(
+            "[follower]",
+            "[carrier.telemetry]\nrate_hz = 5.0\nbias_m = [1.0, -1.5, 0.3]\n[follower]",
+        );
+        let s = Scenario::from_toml_str(&text, "s").unwrap();
+        let t = s.carrier.telemetry.unwrap();
+        assert_eq!(t.bias_m, [1.0, -1.5, 0.3]);
+        assert_eq!((t.latency_s, t.position_std_m), (0.2, 1.0));
+        let bad = DOC_EXAMPLE.replace(
+            "[follower]",
+            "[carrier.telemetry]\nrate_hz = 500.0\nlatency_s = -0.1\ndropout_prob = 2.0\n[follower]",
+        );
+        let msg = Scenario::from_toml_str(&bad, "s").unwrap_err().to_string();
+        for want in [
+            "carrier.telemetry.rate_hz: must be in [0.1, 100] (got 500)",
+            "carrier.telemetry.latency_s: must be in [0, 2] (got -0.1)",
+            "carrier.telemetry.dropout_prob: must be in [0, 1] (got 2)",
+        ] {
+            assert!(msg.contains(want), "{want} not in {msg}");
+        }
+        let unknown =
+            DOC_EXAMPLE.replace("[follower]", "[carrier.telemetry]\nrate = 5.0\n[follower]");
+        let msg = Scenario::from_toml_str(&unknown, "s")
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("rate"), "{msg}");
+    }
+
+    #[test]
+    fn a_deck_that_dips_below_the_ground_is_refused() {
+        // the example's circle lowered to the ground: its 2° wobble sinks the rim
+        let on_ground = DOC_EXAMPLE.replace("center = [0.0, 0.0, 1.0]", "center = [0.0, 0.0, 0.0]");
+        assert_ne!(on_ground, DOC_EXAMPLE);
+        let msg = Scenario::from_toml_str(&on_ground, "s")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("carrier.center: the deck dips") && msg.contains("wobble_deg = 0"),
+            "{msg}"
+        );
+        // a flat deck at ground level (ArduPilot's ship) is fine
+        let flat = on_ground.replace("deck_radius = 0.25", "deck_radius = 0.25\nwobble_deg = 0.0");
+        Scenario::from_toml_str(&flat, "s").unwrap();
     }
 
     #[test]

@@ -119,7 +119,7 @@ pub const MARKER_FLAGS_KNOWN: u32 =
 /// Published by vision on [`crate::TOPIC_MARKER`] once per processed frame, detected or not,
 /// so that a missing marker and a dead vision process can be told apart.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("remora.MarkerMeasurement.v2")]
+#[type_name("remora.MarkerMeasurement.v3")]
 #[repr(C)]
 pub struct MarkerMeasurement {
     /// Common header; `stamp_ns` = `origin_ns` = capture time of the processed frame.
@@ -133,6 +133,18 @@ pub struct MarkerMeasurement {
     /// draws). All zeros = not estimated (consumers then use their own floor); zeros when
     /// `detected == 0`.
     pub covariance_camera_m2: [f64; 9],
+    /// The four image corners of the marker the pose came from, distorted image pixels (x
+    /// right, y down, the top-left pixel's centre at (0, 0)), in ArUco's order (the marker's
+    /// top-left, top-right, bottom-right, bottom-left): `[u0, v0, u1, v1, u2, v2, u3, v3]`.
+    /// Finite. All zeros = not given (and when `detected == 0`). Absent in a v2 log: read as
+    /// zeros.
+    #[serde(default)]
+    pub corners_px: [f64; 8],
+    /// The image region the marker was found in, px: `[x0, y0, x1, y1]` (x1, y1 exclusive),
+    /// the tracker's region of interest or the whole frame. Finite, 0 ≤ x0 ≤ x1, 0 ≤ y0 ≤ y1.
+    /// All zeros = not given (and when `detected == 0`). Absent in a v2 log: read as zeros.
+    #[serde(default)]
+    pub roi_px: [f64; 4],
     /// RMS reprojection error of the marker corners under the estimated pose, px (≥ 0);
     /// 0 when `detected == 0`.
     pub reprojection_error_px: f64,
@@ -150,7 +162,7 @@ pub struct MarkerMeasurement {
 }
 impl_message!(
     MarkerMeasurement,
-    "remora.MarkerMeasurement.v2",
+    "remora.MarkerMeasurement.v3",
     crate::TOPIC_MARKER
 );
 
@@ -171,6 +183,8 @@ impl MarkerMeasurement {
             header,
             position_camera_m: array3(position_camera),
             covariance_camera_m2: array9_row_major(covariance_camera),
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
             reprojection_error_px,
             quality,
             marker_id,
@@ -179,12 +193,43 @@ impl MarkerMeasurement {
             reserved: [0; 7],
         }
     }
+    /// This detection with its image corners (px, ArUco's order, see
+    /// [`MarkerMeasurement::corners_px`]) and the region it was found in (`[x0, y0, x1, y1]`,
+    /// px).
+    pub fn with_image(self, corners_px: [[f64; 2]; 4], roi_px: [f64; 4]) -> Self {
+        Self {
+            corners_px: [
+                corners_px[0][0],
+                corners_px[0][1],
+                corners_px[1][0],
+                corners_px[1][1],
+                corners_px[2][0],
+                corners_px[2][1],
+                corners_px[3][0],
+                corners_px[3][1],
+            ],
+            roi_px,
+            ..self
+        }
+    }
+    /// `Some(the four image corners, px, ArUco's order)` if detected and given.
+    pub fn corners(&self) -> Option<[[f64; 2]; 4]> {
+        let c = &self.corners_px;
+        (self.detected == 1 && c.iter().any(|&v| v != 0.0))
+            .then(|| [[c[0], c[1]], [c[2], c[3]], [c[4], c[5]], [c[6], c[7]]])
+    }
+    /// `Some([x0, y0, x1, y1], px)`: the region the marker was found in, if detected and given.
+    pub fn roi(&self) -> Option<[f64; 4]> {
+        (self.detected == 1 && self.roi_px.iter().any(|&v| v != 0.0)).then_some(self.roi_px)
+    }
     /// A processed frame in which no marker was found.
     pub fn no_detection(header: Header) -> Self {
         Self {
             header,
             position_camera_m: [0.0; 3],
             covariance_camera_m2: [0.0; 9],
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
             reprojection_error_px: 0.0,
             quality: 0.0,
             marker_id: 0,
@@ -209,6 +254,16 @@ impl MarkerMeasurement {
     fn check(&self) -> Result<(), SampleError> {
         finite("position_camera_m", &self.position_camera_m)?;
         covariance("covariance_camera_m2", &self.covariance_camera_m2)?;
+        finite("corners_px", &self.corners_px)?;
+        finite("roi_px", &self.roi_px)?;
+        let [x0, y0, x1, y1] = self.roi_px;
+        if !(0.0 <= x0 && x0 <= x1 && 0.0 <= y0 && y0 <= y1) {
+            return Err(SampleError::OutOfRange {
+                field: "roi_px",
+                value: if x0 < 0.0 || x0 > x1 { x0 } else { y0 },
+                expected: "[x0, y0, x1, y1] with 0 <= x0 <= x1 and 0 <= y0 <= y1",
+            });
+        }
         non_negative("reprojection_error_px", self.reprojection_error_px)?;
         in_range("quality", self.quality, 0.0, 1.0, "[0, 1]")?;
         boolean("detected", self.detected)?;
@@ -243,6 +298,11 @@ u8_enum!(
         Coasting = 2,
         /// Coasted too long; the estimate must not be used for control.
         Lost = 3,
+        /// No usable marker track: position/velocity come from the Carrier's own telemetry
+        /// (`CarrierTelemetry`), corrected by the estimated telemetry-to-marker bias. Metres
+        /// of error: good enough to fly over the Carrier at the rendezvous height, never to
+        /// descend towards the deck (guidance's rendezvous).
+        Telemetry = 4,
     }
 );
 
@@ -272,7 +332,7 @@ pub struct CarrierEstimate {
     pub accepted: u64,
     /// Measurements rejected (gating, invalid, late) since the estimator started.
     pub rejected: u64,
-    /// [`CarrierStatus`] as u8: 0 initializing, 1 tracking, 2 coasting, 3 lost.
+    /// [`CarrierStatus`] as u8: 0 initializing, 1 tracking, 2 coasting, 3 lost, 4 telemetry.
     pub status: u8,
     /// Explicit padding to the 8-byte alignment; write 0.
     pub reserved: [u8; 7],
@@ -337,6 +397,66 @@ impl CarrierEstimate {
         all_non_negative("velocity_std_m_s", &self.velocity_std_m_s)?;
         non_negative("last_measurement_age_s", self.last_measurement_age_s)?;
         CarrierStatus::try_from(self.status).map(|_| ())
+    }
+}
+
+// =============================================================================================
+// CarrierTelemetry
+
+/// The Carrier's own state as its autopilot reports it over MAVLink (GNSS grade: metres of
+/// error), converted to the Follower's local ENU frame by the bridge. Published by the MAVLink
+/// bridge on [`crate::TOPIC_CARRIER_TELEMETRY`] as received (5–10 Hz); read by the estimator.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[type_name("remora.CarrierTelemetry.v1")]
+#[repr(C)]
+pub struct CarrierTelemetry {
+    /// Common header; `stamp_ns` = time of validity of the Carrier autopilot's state (its
+    /// timestamp mapped to this host's CLOCK_MONOTONIC), not its arrival; `origin_ns` = 0.
+    pub header: Header,
+    /// Carrier position in the Follower's local ENU frame, m.
+    pub position_enu_m: [f64; 3],
+    /// Carrier velocity in ENU, m/s.
+    pub velocity_enu_m_s: [f64; 3],
+    /// MAVLink system id of the Carrier's autopilot that sent it, 1–255.
+    pub source_system_id: u8,
+    /// Explicit padding to the 8-byte alignment; write 0.
+    pub reserved: [u8; 7],
+}
+impl_message!(
+    CarrierTelemetry,
+    "remora.CarrierTelemetry.v1",
+    crate::TOPIC_CARRIER_TELEMETRY
+);
+
+impl CarrierTelemetry {
+    /// Builds a telemetry sample from remora-core types.
+    pub fn new(header: Header, position: &Vec3, velocity: &Vec3, source_system_id: u8) -> Self {
+        Self {
+            header,
+            position_enu_m: array3(position),
+            velocity_enu_m_s: array3(velocity),
+            source_system_id,
+            reserved: [0; 7],
+        }
+    }
+    /// Carrier position, ENU, m.
+    pub fn position(&self) -> Vec3 {
+        vec3(&self.position_enu_m)
+    }
+    /// Carrier velocity, ENU, m/s.
+    pub fn velocity(&self) -> Vec3 {
+        vec3(&self.velocity_enu_m_s)
+    }
+    fn check(&self) -> Result<(), SampleError> {
+        finite("position_enu_m", &self.position_enu_m)?;
+        finite("velocity_enu_m_s", &self.velocity_enu_m_s)?;
+        in_range(
+            "source_system_id",
+            f64::from(self.source_system_id),
+            1.0,
+            255.0,
+            "1-255",
+        )
     }
 }
 

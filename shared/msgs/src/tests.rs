@@ -32,10 +32,12 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         attitude_enu_flu: [f64; 4],
         body_rate_flu_rad_s: [f64; 3],
     });
-    assert_layout!(MarkerMeasurement, size = 160, {
+    assert_layout!(MarkerMeasurement, size = 256, {
         header: Header,
         position_camera_m: [f64; 3],
         covariance_camera_m2: [f64; 9],
+        corners_px: [f64; 8],
+        roi_px: [f64; 4],
         reprojection_error_px: f64,
         quality: f64,
         marker_id: u32,
@@ -53,6 +55,13 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         accepted: u64,
         rejected: u64,
         status: u8,
+        reserved: [u8; 7],
+    });
+    assert_layout!(CarrierTelemetry, size = 88, {
+        header: Header,
+        position_enu_m: [f64; 3],
+        velocity_enu_m_s: [f64; 3],
+        source_system_id: u8,
         reserved: [u8; 7],
     });
     assert_layout!(VelocityReference, size = 216, {
@@ -139,8 +148,9 @@ fn check_names<T: Message>(name: &str, version: u32, topic: &str) {
 #[test]
 fn type_names_are_versioned_and_match_the_iceoryx2_attribute() {
     check_names::<FollowerState>("FollowerState", 1, "follower_state");
-    check_names::<MarkerMeasurement>("MarkerMeasurement", 2, "marker");
+    check_names::<MarkerMeasurement>("MarkerMeasurement", 3, "marker");
     check_names::<CarrierEstimate>("CarrierEstimate", 1, "carrier_estimate");
+    check_names::<CarrierTelemetry>("CarrierTelemetry", 1, "carrier_telemetry");
     check_names::<VelocityReference>("VelocityReference", 1, "velocity_reference");
     check_names::<RateThrustCommand>("RateThrustCommand", 1, "rate_thrust");
     check_names::<SupervisorCommand>("SupervisorCommand", 1, "supervisor_command");
@@ -369,6 +379,8 @@ fn validate_rejects_nan_and_inf_in_every_float_group() {
         |s, v| s.covariance_camera_m2[4] = v,
         "covariance_camera_m2",
     );
+    rejects_nonfinite(marker(), |s, v| s.corners_px[5] = v, "corners_px");
+    rejects_nonfinite(marker(), |s, v| s.roi_px[2] = v, "roi_px");
     rejects_nonfinite(estimate(), |s, v| s.position_enu_m[0] = v, "position_enu_m");
     rejects_nonfinite(
         estimate(),
@@ -502,6 +514,44 @@ fn validate_rejects_out_of_range_values_and_undefined_enums() {
     assert_out_of_range(m, "position_camera_m[2]");
 }
 
+/// GIVEN a detection with its image corners and region WHEN read back THEN the accessors give
+/// them in ArUco's order; a region with x0 > x1, y0 > y1 or a negative origin is refused; a
+/// detection without them and a non-detection give None.
+#[test]
+fn marker_corners_and_roi_round_trip_and_the_roi_is_ordered() {
+    let corners = [[10.5, 20.0], [40.0, 21.0], [41.0, 50.25], [9.0, 49.0]];
+    let m = marker().with_image(corners, [0.0, 4.0, 64.0, 70.0]);
+    m.validate().unwrap();
+    assert_eq!(m.corners(), Some(corners));
+    assert_eq!(m.roi(), Some([0.0, 4.0, 64.0, 70.0]));
+    assert_eq!(
+        m.corners_px,
+        [10.5, 20.0, 40.0, 21.0, 41.0, 50.25, 9.0, 49.0]
+    );
+    assert_eq!(marker().corners(), None);
+    assert_eq!(marker().roi(), None);
+    assert_eq!(MarkerMeasurement::no_detection(hdr()).corners(), None);
+    for bad in [
+        [5.0, 0.0, 4.0, 10.0],
+        [0.0, 11.0, 4.0, 10.0],
+        [-1.0, 0.0, 4.0, 10.0],
+    ] {
+        assert_out_of_range(marker().with_image(corners, bad), "roi_px");
+    }
+}
+
+/// GIVEN a v2 log line (a MarkerMeasurement without `corners_px` and `roi_px`) WHEN it is read
+/// THEN it parses, the two fields zero (not given): `remora report` reads old logs.
+#[test]
+fn a_v2_marker_without_corners_still_parses() {
+    let mut v = serde_json::to_value(marker()).unwrap();
+    let map = v.as_object_mut().unwrap();
+    assert!(map.remove("corners_px").is_some() && map.remove("roi_px").is_some());
+    let back: MarkerMeasurement = serde_json::from_value(v).unwrap();
+    assert_eq!(back, marker());
+    assert_eq!(back.corners(), None);
+}
+
 /// GIVEN a detection's covariance WHEN it is made asymmetric or indefinite THEN validate names
 /// the field; rounding-level asymmetry, a rank-deficient (semi-definite) matrix and zeros pass.
 #[test]
@@ -537,8 +587,27 @@ fn marker_covariance_must_be_symmetric_positive_semi_definite() {
     );
 
     let mut e = estimate();
-    e.status = 4;
+    e.status = 5;
     assert_out_of_range(e, "status");
+    let t = CarrierTelemetry::new(
+        hdr(),
+        &Vec3::new(3.0, -2.0, 1.0),
+        &Vec3::new(0.5, 0.0, 0.0),
+        2,
+    );
+    assert_eq!(t.validate(), Ok(()));
+    assert_eq!(t.position(), Vec3::new(3.0, -2.0, 1.0));
+    let mut bad = t;
+    bad.velocity_enu_m_s[2] = f64::NAN;
+    assert!(matches!(
+        bad.validate(),
+        Err(SampleError::NonFinite {
+            field: "velocity_enu_m_s"
+        })
+    ));
+    let mut bad = t;
+    bad.source_system_id = 0;
+    assert_out_of_range(bad, "source_system_id");
     let mut e = estimate();
     e.position_std_m[1] = -0.01;
     assert_out_of_range(e, "position_std_m");
@@ -665,7 +734,8 @@ fn accessors_round_trip_constructors() {
     for v in 0..=5u8 {
         assert_eq!(u8::from(SupervisorState::try_from(v).unwrap()), v);
     }
-    assert!(CarrierStatus::try_from(4).is_err());
+    assert_eq!(CarrierStatus::try_from(4).unwrap(), CarrierStatus::Telemetry);
+    assert!(CarrierStatus::try_from(5).is_err());
     assert_eq!(PixelFormat::try_from(2).unwrap().bytes_per_pixel(), 3);
 }
 
