@@ -24,8 +24,8 @@
 
 use remora_config::Config;
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierStatus, Contact, FollowerState, FrameHeader,
-    GroundTruth, GuidanceMode, MarkerMeasurement, PixelFormat, RateThrustCommand,
+    AutopilotStatus, CarrierEstimate, CarrierStatus, CarrierTelemetry, Contact, FollowerState,
+    FrameHeader, GroundTruth, GuidanceMode, MarkerMeasurement, PixelFormat, RateThrustCommand,
     SupervisorCommand, SupervisorState, VelocityReference,
 };
 use serde_json::{Value, json};
@@ -1104,6 +1104,11 @@ impl Feed for CarrierEstimate {
         view.carrier_estimate(self, out);
     }
 }
+/// Recorded on its own channel; no Foxglove view of it (yet).
+impl Feed for CarrierTelemetry {
+    fn feed(&self, _: &str, _: &mut FoxgloveView, _: &mut Vec<Output>) {}
+}
+
 impl Feed for VelocityReference {
     fn feed(&self, _: &str, view: &mut FoxgloveView, out: &mut Vec<Output>) {
         view.velocity_reference(self, out);

@@ -69,7 +69,7 @@ pub const FRAME_BUFFER: usize = 4;
 
 /// The topics the recorder subscribes to: every topic of the graph
 /// (`remora_msgs::ALL_TOPICS`); camera frames by their header only.
-pub const RECORDED_TOPICS: [&str; 10] = remora_msgs::ALL_TOPICS;
+pub const RECORDED_TOPICS: [&str; 11] = remora_msgs::ALL_TOPICS;
 
 /// The default log file: `<directory>/<namespace>-<unix seconds>.mcap`.
 pub fn default_log_path(directory: &Path, namespace: &str, unix_s: u64) -> PathBuf {

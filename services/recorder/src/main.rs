@@ -22,8 +22,8 @@ use remora_bus::{
     Bus, BusError, FrameSubscriber, Ipc, Subscriber, SubscriberOptions, WaitSet, now_ns,
 };
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
-    Message, RateThrustCommand, SupervisorCommand, VelocityReference,
+    AutopilotStatus, CarrierEstimate, CarrierTelemetry, FollowerState, FrameHeader, GroundTruth,
+    MarkerMeasurement, Message, RateThrustCommand, SupervisorCommand, VelocityReference,
 };
 use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams, image_message};
 use remora_recorder::{
@@ -279,6 +279,7 @@ fn run(config: &remora_config::Config, output: Option<PathBuf>) -> Result<(), St
         sample_input::<FollowerState>(&bus)?,
         sample_input::<MarkerMeasurement>(&bus)?,
         sample_input::<CarrierEstimate>(&bus)?,
+        sample_input::<CarrierTelemetry>(&bus)?,
         sample_input::<VelocityReference>(&bus)?,
         sample_input::<RateThrustCommand>(&bus)?,
         sample_input::<SupervisorCommand>(&bus)?,

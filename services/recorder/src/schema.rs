@@ -7,8 +7,8 @@
 //! serde writes, so the schema can never drift from the type.
 
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, Header,
-    MarkerMeasurement, RateThrustCommand, SupervisorCommand, VelocityReference,
+    AutopilotStatus, CarrierEstimate, CarrierTelemetry, FollowerState, FrameHeader, GroundTruth,
+    Header, MarkerMeasurement, RateThrustCommand, SupervisorCommand, VelocityReference,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -137,6 +137,16 @@ recordable_message!(
     }
 );
 recordable_message!(
+    CarrierTelemetry,
+    CarrierTelemetry {
+        header: H,
+        position_enu_m: [0.0; 3],
+        velocity_enu_m_s: [0.0; 3],
+        source_system_id: 1,
+        reserved: [0; 7],
+    }
+);
+recordable_message!(
     VelocityReference,
     VelocityReference {
         header: H,
@@ -246,6 +256,7 @@ mod tests {
         check_schema::<FollowerState>();
         check_schema::<MarkerMeasurement>();
         check_schema::<CarrierEstimate>();
+        check_schema::<CarrierTelemetry>();
         check_schema::<VelocityReference>();
         check_schema::<RateThrustCommand>();
         check_schema::<SupervisorCommand>();

@@ -472,6 +472,7 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
     let mut p6 = bus.publisher::<SupervisorCommand>().unwrap();
     let mut p7 = bus.publisher::<AutopilotStatus>().unwrap();
     let mut p8 = bus.publisher::<GroundTruth>().unwrap();
+    let mut p9 = bus.publisher::<remora_msgs::CarrierTelemetry>().unwrap();
     p1.publish(follower(1)).unwrap();
     p2.publish(marker(1)).unwrap();
     p3.publish(estimate(1)).unwrap();
@@ -480,6 +481,13 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
     p6.publish(supervisor(1)).unwrap();
     p7.publish(status()).unwrap();
     p8.publish(truth(1)).unwrap();
+    p9.publish(remora_msgs::CarrierTelemetry::new(
+        Header::stamped(1, 0),
+        &remora_core::Vec3::new(5.0, -2.0, 1.0),
+        &remora_core::Vec3::new(0.4, 0.0, 0.0),
+        2,
+    ))
+    .unwrap();
     let (status, _, path) = recorder.stop("TERM");
     assert!(status.success());
     let bytes = std::fs::read(&path).unwrap();
@@ -545,7 +553,7 @@ fn the_log_is_valid_mcap_with_a_json_schema_per_channel() {
         .collect();
     expected.sort();
     assert_eq!(topics, expected, "one message on each sample channel");
-    assert_eq!(stats.message_count, 8 + derived);
+    assert_eq!(stats.message_count, 9 + derived);
 
     let log = FlightLog::open(&path).unwrap();
     for topic in remora_msgs::ALL_TOPICS {

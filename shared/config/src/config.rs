@@ -178,6 +178,10 @@ pub struct InputLimits {
     pub carrier_estimate_max_age_s: f64,
     /// VelocityReference, s, > 0. Default 0.1 (5 periods at 50 Hz).
     pub velocity_reference_max_age_s: f64,
+    /// CarrierTelemetry (its time of validity → arrival: the Carrier link's latency), s, in
+    /// [1e-3, 10]. Default 1.0 (5× the 0.2 s of a GNSS-grade telemetry). The estimator's
+    /// `telemetry.max_age_s` applies too.
+    pub carrier_telemetry_max_age_s: f64,
     /// MarkerMeasurement (capture → arrival), s, > 0. Default 0.5.
     pub marker_max_age_s: f64,
     /// SupervisorCommand, s, > 0. Default 0.25 (5 periods at 20 Hz).
@@ -193,6 +197,7 @@ impl Default for InputLimits {
             carrier_estimate_max_age_s: 0.1,
             velocity_reference_max_age_s: 0.1,
             marker_max_age_s: 0.5,
+            carrier_telemetry_max_age_s: 1.0,
             supervisor_command_max_age_s: 0.25,
             autopilot_status_max_age_s: 0.5,
         }
@@ -204,6 +209,12 @@ impl InputLimits {
         c.in_range(
             "follower_state_max_age_s",
             self.follower_state_max_age_s,
+            1e-3,
+            10.0,
+        );
+        c.in_range(
+            "carrier_telemetry_max_age_s",
+            self.carrier_telemetry_max_age_s,
             1e-3,
             10.0,
         );

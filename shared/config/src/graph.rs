@@ -64,10 +64,10 @@ pub const WATCHDOG_S: f64 = 5.0;
 
 use remora_msgs::{
     TOPIC_AUTOPILOT_STATUS as AUTOPILOT_STATUS, TOPIC_CAMERA_FRAME as CAMERA_FRAME,
-    TOPIC_CARRIER_ESTIMATE as CARRIER_ESTIMATE, TOPIC_FOLLOWER_STATE as FOLLOWER_STATE,
-    TOPIC_GROUND_TRUTH as GROUND_TRUTH, TOPIC_MARKER as MARKER, TOPIC_RATE_THRUST as RATE_THRUST,
-    TOPIC_SETPOINT_SENT as SETPOINT_SENT, TOPIC_SUPERVISOR_COMMAND as SUPERVISOR_COMMAND,
-    TOPIC_VELOCITY_REFERENCE as VELOCITY_REFERENCE,
+    TOPIC_CARRIER_ESTIMATE as CARRIER_ESTIMATE, TOPIC_CARRIER_TELEMETRY as CARRIER_TELEMETRY,
+    TOPIC_FOLLOWER_STATE as FOLLOWER_STATE, TOPIC_GROUND_TRUTH as GROUND_TRUTH,
+    TOPIC_MARKER as MARKER, TOPIC_RATE_THRUST as RATE_THRUST, TOPIC_SETPOINT_SENT as SETPOINT_SENT,
+    TOPIC_SUPERVISOR_COMMAND as SUPERVISOR_COMMAND, TOPIC_VELOCITY_REFERENCE as VELOCITY_REFERENCE,
 };
 
 /// The simulated autopilot and world (SITL): MAVLink endpoint + GroundTruth.
@@ -93,7 +93,12 @@ pub const MAVLINK: ProcessSpec = ProcessSpec {
     runtime: Runtime::Rust,
     role: Role::Flight,
     inputs: &[RATE_THRUST, SUPERVISOR_COMMAND, CARRIER_ESTIMATE],
-    outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS, SETPOINT_SENT],
+    outputs: &[
+        FOLLOWER_STATE,
+        AUTOPILOT_STATUS,
+        SETPOINT_SENT,
+        CARRIER_TELEMETRY,
+    ],
     after: &["sim"],
     rate_hz: 200.0,
     realtime_priority: 51,
@@ -151,7 +156,7 @@ pub const ESTIMATOR: ProcessSpec = ProcessSpec {
     summary: "Carrier estimator (Kalman filter, latency-exact fusion)",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    inputs: &[MARKER, FOLLOWER_STATE],
+    inputs: &[MARKER, FOLLOWER_STATE, CARRIER_TELEMETRY],
     outputs: &[CARRIER_ESTIMATE],
     after: &["mavlink"],
     rate_hz: 100.0,
@@ -198,6 +203,7 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
         FOLLOWER_STATE,
         MARKER,
         CARRIER_ESTIMATE,
+        CARRIER_TELEMETRY,
         VELOCITY_REFERENCE,
         RATE_THRUST,
         SUPERVISOR_COMMAND,

@@ -57,10 +57,11 @@ pub const TOPIC_CAMERA_FRAME: &str = "camera_frame";
 pub const TOPIC_SETPOINT_SENT: &str = "setpoint_sent";
 
 /// Every topic, for tools that walk the whole graph (recorder, supervisor liveness).
-pub const ALL_TOPICS: [&str; 10] = [
+pub const ALL_TOPICS: [&str; 11] = [
     TOPIC_FOLLOWER_STATE,
     TOPIC_MARKER,
     TOPIC_CARRIER_ESTIMATE,
+    TOPIC_CARRIER_TELEMETRY,
     TOPIC_VELOCITY_REFERENCE,
     TOPIC_RATE_THRUST,
     TOPIC_SUPERVISOR_COMMAND,

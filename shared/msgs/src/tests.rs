@@ -659,7 +659,10 @@ fn accessors_round_trip_constructors() {
     for v in 0..=5u8 {
         assert_eq!(u8::from(SupervisorState::try_from(v).unwrap()), v);
     }
-    assert_eq!(CarrierStatus::try_from(4).unwrap(), CarrierStatus::Telemetry);
+    assert_eq!(
+        CarrierStatus::try_from(4).unwrap(),
+        CarrierStatus::Telemetry
+    );
     assert!(CarrierStatus::try_from(5).is_err());
     assert_eq!(PixelFormat::try_from(2).unwrap().bytes_per_pixel(), 3);
 }

@@ -5,6 +5,7 @@
 //! |---|---|---|---|---|
 //! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16), polled: drained on each wake-up; `inputs.follower_state_max_age_s` |
 //! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | stream (16); `inputs.marker_max_age_s` (capture → arrival) |
+//! | in | `carrier_telemetry` | CarrierTelemetry | the Carrier's telemetry (5–10 Hz), when the bridge has it | stream (16), polled: drained on each wake-up; `inputs.carrier_telemetry_max_age_s` (validity → arrival) |
 //! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
 //!
 //! Follower states go into the filter's history (drained before the markers of the same
@@ -22,7 +23,7 @@ use anyhow::{Context, Result, anyhow};
 use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
 use remora_config::{Config, InputLimits, service};
 use remora_estimator_service::{EstimatorService, MarkerOutcome};
-use remora_msgs::{CarrierEstimate, FollowerState, MarkerMeasurement};
+use remora_msgs::{CarrierEstimate, CarrierTelemetry, FollowerState, MarkerMeasurement};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -42,6 +43,8 @@ fn run(config: &Config) -> Result<()> {
     // drained on every wake-up (marker or tick): no listener, no wake-up per state
     let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream().polled())?;
     let markers = bus.subscriber::<MarkerMeasurement>(SubscriberOptions::stream())?;
+    // drained on every wake-up (at least the estimator's tick): a 5-10 Hz source
+    let telemetry = bus.subscriber::<CarrierTelemetry>(SubscriberOptions::stream().polled())?;
     let mut estimates = bus.publisher::<CarrierEstimate>()?;
 
     let mut state_gate = InputGate::new(
@@ -49,6 +52,10 @@ fn run(config: &Config) -> Result<()> {
         InputLimits::ns(limits.follower_state_max_age_s),
     );
     let mut marker_gate = InputGate::new("marker", InputLimits::ns(limits.marker_max_age_s));
+    let mut telemetry_gate = InputGate::new(
+        "carrier_telemetry",
+        InputLimits::ns(limits.carrier_telemetry_max_age_s),
+    );
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -67,7 +74,7 @@ fn run(config: &Config) -> Result<()> {
 
     let mut last_status = None;
     let mut last_report_ns = now_ns();
-    let mut reported = (0, 0, 0, 0);
+    let mut reported = (0, 0, 0, 0, 0);
     loop {
         watchdog.kick();
         let wake = waiter.wait()?;
@@ -78,6 +85,13 @@ fn run(config: &Config) -> Result<()> {
         while let Some(rx) = states.receive()? {
             if state_gate.admit(&rx, now_ns()).is_ok() {
                 law.on_follower_state(&rx.sample);
+            }
+        }
+        while let Some(rx) = telemetry.receive()? {
+            let now = now_ns();
+            if telemetry_gate.admit(&rx, now).is_ok() {
+                // a refusal is counted by the fusion (reported below)
+                let _ = law.on_telemetry(&rx.sample, now);
             }
         }
         let mut published = false;
@@ -122,20 +136,27 @@ fn run(config: &Config) -> Result<()> {
             estimate.accepted,
             estimate.rejected,
             law.frames_without_marker(),
-            state_gate.counters().rejected() + marker_gate.counters().rejected(),
+            state_gate.counters().rejected()
+                + marker_gate.counters().rejected()
+                + telemetry_gate.counters().rejected(),
+            law.telemetry().counts().accepted,
         );
         if counts != reported && now - last_report_ns >= REPORT_EVERY_NS {
             eprintln!(
                 "{NAME}: markers accepted {}, rejected {:?}, frames without marker {}, \
-                 Follower states refused by the history {}; inputs: {} {:?}; {} {:?}",
+                 Follower states refused by the history {}; telemetry {:?}; inputs: {} {:?}; \
+                 {} {:?}; {} {:?}",
                 estimate.accepted,
                 estimate.rejected_by,
                 law.frames_without_marker(),
                 estimate.follower_samples_rejected,
+                law.telemetry().counts(),
                 state_gate.topic(),
                 state_gate.counters(),
                 marker_gate.topic(),
                 marker_gate.counters(),
+                telemetry_gate.topic(),
+                telemetry_gate.counters(),
             );
             reported = counts;
             last_report_ns = now;
