@@ -500,6 +500,7 @@ fn run_inner(
             }
             if let Some(f) = telemetry.as_mut().and_then(|m| m.sample(&g.truth))
                 && vision
+                && !telemetry_lost(scenario, f.valid_t_s)
             {
                 let sample = CarrierTelemetry::new(
                     Header::stamped(stamp_ns(f.valid_t_s), 0),
@@ -588,6 +589,14 @@ fn marker_lost(scenario: &Scenario, t_s: f64) -> bool {
         .faults
         .iter()
         .any(|f| f.kind == FaultKind::MarkerLoss && f.active_at(t_s))
+}
+
+/// True while a `telemetry_loss` fault of the scenario drops the fixes valid at `t_s`.
+fn telemetry_lost(scenario: &Scenario, t_s: f64) -> bool {
+    scenario
+        .faults
+        .iter()
+        .any(|f| f.kind == FaultKind::TelemetryLoss && f.active_at(t_s))
 }
 
 /// `runs` runs with seeds `seed`, `seed + 1`, ... on `threads` threads; results in seed order,

@@ -127,6 +127,53 @@ fn without_telemetry_the_twin_ends_not_acquired_and_never_crashes() {
     }
 }
 
+fn telemetry_loss(at_s: f64, duration_s: f64) -> remora_config::Fault {
+    remora_config::Fault {
+        kind: remora_config::FaultKind::TelemetryLoss,
+        process: None,
+        at_s,
+        duration_s: Some(duration_s),
+    }
+}
+
+#[test]
+fn telemetry_lost_before_the_acquisition_holds_then_hands_back() {
+    // GIVEN the rendezvous, the telemetry gone for good 0.3 s after the start (8 m away)
+    let mut s = setup(&folder("hover-east-8m.toml"));
+    s.scenario.faults.push(telemetry_loss(0.3, 1000.0));
+    let (m, trace) = lockstep::run_traced(&s, 1).unwrap();
+    // THEN handed back for telemetry_lost: after the telemetry track's lost_after_s and the
+    // supervisor's telemetry_hold_s, holding position meanwhile, never low
+    assert_eq!(m.reason, "telemetry_lost", "{m:?}");
+    // the last fix is valid up to one period before the loss
+    let rate = s.scenario.carrier.telemetry.unwrap().rate_hz;
+    let earliest = 0.3 - 1.0 / rate
+        + s.config.estimator.telemetry.lost_after_s
+        + s.config.supervisor.telemetry_hold_s;
+    assert!(
+        m.end_time_s > earliest && m.end_time_s < earliest + 1.0,
+        "{m:?}"
+    );
+    let low = trace
+        .follower_m
+        .iter()
+        .zip(&trace.carrier_m)
+        .map(|(f, c)| f[2] - c[2])
+        .fold(f64::INFINITY, f64::min);
+    assert!(low > 1.9, "{low} m above the deck");
+    assert!(trace.marker_fixes.is_empty());
+}
+
+#[test]
+fn a_short_telemetry_gap_during_the_rendezvous_still_lands() {
+    // GIVEN 1 s without telemetry (shorter than the track's lost_after_s) on the way
+    let mut s = setup(&folder("hover-east-8m.toml"));
+    s.scenario.faults.push(telemetry_loss(1.5, 1.0));
+    let (m, c) = lockstep::run_counted(&s, 1).unwrap();
+    assert_eq!(m.outcome, Outcome::Landed, "{m:?}");
+    assert!(c.carrier_telemetry > 0);
+}
+
 #[test]
 fn telemetry_that_never_arrives_is_no_telemetry() {
     // GIVEN the rendezvous scenario with every fix lost

@@ -147,6 +147,9 @@ pub enum FaultKind {
     Stall,
     /// The autopilot link drops from `at_s` for `duration_s`.
     LinkLoss,
+    /// The Carrier's telemetry (`[carrier.telemetry]`) stops from `at_s` for `duration_s`
+    /// (the lockstep; SITL has no Carrier telemetry yet).
+    TelemetryLoss,
 }
 
 /// `[[faults]]`: one injected fault. Times are from the start of the landing (t = 0).
@@ -184,9 +187,13 @@ impl Fault {
             _ => {}
         }
         match (self.duration_s, self.kind) {
-            (None, FaultKind::MarkerLoss | FaultKind::Stall | FaultKind::LinkLoss) => {
-                c.fail("duration_s", "is required for this kind of fault")
-            }
+            (
+                None,
+                FaultKind::MarkerLoss
+                | FaultKind::Stall
+                | FaultKind::LinkLoss
+                | FaultKind::TelemetryLoss,
+            ) => c.fail("duration_s", "is required for this kind of fault"),
             (Some(d), _) => c.positive("duration_s", d),
             _ => {}
         }
