@@ -1,11 +1,13 @@
 //! remora-estimator: the Carrier estimator (paper §IV, docs/estimator.md, latency-exact fusion) as a
 //! process of the graph.
 //!
-//! | dir | topic | type | rate | buffer / gate |
+//! Ports (`graph::ESTIMATOR`, opened from it: buffering and age limits are there):
+//!
+//! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
-//! | in | `follower_state` | FollowerState | ≈200 Hz | stream (16), polled: drained on each wake-up; `inputs.follower_state_max_age_s` |
-//! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | stream (16); `inputs.marker_max_age_s` (capture → arrival) |
-//! | in | `carrier_telemetry` | CarrierTelemetry | the Carrier's telemetry (5–10 Hz), when the bridge has it | stream (16), polled: drained on each wake-up; `inputs.carrier_telemetry_max_age_s` (validity → arrival) |
+//! | in | `follower_state` | FollowerState | ≈200 Hz | every one, polled: drained on each wake-up |
+//! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | every one; wakes the loop (age: capture → arrival) |
+//! | in | `carrier_telemetry` | CarrierTelemetry | the Carrier's telemetry (5–10 Hz), when the bridge has it | every one, polled: drained on each wake-up (age: validity → arrival) |
 //! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
 //!
 //! Follower states go into the filter's history (drained before the markers of the same
@@ -20,10 +22,10 @@
 //! invalid estimator parameters, 2 on bad arguments or configuration.
 
 use anyhow::{Context, Result, anyhow};
-use remora_bus::{Bus, InputGate, SubscriberOptions, WaitSet, now_ns};
-use remora_config::{Config, InputLimits, service};
+use remora_bus::{Bus, WaitSet, now_ns};
+use remora_config::{Config, graph, ports::Ports, service};
 use remora_estimator_service::{EstimatorService, MarkerOutcome};
-use remora_msgs::{CarrierEstimate, CarrierTelemetry, FollowerState, MarkerMeasurement};
+use remora_msgs::{CarrierEstimate, topic};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -36,26 +38,15 @@ fn main() -> ExitCode {
 
 fn run(config: &Config) -> Result<()> {
     let ns = &config.vehicle.namespace;
-    let limits = &config.inputs;
     let mut law = EstimatorService::new(config.estimator.clone())
         .map_err(|e| anyhow!("invalid estimator parameters:\n{e}"))?;
     let bus = Bus::open(ns, "estimator").context("opening the bus")?;
-    // drained on every wake-up (marker or tick): no listener, no wake-up per state
-    let states = bus.subscriber::<FollowerState>(SubscriberOptions::stream().polled())?;
-    let markers = bus.subscriber::<MarkerMeasurement>(SubscriberOptions::stream())?;
-    // drained on every wake-up (at least the estimator's tick): a 5-10 Hz source
-    let telemetry = bus.subscriber::<CarrierTelemetry>(SubscriberOptions::stream().polled())?;
-    let mut estimates = bus.publisher::<CarrierEstimate>()?;
-
-    let mut state_gate = InputGate::new(
-        "follower_state",
-        InputLimits::ns(limits.follower_state_max_age_s),
-    );
-    let mut marker_gate = InputGate::new("marker", InputLimits::ns(limits.marker_max_age_s));
-    let mut telemetry_gate = InputGate::new(
-        "carrier_telemetry",
-        InputLimits::ns(limits.carrier_telemetry_max_age_s),
-    );
+    let mut ports = Ports::open(&bus, &graph::ESTIMATOR, config)?;
+    let markers = ports.input(topic::MARKER)?;
+    let states = ports.input(topic::FOLLOWER_STATE)?;
+    let telemetry = ports.input(topic::CARRIER_TELEMETRY)?;
+    let mut estimates = ports.output(topic::CARRIER_ESTIMATE)?;
+    ports.finish()?;
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
@@ -82,31 +73,23 @@ fn run(config: &Config) -> Result<()> {
             break;
         }
         // states first: a marker of this wake-up needs the pose at its capture time
-        while let Some(rx) = states.receive()? {
-            if state_gate.admit(&rx, now_ns()).is_ok() {
-                law.on_follower_state(&rx.sample);
-            }
+        while let Some(rx) = states.next()? {
+            law.on_follower_state(&rx.sample);
         }
-        while let Some(rx) = telemetry.receive()? {
-            let now = now_ns();
-            if telemetry_gate.admit(&rx, now).is_ok() {
-                // a refusal is counted by the fusion (reported below)
-                let _ = law.on_telemetry(&rx.sample, now);
-            }
+        while let Some(rx) = telemetry.next()? {
+            // a refusal is counted by the fusion (reported below)
+            let _ = law.on_telemetry(&rx.sample, now_ns());
         }
         let mut published = false;
         if wake.fired(on_marker) {
-            while let Some(rx) = markers.receive()? {
-                if marker_gate.admit(&rx, now_ns()).is_err() {
-                    continue;
-                }
+            while let Some(rx) = markers.next()? {
                 match law.on_marker(&rx.sample) {
                     MarkerOutcome::Accepted(fused) => {
                         if let remora_estimator::Fused::Initialised(reason) = fused {
                             eprintln!("{NAME}: filter initialised ({reason:?})");
                         }
                         let now = now_ns();
-                        if let Some(e) = law.estimate(now, marker_gate.counters().rejected()) {
+                        if let Some(e) = law.estimate(now, markers.gate().counters().rejected()) {
                             publish(&mut estimates, e)?;
                             published = true;
                         }
@@ -118,7 +101,7 @@ fn run(config: &Config) -> Result<()> {
         let now = now_ns();
         if wake.fired(tick)
             && !published
-            && let Some(e) = law.estimate(now, marker_gate.counters().rejected())
+            && let Some(e) = law.estimate(now, markers.gate().counters().rejected())
         {
             publish(&mut estimates, e)?;
         }
@@ -136,9 +119,9 @@ fn run(config: &Config) -> Result<()> {
             estimate.accepted,
             estimate.rejected,
             law.frames_without_marker(),
-            state_gate.counters().rejected()
-                + marker_gate.counters().rejected()
-                + telemetry_gate.counters().rejected(),
+            states.gate().counters().rejected()
+                + markers.gate().counters().rejected()
+                + telemetry.gate().counters().rejected(),
             law.telemetry().counts().accepted,
         );
         if counts != reported && now - last_report_ns >= REPORT_EVERY_NS {
@@ -151,12 +134,12 @@ fn run(config: &Config) -> Result<()> {
                 law.frames_without_marker(),
                 estimate.follower_samples_rejected,
                 law.telemetry().counts(),
-                state_gate.topic(),
-                state_gate.counters(),
-                marker_gate.topic(),
-                marker_gate.counters(),
-                telemetry_gate.topic(),
-                telemetry_gate.counters(),
+                states.gate().topic(),
+                states.gate().counters(),
+                markers.gate().topic(),
+                markers.gate().counters(),
+                telemetry.gate().topic(),
+                telemetry.gate().counters(),
             );
             reported = counts;
             last_report_ns = now;
