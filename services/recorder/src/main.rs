@@ -23,8 +23,9 @@ use remora_bus::{Bus, FrameSubscriber, WaitSet, now_ns};
 use remora_config::graph::{self, InPort};
 use remora_config::ports::Ports;
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, FollowerState, FrameHeader, GroundTruth, MarkerMeasurement,
-    Message, RateThrustCommand, SupervisorCommand, Topic, VelocityReference, topic,
+    AutopilotStatus, CarrierEstimate, CarrierTelemetry, FollowerState, FrameHeader, GroundTruth,
+    MarkerMeasurement, Message, RateThrustCommand, SupervisorCommand, Topic, VelocityReference,
+    topic,
 };
 use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams, image_message};
 use remora_recorder::{
@@ -258,6 +259,7 @@ fn input(ports: &mut Ports, port: &InPort) -> Result<Box<dyn Input>, String> {
         FollowerState,
         MarkerMeasurement,
         CarrierEstimate,
+        CarrierTelemetry,
         VelocityReference,
         RateThrustCommand,
         SupervisorCommand,

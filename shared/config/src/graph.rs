@@ -135,6 +135,7 @@ const fn input(topic: TopicInfo, options: SubscriberOptions, key: &'static str) 
 const FOLLOWER_STATE: TopicInfo = topic::FOLLOWER_STATE.info();
 const MARKER: TopicInfo = topic::MARKER.info();
 const CARRIER_ESTIMATE: TopicInfo = topic::CARRIER_ESTIMATE.info();
+const CARRIER_TELEMETRY: TopicInfo = topic::CARRIER_TELEMETRY.info();
 const VELOCITY_REFERENCE: TopicInfo = topic::VELOCITY_REFERENCE.info();
 const RATE_THRUST: TopicInfo = topic::RATE_THRUST.info();
 const SUPERVISOR_COMMAND: TopicInfo = topic::SUPERVISOR_COMMAND.info();
@@ -183,7 +184,12 @@ pub const MAVLINK: ProcessSpec = ProcessSpec {
         // read on every wake-up (≥ 100 Hz): polled, the estimator spends no wake-up on it
         input(CARRIER_ESTIMATE, LATEST.polled(), ESTIMATE_AGE),
     ],
-    outputs: &[FOLLOWER_STATE, AUTOPILOT_STATUS, SETPOINT_SENT],
+    outputs: &[
+        FOLLOWER_STATE,
+        AUTOPILOT_STATUS,
+        SETPOINT_SENT,
+        CARRIER_TELEMETRY,
+    ],
     after: &["sim"],
     rate_hz: 200.0,
     realtime_priority: 51,
@@ -257,6 +263,12 @@ pub const ESTIMATOR: ProcessSpec = ProcessSpec {
         input(MARKER, STREAM, MARKER_AGE),
         // drained on every wake-up (marker or tick): no wake-up per state
         input(FOLLOWER_STATE, STREAM.polled(), STATE_AGE),
+        // the Carrier's telemetry (5-10 Hz), drained on every wake-up
+        input(
+            CARRIER_TELEMETRY,
+            STREAM.polled(),
+            "inputs.carrier_telemetry_max_age_s",
+        ),
     ],
     outputs: &[CARRIER_ESTIMATE],
     after: &["mavlink"],

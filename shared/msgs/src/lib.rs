@@ -115,6 +115,7 @@ pub mod topic {
     pub const FOLLOWER_STATE: Topic<FollowerState> = Topic::new(TOPIC_FOLLOWER_STATE);
     pub const MARKER: Topic<MarkerMeasurement> = Topic::new(TOPIC_MARKER);
     pub const CARRIER_ESTIMATE: Topic<CarrierEstimate> = Topic::new(TOPIC_CARRIER_ESTIMATE);
+    pub const CARRIER_TELEMETRY: Topic<CarrierTelemetry> = Topic::new(TOPIC_CARRIER_TELEMETRY);
     pub const VELOCITY_REFERENCE: Topic<VelocityReference> = Topic::new(TOPIC_VELOCITY_REFERENCE);
     pub const RATE_THRUST: Topic<RateThrustCommand> = Topic::new(TOPIC_RATE_THRUST);
     pub const SUPERVISOR_COMMAND: Topic<SupervisorCommand> = Topic::new(TOPIC_SUPERVISOR_COMMAND);
@@ -135,10 +136,11 @@ pub const FRAME_TYPE_NAME: &str = "remora.FrameHeader.v1";
 
 /// Every topic of the graph with its sample type: the one table the graph's ports, the
 /// recorder and the tools that walk the whole graph read.
-pub const TOPICS: [TopicInfo; 10] = [
+pub const TOPICS: [TopicInfo; 11] = [
     topic::FOLLOWER_STATE.info(),
     topic::MARKER.info(),
     topic::CARRIER_ESTIMATE.info(),
+    topic::CARRIER_TELEMETRY.info(),
     topic::VELOCITY_REFERENCE.info(),
     topic::RATE_THRUST.info(),
     topic::SUPERVISOR_COMMAND.info(),

@@ -7,6 +7,7 @@
 //! |---|---|---|---|---|
 //! | in | `follower_state` | FollowerState | ≈200 Hz | every one, polled: drained on each wake-up |
 //! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | every one; wakes the loop (age: capture → arrival) |
+//! | in | `carrier_telemetry` | CarrierTelemetry | the Carrier's telemetry (5–10 Hz), when the bridge has it | every one, polled: drained on each wake-up (age: validity → arrival) |
 //! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
 //!
 //! Follower states go into the filter's history (drained before the markers of the same
@@ -43,6 +44,7 @@ fn run(config: &Config) -> Result<()> {
     let mut ports = Ports::open(&bus, &graph::ESTIMATOR, config)?;
     let markers = ports.input(topic::MARKER)?;
     let states = ports.input(topic::FOLLOWER_STATE)?;
+    let telemetry = ports.input(topic::CARRIER_TELEMETRY)?;
     let mut estimates = ports.output(topic::CARRIER_ESTIMATE)?;
     ports.finish()?;
 
@@ -63,7 +65,7 @@ fn run(config: &Config) -> Result<()> {
 
     let mut last_status = None;
     let mut last_report_ns = now_ns();
-    let mut reported = (0, 0, 0, 0);
+    let mut reported = (0, 0, 0, 0, 0);
     loop {
         watchdog.kick();
         let wake = waiter.wait()?;
@@ -73,6 +75,10 @@ fn run(config: &Config) -> Result<()> {
         // states first: a marker of this wake-up needs the pose at its capture time
         while let Some(rx) = states.next()? {
             law.on_follower_state(&rx.sample);
+        }
+        while let Some(rx) = telemetry.next()? {
+            // a refusal is counted by the fusion (reported below)
+            let _ = law.on_telemetry(&rx.sample, now_ns());
         }
         let mut published = false;
         if wake.fired(on_marker) {
@@ -113,20 +119,27 @@ fn run(config: &Config) -> Result<()> {
             estimate.accepted,
             estimate.rejected,
             law.frames_without_marker(),
-            states.gate().counters().rejected() + markers.gate().counters().rejected(),
+            states.gate().counters().rejected()
+                + markers.gate().counters().rejected()
+                + telemetry.gate().counters().rejected(),
+            law.telemetry().counts().accepted,
         );
         if counts != reported && now - last_report_ns >= REPORT_EVERY_NS {
             eprintln!(
                 "{NAME}: markers accepted {}, rejected {:?}, frames without marker {}, \
-                 Follower states refused by the history {}; inputs: {} {:?}; {} {:?}",
+                 Follower states refused by the history {}; telemetry {:?}; inputs: {} {:?}; \
+                 {} {:?}; {} {:?}",
                 estimate.accepted,
                 estimate.rejected_by,
                 law.frames_without_marker(),
                 estimate.follower_samples_rejected,
+                law.telemetry().counts(),
                 states.gate().topic(),
                 states.gate().counters(),
                 markers.gate().topic(),
                 markers.gate().counters(),
+                telemetry.gate().topic(),
+                telemetry.gate().counters(),
             );
             reported = counts;
             last_report_ns = now;
