@@ -241,11 +241,20 @@ pub const VISION: ProcessSpec = ProcessSpec {
     summary: "vision: camera frames to ArUco marker measurements (Python, OpenCV)",
     runtime: Runtime::Python,
     role: Role::Flight,
-    inputs: &[InPort {
-        topic: CAMERA_FRAME,
-        options: SubscriberOptions::frames(),
-        max_age: MaxAge::Unlimited,
-    }],
+    inputs: &[
+        InPort {
+            topic: CAMERA_FRAME,
+            options: SubscriberOptions::frames(),
+            max_age: MaxAge::Unlimited,
+        },
+        // the attitude prior (IPPE disambiguation): drained once per frame by the extension's
+        // `follower_state_subscriber` (buffer 16, polled)
+        input(
+            FOLLOWER_STATE,
+            SubscriberOptions::lossless(16).polled(),
+            STATE_AGE,
+        ),
+    ],
     outputs: &[MARKER],
     after: &[],
     rate_hz: 30.0,
