@@ -528,27 +528,7 @@ mod tests {
     use super::*;
     use remora_core::Quat;
 
-    /// Deterministic xorshift64* with Box–Muller normals (no dependency).
-    struct Rng(u64);
-
-    impl Rng {
-        fn uniform(&mut self) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            let r = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-            ((r >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-
-        fn normal(&mut self) -> f64 {
-            let (u1, u2) = (self.uniform(), self.uniform());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        }
-
-        fn normal3(&mut self, sigma: f64) -> Vec3 {
-            Vec3::new(self.normal(), self.normal(), self.normal()) * sigma
-        }
-    }
+    use remora_testkit::Rng;
 
     /// Follower 2 m above the Carrier's path, moving in a straight line and rotating at a
     /// constant body rate (tilted, yawing): exactly what the history interpolates without error.
@@ -605,7 +585,7 @@ mod tests {
             est.push_follower(follower_at(now)).unwrap();
             while capture(k_next) + latency_s <= now {
                 let t = capture(k_next);
-                let mut m = observe(est, t, rng.normal3(noise_sigma));
+                let mut m = observe(est, t, rng.normal3::<Vec3>(noise_sigma));
                 m.position_camera_m = corrupt(k_next, m.position_camera_m);
                 results.push((k_next, est.fuse(&m)));
                 k_next += 1;
@@ -679,7 +659,7 @@ mod tests {
             3,
             |k, y| {
                 if outlier(k) {
-                    y + rng.normal3(1.0).normalize() * 1.5
+                    y + rng.normal3::<Vec3>(1.0).normalize() * 1.5
                 } else {
                     y
                 }
@@ -732,7 +712,7 @@ mod tests {
             while capture(k) + 0.05 <= now {
                 let c = cov(k);
                 let l = c.cholesky().expect("positive definite").l();
-                let mut m = observe(est, capture(k), l * rng.normal3(1.0));
+                let mut m = observe(est, capture(k), l * rng.normal3::<Vec3>(1.0));
                 let bad = outlier(k);
                 if let Some(d) = bad {
                     m.position_camera_m += d;
@@ -857,7 +837,7 @@ mod tests {
             let now = follower_time(i);
             est.push_follower(follower_at(now)).unwrap();
             while capture(k) <= last_capture_s && capture(k) + latency_s <= now {
-                let mut m = observe(&est, capture(k), rng.normal3(noise_sigma_m));
+                let mut m = observe(&est, capture(k), rng.normal3::<Vec3>(noise_sigma_m));
                 if naive {
                     m.capture_s += latency_s;
                 }
@@ -1167,11 +1147,11 @@ mod tests {
         for _ in 0..20 {
             let f = FollowerSample {
                 t_s: 0.0,
-                position_enu_m: rng.normal3(2.0),
-                velocity_enu_m_s: rng.normal3(1.0),
-                attitude: Quat::from_scaled_axis(rng.normal3(1.0)),
+                position_enu_m: rng.normal3::<Vec3>(2.0),
+                velocity_enu_m_s: rng.normal3::<Vec3>(1.0),
+                attitude: Quat::from_scaled_axis(rng.normal3::<Vec3>(1.0)),
             };
-            let x = rng.normal3(3.0);
+            let x = rng.normal3::<Vec3>(3.0);
             // WHEN H is compared with central differences of y(x_t)
             let h = cam.jacobian_position(&f);
             let eps = 1e-6;
@@ -1252,7 +1232,7 @@ mod tests {
                 let m = MarkerObservation {
                     capture_s: t,
                     position_camera_m: est.camera().measure(&follower(t), &carrier(t).0)
-                        + rng.normal3(sigma),
+                        + rng.normal3::<Vec3>(sigma),
                     covariance_camera_m2: Mat3::identity() * sigma * sigma,
                 };
                 let _ = est.fuse(&m);

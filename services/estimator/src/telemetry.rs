@@ -440,26 +440,7 @@ impl TelemetryFusion {
 mod tests {
     use super::*;
 
-    /// Deterministic xorshift64* with Box–Muller normals.
-    struct Rng(u64);
-
-    impl Rng {
-        fn uniform(&mut self) -> f64 {
-            self.0 ^= self.0 >> 12;
-            self.0 ^= self.0 << 25;
-            self.0 ^= self.0 >> 27;
-            let r = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-            ((r >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-
-        fn normal3(&mut self, sigma: f64) -> Vec3 {
-            let mut n = || {
-                let (u1, u2) = (self.uniform(), self.uniform());
-                (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-            };
-            Vec3::new(n(), n(), n()) * sigma
-        }
-    }
+    use remora_testkit::Rng;
 
     /// A Carrier on a line at 0.6 m/s.
     fn carrier(t: f64) -> (Vec3, Vec3) {
@@ -473,8 +454,8 @@ mod tests {
         let (p, v) = carrier(t);
         TelemetryFix {
             valid_s: t,
-            position_enu_m: p + BIAS + rng.normal3(1.0),
-            velocity_enu_m_s: v + rng.normal3(0.1),
+            position_enu_m: p + BIAS + rng.normal3::<Vec3>(1.0),
+            velocity_enu_m_s: v + rng.normal3::<Vec3>(0.1),
         }
     }
 

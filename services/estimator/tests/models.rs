@@ -12,26 +12,7 @@ use remora_estimator::{
     MarkerObservation, ModelKind, Rejection,
 };
 
-/// Deterministic xorshift64* with Box–Muller normals.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let r = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
-        ((r >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-
-    fn normal3(&mut self, sigma: f64) -> Vec3 {
-        let mut n = || {
-            let (u1, u2) = (self.uniform(), self.uniform());
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        };
-        Vec3::new(n(), n(), n()) * sigma
-    }
-}
+use remora_testkit::Rng;
 
 /// The design motions: position and velocity of the Carrier at t (ENU).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -134,8 +115,8 @@ fn run(
         f.push_follower(follower_at(motion, now)).unwrap();
         while capture(k) + 0.05 <= now {
             let t = capture(k);
-            let mut y =
-                f.camera().measure(&follower_at(motion, t), &motion.at(t).0) + rng.normal3(noise_m);
+            let mut y = f.camera().measure(&follower_at(motion, t), &motion.at(t).0)
+                + rng.normal3::<Vec3>(noise_m);
             if let Some(d) = outlier(k) {
                 y += d;
             }

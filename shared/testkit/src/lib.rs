@@ -6,9 +6,12 @@
 //!                                           lines, SIGTERM stop, a watchdog that SIGKILLs it
 //! bench::{CountingAllocator, Distribution}  heap allocations counted by a global allocator;
 //!                                           p50 / p99 / max of timed samples
+//! rng::Rng                                  deterministic uniform and normal draws
 //! ```
 
 pub mod bench;
 pub mod process;
+pub mod rng;
 
 pub use process::{Service, WATCHDOG, namespace};
+pub use rng::Rng;
