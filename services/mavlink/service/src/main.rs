@@ -9,6 +9,7 @@
 //! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
 //! | `supervisor_command` SupervisorCommand (the newest) | COMMAND_LONG DO_SET_MODE (offboard / hold; ArduPilot: LAND on land), COMPONENT_ARM_DISARM (PX4: disarm on land); ArduPilot: SET_MESSAGE_INTERVAL for the state streams |
 //! | `carrier_estimate` CarrierEstimate (the newest, polled on every wake-up) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
+//! | (the Carrier's own telemetry on the link: not decoded yet) | `carrier_telemetry` CarrierTelemetry: the port is open, nothing is published on it yet |
 //! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz; a mode change the autopilot acknowledged, COMMAND_ACK accepted, at once); HEARTBEAT (1 Hz) on the link |
 //!
 //! ```text
@@ -169,6 +170,10 @@ fn run(config: Config) -> Result<()> {
     let mut sent_pub = ports.output(topic::SETPOINT_SENT)?;
     // published by the receive thread from its own node
     ports.opened_elsewhere(topic::FOLLOWER_STATE)?;
+    // The graph's producer of the Carrier's telemetry; decoding the Carrier autopilot's
+    // messages from the link is not built yet, so nothing is published on it (the lockstep
+    // simulator delivers telemetry to the estimator directly).
+    let _carrier_telemetry = ports.output(topic::CARRIER_TELEMETRY)?;
     ports.finish()?;
 
     let shared = Arc::new(Shared {
