@@ -241,6 +241,27 @@ mod tests {
         )
     }
 
+    /// The marker as the camera at `capture_ns` sees it from `follower`, through `s`: accepted.
+    fn see_marker(
+        s: &mut EstimatorService,
+        camera: &CameraMount,
+        capture_ns: u64,
+        follower: Vec3,
+        carrier: Vec3,
+    ) {
+        let y = camera.measure(&follower_sample(&state(capture_ns, follower)), &carrier);
+        let m = MarkerMeasurement::detection(
+            Header::stamped(capture_ns, capture_ns),
+            0,
+            &y,
+            &Mat3::zeros(),
+            0.0,
+            0.0,
+            0,
+        );
+        assert!(matches!(s.on_marker(&m), MarkerOutcome::Accepted(_)));
+    }
+
     #[test]
     fn the_status_alone_before_initialisation_then_an_estimate_near_the_truth() {
         let params = EstimatorParams::default();
@@ -273,18 +294,7 @@ mod tests {
             assert!(s.on_follower_state(&state(t, follower)));
             if k % 7 == 6 {
                 let capture = t - 10 * MS;
-                let sample = follower_sample(&state(capture, follower));
-                let y = camera.measure(&sample, &carrier);
-                let m = MarkerMeasurement::detection(
-                    Header::stamped(capture, capture),
-                    0,
-                    &y,
-                    &Mat3::zeros(),
-                    0.0,
-                    0.0,
-                    0,
-                );
-                assert!(matches!(s.on_marker(&m), MarkerOutcome::Accepted(_)));
+                see_marker(&mut s, &camera, capture, follower, carrier);
                 last_capture = capture;
             }
         }
@@ -355,18 +365,7 @@ mod tests {
             let t = now + k * 5 * MS;
             assert!(s.on_follower_state(&state(t, follower)));
             if k % 7 == 6 {
-                let capture = t - 10 * MS;
-                let y = camera.measure(&follower_sample(&state(capture, follower)), &carrier);
-                let m = MarkerMeasurement::detection(
-                    Header::stamped(capture, capture),
-                    0,
-                    &y,
-                    &Mat3::zeros(),
-                    0.0,
-                    0.0,
-                    0,
-                );
-                assert!(matches!(s.on_marker(&m), MarkerOutcome::Accepted(_)));
+                see_marker(&mut s, &camera, t - 10 * MS, follower, carrier);
             }
             if k % 40 == 39 {
                 assert_eq!(s.on_telemetry(&telemetry(t - 200 * MS), t), Ok(()));
