@@ -1,6 +1,8 @@
 //! Lockstep simulator: the paper's runs land, campaigns are deterministic, and the command line
 //! reports bad input with the key.
 
+mod common;
+
 use remora::lockstep::{self, Setup};
 use remora::report::{CampaignReport, Outcome};
 use remora_config::{Config, Scenario};
@@ -14,9 +16,7 @@ fn scenario_path(name: &str) -> PathBuf {
 }
 
 fn setup(name: &str) -> Setup {
-    let scenario = Scenario::load(&scenario_path(name)).unwrap();
-    let config = scenario.config_over(&Config::default(), name).unwrap();
-    Setup::new(scenario, config)
+    common::setup(&scenario_path(name))
 }
 
 fn campaign(name: &str, runs: usize) -> CampaignReport {
@@ -293,16 +293,10 @@ fn a_carrier_never_in_view_ends_not_acquired_without_descent() {
     let s = setup("acquire-carrier-never-seen");
     let timeout = s.config.supervisor.acquire_timeout_s;
     let results = lockstep::campaign(&s, 1, 4, 2).unwrap();
+    // THEN handed back for not acquiring the marker, after the timeout, having held position:
+    // no descent
+    common::assert_not_acquired_without_descent(&results, timeout);
     for m in &results {
-        // THEN handed back for not acquiring the marker, after the timeout, having held
-        // position: no descent
-        assert_eq!(m.outcome, Outcome::Aborted, "{m:?}");
-        assert_eq!(m.reason, "not_acquired", "{m:?}");
-        assert!(
-            m.end_time_s > timeout && m.end_time_s < timeout + 1.0,
-            "{m:?}"
-        );
-        assert!(m.max_descent_speed_m_s < 0.05, "{m:?}");
         assert!(m.touchdown_offset_m.is_none() && m.ttl_s.is_none());
     }
     let r = CampaignReport::new(&s.scenario.name, 1, &results);

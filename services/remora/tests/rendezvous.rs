@@ -2,23 +2,17 @@
 //! fly the defaults, a rendezvous lands and never goes low on telemetry alone, its
 //! no-telemetry twin ends `not_acquired` without a crash.
 
-use remora::lockstep::{self, Setup};
+mod common;
+
+use common::setup;
+use remora::lockstep;
 use remora::report::{CampaignReport, Outcome};
-use remora_config::{Config, Scenario};
 use std::path::{Path, PathBuf};
 
 fn folder(sub: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../scenarios/rendezvous")
         .join(sub)
-}
-
-fn setup(path: &Path) -> Setup {
-    let scenario = Scenario::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let config = scenario
-        .config_over(&Config::default(), &path.display().to_string())
-        .unwrap();
-    Setup::new(scenario, config)
 }
 
 fn tomls(sub: &str) -> Vec<PathBuf> {
@@ -116,15 +110,7 @@ fn without_telemetry_the_twin_ends_not_acquired_and_never_crashes() {
     let s = setup(&folder("no-telemetry/hover-east-8m.toml"));
     let timeout = s.config.supervisor.acquire_timeout_s;
     let results = lockstep::campaign(&s, s.scenario.seed, 4, 2).unwrap();
-    for m in &results {
-        assert_eq!(m.outcome, Outcome::Aborted, "{m:?}");
-        assert_eq!(m.reason, "not_acquired", "{m:?}");
-        assert!(
-            m.end_time_s > timeout && m.end_time_s < timeout + 1.0,
-            "{m:?}"
-        );
-        assert!(m.max_descent_speed_m_s < 0.05, "{m:?}");
-    }
+    common::assert_not_acquired_without_descent(&results, timeout);
 }
 
 fn telemetry_loss(at_s: f64, duration_s: f64) -> remora_config::Fault {
