@@ -137,46 +137,91 @@ fn run() -> anyhow::Result<ExitCode> {
     }
 }
 
-fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
-    use lexopt::prelude::*;
-    let mut scenario_path: Option<PathBuf> = None;
-    let mut config_path: Option<PathBuf> = None;
-    let mut runs: usize = 1;
-    let mut seed: Option<u64> = None;
-    let mut json = false;
-    let mut trace_path: Option<PathBuf> = None;
-    let mut threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    while let Some(arg) = parser.next()? {
-        match arg {
-            Long("scenario") => scenario_path = Some(parser.value()?.into()),
-            Long("config") => config_path = Some(parser.value()?.into()),
-            Long("runs") => runs = parser.value()?.parse().context("--runs")?,
-            Long("seed") => seed = Some(parser.value()?.parse().context("--seed")?),
-            Long("threads") => threads = parser.value()?.parse().context("--threads")?,
-            Long("json") => json = true,
-            Long("trace") => trace_path = Some(parser.value()?.into()),
-            Long("help") | Short('h') => return help(SIM_USAGE),
-            other => return Err(unexpected(other, SIM_USAGE)),
+/// The options `sim` and `envelope` share: which scenario, over which configuration, how many
+/// runs from which seed, on how many threads.
+struct CampaignArgs {
+    scenario_path: Option<PathBuf>,
+    config_path: Option<PathBuf>,
+    runs: usize,
+    seed: Option<u64>,
+    threads: usize,
+}
+
+impl CampaignArgs {
+    fn new(runs: usize) -> Self {
+        Self {
+            scenario_path: None,
+            config_path: None,
+            runs,
+            seed: None,
+            threads: std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
         }
     }
-    let Some(scenario_path) = scenario_path else {
-        bail!("sim needs --scenario FILE\nusage:\n{SIM_USAGE}")
-    };
-    if runs == 0 {
-        bail!("--runs must be at least 1");
+
+    /// Takes the long option `--name` and its value if it is one of the shared options;
+    /// false if it is not.
+    fn take(&mut self, name: &str, parser: &mut lexopt::Parser) -> anyhow::Result<bool> {
+        use lexopt::ValueExt;
+        match name {
+            "scenario" => self.scenario_path = Some(parser.value()?.into()),
+            "config" => self.config_path = Some(parser.value()?.into()),
+            "runs" => self.runs = parser.value()?.parse().context("--runs")?,
+            "seed" => self.seed = Some(parser.value()?.parse().context("--seed")?),
+            "threads" => self.threads = parser.value()?.parse().context("--threads")?,
+            _ => return Ok(false),
+        }
+        Ok(true)
     }
-    let scenario = Scenario::load(&scenario_path)?;
-    let base = match &config_path {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+
+    /// The scenario, its path and the base configuration (`--config`, else the defaults);
+    /// refuses a missing `--scenario` or zero runs.
+    fn load(&self, command: &str, usage: &str) -> anyhow::Result<(Scenario, PathBuf, Config)> {
+        let Some(path) = self.scenario_path.clone() else {
+            bail!("{command} needs --scenario FILE\nusage:\n{usage}")
+        };
+        if self.runs == 0 {
+            bail!("--runs must be at least 1");
+        }
+        let scenario = Scenario::load(&path)?;
+        let base = match &self.config_path {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        Ok((scenario, path, base))
+    }
+}
+
+fn sim(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
+    use lexopt::prelude::*;
+    let mut args = CampaignArgs::new(1);
+    let mut json = false;
+    let mut trace_path: Option<PathBuf> = None;
+    while let Some(arg) = parser.next()? {
+        let name = match arg {
+            Long("json") => {
+                json = true;
+                continue;
+            }
+            Long("trace") => {
+                trace_path = Some(parser.value()?.into());
+                continue;
+            }
+            Long("help") | Short('h') => return help(SIM_USAGE),
+            Long(name) => name.to_string(),
+            other => return Err(unexpected(other, SIM_USAGE)),
+        };
+        if !args.take(&name, &mut parser)? {
+            return Err(unexpected(Long(&name), SIM_USAGE));
+        }
+    }
+    let (scenario, scenario_path, base) = args.load("sim", SIM_USAGE)?;
     let config = scenario.config_over(&base, &scenario_path.display().to_string())?;
-    let seed = seed.unwrap_or(scenario.seed);
+    let seed = args.seed.unwrap_or(scenario.seed);
     let name = scenario.name.clone();
     let setup = Setup::new(scenario, config);
-    let results = lockstep::campaign(&setup, seed, runs, threads)?;
+    let results = lockstep::campaign(&setup, seed, args.runs, args.threads)?;
     if let Some(path) = &trace_path {
         let (_, trace) = lockstep::run_traced(&setup, seed)?;
         std::fs::write(path, serde_json::to_string(&trace)?)
@@ -204,48 +249,33 @@ fn number_list(name: &str, text: &str) -> anyhow::Result<Vec<f64>> {
 
 fn envelope(mut parser: lexopt::Parser) -> anyhow::Result<ExitCode> {
     use lexopt::prelude::*;
-    let mut scenario_path: Option<PathBuf> = None;
-    let mut config_path: Option<PathBuf> = None;
+    let mut args = CampaignArgs::new(20);
     let mut out: Option<PathBuf> = None;
-    let mut runs: usize = 20;
-    let mut seed: Option<u64> = None;
     let (mut speeds, mut turns, mut winds) = (None, None, None);
-    let mut threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
     while let Some(arg) = parser.next()? {
-        match arg {
-            Long("scenario") => scenario_path = Some(parser.value()?.into()),
-            Long("config") => config_path = Some(parser.value()?.into()),
-            Long("out") => out = Some(parser.value()?.into()),
-            Long("runs") => runs = parser.value()?.parse().context("--runs")?,
-            Long("seed") => seed = Some(parser.value()?.parse().context("--seed")?),
-            Long("threads") => threads = parser.value()?.parse().context("--threads")?,
-            Long("speeds") => speeds = Some(number_list("--speeds", &parser.value()?.string()?)?),
-            Long("turn-rates") => {
-                turns = Some(number_list("--turn-rates", &parser.value()?.string()?)?)
-            }
-            Long("winds") => winds = Some(number_list("--winds", &parser.value()?.string()?)?),
+        let name = match arg {
             Long("help") | Short('h') => return help(ENVELOPE_USAGE),
+            Long(name) => name.to_string(),
             other => return Err(unexpected(other, ENVELOPE_USAGE)),
+        };
+        if args.take(&name, &mut parser)? {
+            continue;
+        }
+        match name.as_str() {
+            "out" => out = Some(parser.value()?.into()),
+            "speeds" => speeds = Some(number_list("--speeds", &parser.value()?.string()?)?),
+            "turn-rates" => turns = Some(number_list("--turn-rates", &parser.value()?.string()?)?),
+            "winds" => winds = Some(number_list("--winds", &parser.value()?.string()?)?),
+            _ => return Err(unexpected(Long(&name), ENVELOPE_USAGE)),
         }
     }
-    let Some(scenario_path) = scenario_path else {
-        bail!("envelope needs --scenario FILE\nusage:\n{ENVELOPE_USAGE}")
-    };
-    if runs == 0 {
-        bail!("--runs must be at least 1");
-    }
-    let scenario = Scenario::load(&scenario_path)?;
-    let base = match &config_path {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
+    let (scenario, scenario_path, base) = args.load("envelope", ENVELOPE_USAGE)?;
+    let (runs, threads) = (args.runs, args.threads);
     let mut axes = remora::envelope::Axes::around(&scenario);
     axes.speed_m_s = speeds.unwrap_or(axes.speed_m_s);
     axes.turn_rate_rad_s = turns.unwrap_or(axes.turn_rate_rad_s);
     axes.wind_m_s2 = winds.unwrap_or(axes.wind_m_s2);
-    let seed = seed.unwrap_or(scenario.seed);
+    let seed = args.seed.unwrap_or(scenario.seed);
     let dir = out.unwrap_or_else(|| PathBuf::from(format!("envelope-{}", scenario.name)));
     let origin = scenario_path.display().to_string();
     let map = remora::envelope::sweep(&scenario, &base, &origin, &axes, seed, runs, threads)?;
