@@ -289,7 +289,9 @@ pub fn message_interval(
     ))
 }
 
-fn command_long(
+/// COMMAND_LONG of `command` with parameters `p` (param1..7) to the autopilot of `params`
+/// (`target_system` / `target_component`).
+pub fn command_long(
     command: MavCmd,
     p: [f32; 7],
     params: &MavlinkParams,

@@ -21,7 +21,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use remora_config::{Config, Scenario};
 use remora_mavlink::encode::ardupilot::{BRAKE, GUIDED, LAND, LOITER};
 use remora_mavlink::mavlink::dialects::common::{
-    COMMAND_LONG_DATA, MavCmd, MavModeFlag, MavParamType, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
+    MavCmd, MavModeFlag, MavParamType, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
 };
 use remora_mavlink::{AutopilotKind, Link, MavMessage, MavlinkParams};
 use remora_mavlink_service::ardupilot_world::ShipParams;
@@ -122,20 +122,14 @@ fn param_set(name: &str, value: f32) -> MavMessage {
     })
 }
 
+/// COMMAND_LONG to ArduCopter (system 1, component 1: the defaults' target).
 fn command(cmd: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        command: cmd,
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
+    MavMessage::COMMAND_LONG(remora_mavlink::encode::command_long(
+        cmd,
+        p,
+        &MavlinkParams::default(),
+        0,
+    ))
 }
 
 fn set_mode(mode: u32) -> MavMessage {
