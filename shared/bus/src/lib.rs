@@ -69,6 +69,7 @@ mod names;
 mod pubsub;
 mod qos;
 pub mod sd_notify;
+pub mod stop;
 mod wait;
 
 pub use bus::{Bus, BusOptions, CleanupReport, remove_dead_nodes};

@@ -58,32 +58,6 @@ const RX_QUEUE: usize = 4096;
 const LOG_FIRST: u64 = 5;
 const LOG_EVERY: u64 = 1000;
 
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_signal: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-/// SIGINT and SIGTERM set [`STOP`]. Installed after every iceoryx2 object is created; nothing
-/// here waits on iceoryx2 (which would install its own handler).
-#[allow(unsafe_code)]
-fn install_signal_handlers() -> std::io::Result<()> {
-    for signal in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: `sa` is fully initialised (zeroed, then the mask emptied and the handler set);
-        // the handler only stores to an atomic, which is async-signal-safe.
-        let rc = unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(signal, &sa, std::ptr::null_mut())
-        };
-        if rc != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
-    Ok(())
-}
-
 /// Which state messages go out at `sitl.state_rate_hz`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum StateMessages {
@@ -308,7 +282,8 @@ fn run(
         .output(remora_msgs::topic::GROUND_TRUTH)
         .context("GroundTruth publisher")?;
     ports.finish()?;
-    install_signal_handlers().context("installing the SIGINT/SIGTERM handlers")?;
+    remora_bus::stop::install_stop_on_signals()
+        .context("installing the SIGINT/SIGTERM handlers")?;
 
     // receive thread: blocking recv (Link's UDP timeout lets it notice the stop flag)
     let (tx, rx) = mpsc::sync_channel::<(u64, MavHeader, MavMessage)>(RX_QUEUE);
@@ -319,7 +294,7 @@ fn run(
             .name("mavlink-rx".into())
             .spawn(move || -> u64 {
                 let mut full = 0;
-                while !quit.load(Ordering::Relaxed) && !STOP.load(Ordering::Relaxed) {
+                while !quit.load(Ordering::Relaxed) && !remora_bus::stop::stop_requested() {
                     match link.recv() {
                         Ok(Some((h, m))) => {
                             if tx.try_send((now_ns(), h, m)).is_err() {
@@ -380,7 +355,7 @@ fn run(
     let (mut actuation, _) = autopilot.tick(world.follower().state(), boot_ns);
     let mut setpoint_refusals: u64 = 0;
 
-    while !STOP.load(Ordering::Relaxed) {
+    while !remora_bus::stop::stop_requested() {
         tick += 1;
         let deadline = boot_ns + tick * period_ns;
         let before = now_ns();

@@ -36,7 +36,6 @@ use remora_msgs::{BodyTruth, Contact, GroundTruth, Header};
 use std::io::ErrorKind;
 use std::net::TcpListener;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -45,30 +44,6 @@ use remora_mavlink::encode::ardupilot::GUIDED;
 /// The ship simulator's system id (SIM_SHIP_SYSID default).
 const SHIP_SYSID: u8 = 17;
 const SIM_STATE_ID: u32 = 108;
-
-static STOP: AtomicBool = AtomicBool::new(false);
-
-extern "C" fn on_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::Relaxed);
-}
-
-#[allow(unsafe_code)]
-fn install_signal_handlers() -> std::io::Result<()> {
-    for signal in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: `sa` is fully initialised (zeroed, then the mask emptied and the handler set);
-        // the handler only stores to an atomic, which is async-signal-safe.
-        let rc = unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(signal, &sa, std::ptr::null_mut())
-        };
-        if rc != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
-    Ok(())
-}
 
 const OPTIONS: &[ExtraOption] = &[
     ExtraOption {
@@ -139,7 +114,8 @@ fn run(
     sim_state_hz: f64,
     ship: ShipParams,
 ) -> Result<()> {
-    install_signal_handlers().context("installing the SIGINT/SIGTERM handlers")?;
+    remora_bus::stop::install_stop_on_signals()
+        .context("installing the SIGINT/SIGTERM handlers")?;
     let params = MavlinkParams {
         endpoint: link_endpoint.to_string(),
         system_id: 255,
@@ -187,7 +163,7 @@ fn run(
     let mut touchdown = TouchdownDetector::default();
     let mut reported = Touchdown::None;
     let mut published = 0u64;
-    while !STOP.load(Ordering::Relaxed) {
+    while !remora_bus::stop::stop_requested() {
         let now = now_ns();
         if now >= next_request_ns {
             next_request_ns = now + 1_000_000_000;
@@ -330,7 +306,7 @@ fn param_set(name: &str, value: f32) -> MavMessage {
 /// Accepts ArduPilot's ship connection (again after a disconnect) and feeds its
 /// GLOBAL_POSITION_INT reports into `track`.
 fn ship_reader(listener: TcpListener, home: Origin, track: Arc<Mutex<ShipTrack>>) {
-    while !STOP.load(Ordering::Relaxed) {
+    while !remora_bus::stop::stop_requested() {
         let stream = match listener.accept() {
             Ok((s, from)) => {
                 eprintln!("{NAME}: ship connected from {from}");
@@ -349,7 +325,7 @@ fn ship_reader(listener: TcpListener, home: Origin, track: Arc<Mutex<ShipTrack>>
         let _ = stream.set_nonblocking(false);
         let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
         let mut reader = remora_mavlink::mavlink::MavlinkReader::new(stream);
-        while !STOP.load(Ordering::Relaxed) {
+        while !remora_bus::stop::stop_requested() {
             match reader.read_any_message::<MavMessage>() {
                 Ok((h, MavMessage::GLOBAL_POSITION_INT(g)))
                     if h.system_id == u32::from(SHIP_SYSID) =>
