@@ -164,11 +164,13 @@ pub struct LatencyReport {
 }
 
 /// The graph's topics every complete flight log has: every topic the recorder records
-/// (`graph::RECORDER.inputs`) but camera frames (only with a rendering camera).
+/// (`graph::RECORDER.inputs`) but camera frames (only with a rendering camera) and the
+/// `graph::CONDITIONAL_TOPICS` (only when their source exists).
 pub fn graph_hop_topics() -> impl Iterator<Item = &'static str> {
     remora_config::graph::RECORDER
         .input_topics()
         .filter(|t| *t != remora_msgs::TOPIC_CAMERA_FRAME)
+        .filter(|t| !remora_config::graph::CONDITIONAL_TOPICS.contains(t))
 }
 
 /// First publish time of each origin (capture) in a stream of (origin, publish) pairs.

@@ -325,6 +325,11 @@ pub const CONTROL: ProcessSpec = ProcessSpec {
     watchdog_s: WATCHDOG_S,
 };
 
+/// Topics that flow only when their source exists: the Carrier's own telemetry (a Carrier that
+/// sends it on the link; the bridge does not decode it yet). Every other topic flows in every
+/// flight; a flight without telemetry records none of these.
+pub const CONDITIONAL_TOPICS: &[&str] = &[remora_msgs::TOPIC_CARRIER_TELEMETRY];
+
 /// The recorder's inputs: every topic of [`TOPICS`], lossless (the service maximum: 64
 /// samples, 320 ms of a 200 Hz topic; camera frames 4), polled (no listener: the recorder
 /// drains them all every `remora_recorder::DRAIN_INTERVAL`, and no publisher spends a wake-up
