@@ -39,13 +39,7 @@ fn main() {
             .map(|n| n.get())
             .unwrap_or(1)
     );
-    for model in [
-        ModelKind::Cv,
-        ModelKind::Ca,
-        ModelKind::Ct,
-        ModelKind::Imm,
-        ModelKind::ImmCa,
-    ] {
+    for model in ModelKind::ALL {
         let mut f = CarrierFilter::new(EstimatorParams {
             model,
             ..EstimatorParams::default()

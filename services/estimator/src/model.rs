@@ -93,6 +93,21 @@ fn position_fix<const N: usize>(
     (x, p)
 }
 
+/// [`position_fix`] on the 9-state [p, v, a], the acceleration unknown with variance
+/// `accel_var_m2_s4` per axis.
+fn position_fix_with_acceleration(
+    position_enu_m: &Vec3,
+    position_var_m2: f64,
+    velocity_var_m2_s2: f64,
+    accel_var_m2_s4: f64,
+) -> (SVector<f64, 9>, SMatrix<f64, 9, 9>) {
+    let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
+    for i in 6..9 {
+        p[(i, i)] = accel_var_m2_s4;
+    }
+    (x, p)
+}
+
 /// Per-axis blocks of the exactly discretised continuous white-noise models: for a chain of
 /// `order` integrators driven by white noise of spectral density `q`, entry (i, j) of Q over
 /// `dt` (state order position, velocity[, acceleration]).
@@ -145,11 +160,12 @@ impl MotionModel<9> for ConstantAcceleration {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 9>, SMatrix<f64, 9, 9>) {
-        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
-        for i in 6..9 {
-            p[(i, i)] = self.initial_accel_var;
-        }
-        (x, p)
+        position_fix_with_acceleration(
+            position_enu_m,
+            position_var_m2,
+            velocity_var_m2_s2,
+            self.initial_accel_var,
+        )
     }
 }
 
@@ -329,11 +345,12 @@ impl MotionModel<9> for StraightWithAcceleration {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 9>, SMatrix<f64, 9, 9>) {
-        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
-        for i in 6..9 {
-            p[(i, i)] = self.accel_var;
-        }
-        (x, p)
+        position_fix_with_acceleration(
+            position_enu_m,
+            position_var_m2,
+            velocity_var_m2_s2,
+            self.accel_var,
+        )
     }
 }
 

@@ -35,6 +35,15 @@ pub enum ModelKind {
 }
 
 impl ModelKind {
+    /// Every model, in the order of the enum.
+    pub const ALL: [ModelKind; 5] = [
+        ModelKind::Cv,
+        ModelKind::Ca,
+        ModelKind::Ct,
+        ModelKind::Imm,
+        ModelKind::ImmCa,
+    ];
+
     /// The name used in configuration files.
     pub fn name(self) -> &'static str {
         match self {

@@ -148,13 +148,7 @@ fn run(
     }
 }
 
-const MODELS: [ModelKind; 5] = [
-    ModelKind::Cv,
-    ModelKind::Ca,
-    ModelKind::Ct,
-    ModelKind::Imm,
-    ModelKind::ImmCa,
-];
+const MODELS: [ModelKind; 5] = ModelKind::ALL;
 
 /// The motion each model is exact on.
 fn design_motions(model: ModelKind) -> &'static [Motion] {

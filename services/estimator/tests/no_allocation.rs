@@ -35,13 +35,7 @@ fn allocations() -> u64 {
 
 #[test]
 fn no_model_allocates_per_step() {
-    for model in [
-        ModelKind::Cv,
-        ModelKind::Ca,
-        ModelKind::Ct,
-        ModelKind::Imm,
-        ModelKind::ImmCa,
-    ] {
+    for model in ModelKind::ALL {
         // GIVEN a filter of this model (built: allocation allowed here)
         let mut f = CarrierFilter::new(EstimatorParams {
             model,
