@@ -35,6 +35,7 @@
 //! (Remark 9): [`CameraModel::min_visible_height_m`] (0.173 m with the defaults — above the
 //! paper's h_a = 0.15 m, so the last part of the descent is flown on prediction).
 
+use crate::delivery::{InFlight, RateClock, deliver_due};
 use crate::world::GroundTruth;
 use crate::{stream, stream_rng, v3};
 use rand::RngExt;
@@ -205,7 +206,11 @@ pub struct CameraMeasurement {
     pub truth_marker_camera_m: Vec3,
 }
 
-const TIME_EPS_S: f64 = 1e-9;
+impl InFlight for CameraMeasurement {
+    fn deliver_t_s(&self) -> f64 {
+        self.deliver_t_s
+    }
+}
 
 /// The camera model, with its own random generator and the frames in flight.
 #[derive(Debug, Clone)]
@@ -216,7 +221,7 @@ pub struct CameraModel {
     bias: Vec3,
     std: Vec3,
     focal_px: f64,
-    next_capture: u64,
+    capture_clock: RateClock,
     rng: ChaCha8Rng,
     in_flight: VecDeque<CameraMeasurement>,
 }
@@ -238,7 +243,7 @@ impl CameraModel {
             bias: v3(params.bias_enu_m),
             std: v3(params.noise_std_enu_m),
             focal_px: 0.5 * w / (0.5 * params.horizontal_fov_deg.to_radians()).tan(),
-            next_capture: 0,
+            capture_clock: RateClock::default(),
             rng,
             in_flight: VecDeque::with_capacity(capacity),
         }
@@ -337,18 +342,10 @@ impl CameraModel {
     /// (see the module doc).
     pub fn sample(&mut self, truth: &GroundTruth) -> Option<CameraMeasurement> {
         let t = truth.time_s;
-        if t + TIME_EPS_S >= self.next_capture as f64 / self.params.rate_hz {
-            self.next_capture = ((t + TIME_EPS_S) * self.params.rate_hz).floor() as u64 + 1;
+        if self.capture_clock.due(t, self.params.rate_hz) {
             self.capture(truth);
         }
-        if self
-            .in_flight
-            .front()
-            .is_some_and(|m| m.deliver_t_s <= t + TIME_EPS_S)
-        {
-            return self.in_flight.pop_front();
-        }
-        None
+        deliver_due(&mut self.in_flight, t)
     }
 
     fn capture(&mut self, truth: &GroundTruth) {

@@ -25,6 +25,7 @@ pub mod autopilot;
 pub mod autopilot_wire;
 pub mod camera;
 pub mod carrier;
+mod delivery;
 pub mod follower;
 pub mod position_hold;
 pub mod telemetry;

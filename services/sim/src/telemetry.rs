@@ -7,6 +7,7 @@
 //! Randomness: its own stream ([`crate::stream::TELEMETRY`]), so adding telemetry to a
 //! scenario does not change its wind or camera draws.
 
+use crate::delivery::{InFlight, RateClock, deliver_due};
 use crate::world::GroundTruth;
 use crate::{stream, stream_rng, v3};
 use rand::RngExt;
@@ -75,13 +76,17 @@ pub struct TelemetrySample {
     pub velocity_m_s: Vec3,
 }
 
-const TIME_EPS_S: f64 = 1e-9;
+impl InFlight for TelemetrySample {
+    fn deliver_t_s(&self) -> f64 {
+        self.deliver_t_s
+    }
+}
 
 /// The telemetry source with its generator and the fixes in flight.
 #[derive(Debug, Clone)]
 pub struct TelemetryModel {
     params: TelemetryParams,
-    next_fix: u64,
+    fix_clock: RateClock,
     rng: ChaCha8Rng,
     in_flight: VecDeque<TelemetrySample>,
 }
@@ -91,7 +96,7 @@ impl TelemetryModel {
     pub fn new(params: &TelemetryParams, seed: u64) -> Self {
         Self {
             params: *params,
-            next_fix: 0,
+            fix_clock: RateClock::default(),
             rng: stream_rng(seed, stream::TELEMETRY),
             in_flight: VecDeque::new(),
         }
@@ -101,8 +106,7 @@ impl TelemetryModel {
     /// any.
     pub fn sample(&mut self, truth: &GroundTruth) -> Option<TelemetrySample> {
         let t = truth.time_s;
-        if t + TIME_EPS_S >= self.next_fix as f64 / self.params.rate_hz {
-            self.next_fix = ((t + TIME_EPS_S) * self.params.rate_hz).floor() as u64 + 1;
+        if self.fix_clock.due(t, self.params.rate_hz) {
             let u: f64 = self.rng.random();
             let mut n = || -> f64 { self.rng.sample(StandardNormal) };
             let np = Vec3::new(n(), n(), n());
@@ -118,14 +122,7 @@ impl TelemetryModel {
                 });
             }
         }
-        if self
-            .in_flight
-            .front()
-            .is_some_and(|m| m.deliver_t_s <= t + TIME_EPS_S)
-        {
-            return self.in_flight.pop_front();
-        }
-        None
+        deliver_due(&mut self.in_flight, t)
     }
 }
 
