@@ -38,6 +38,10 @@ SMALL_CELL_PX = 4.0
 INK_QUANTILE = 0.15
 #: Samples along a profile.
 PROFILE_SAMPLES = 25
+#: A sample at or above this grey level may be clipped (8-bit sensor).
+CLIP_LEVEL = 254.0
+#: The quiet zone is taken as clipped when more than this fraction of its samples are.
+CLIPPED_FRACTION = 0.25
 
 
 
@@ -79,6 +83,112 @@ def distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarr
     return img.reshape(-1, 2)
 
 
+def _crossings(prof: np.ndarray, o: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """(profiles, levels) offsets where each profile rises through each level (linear between
+    samples), NaN where it crosses it not exactly once."""
+    f = prof[:, None, :] - levels[None, :, None]  # (m, K, samples)
+    up = (f[..., :-1] < 0) & (f[..., 1:] >= 0)
+    idx = np.argmax(up, axis=2)
+    f0 = np.take_along_axis(f, idx[..., None], 2)[..., 0]
+    f1 = np.take_along_axis(f, idx[..., None] + 1, 2)[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = o[0] + (idx + f0 / (f0 - f1)) * (o[1] - o[0])
+    return np.where(up.sum(axis=2) == 1, x, np.nan)
+
+
+def _phi(z: np.ndarray) -> np.ndarray:
+    """The standard normal CDF (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7)."""
+    x = np.abs(z) / np.sqrt(2.0)
+    t = 1.0 / (1.0 + 0.3275911 * x)
+    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
+    erf = 1.0 - poly * np.exp(-x * x)
+    return 0.5 * (1.0 + np.sign(z) * erf)
+
+
+def _fit_step(t: np.ndarray, u: np.ndarray, v: np.ndarray, par: np.ndarray, iterations: int = 25) -> np.ndarray | None:
+    """Levenberg–Marquardt fit of v ≈ D + A Φ((t − e − k u) / σ), `par` = (D, A, σ, e, k) the
+    start and the result (None if not finite). A clipped pixel (v ≥ ``CLIP_LEVEL``) only says the
+    level there is at least the clip: it adds a residual where the model falls below it."""
+    clip = v >= CLIP_LEVEL
+
+    def model(p):
+        z = (t - p[3] - p[4] * u) / p[2]
+        r = v - (p[0] + p[1] * _phi(z))
+        r[clip] = np.maximum(r[clip], 0.0)
+        return z, r
+
+    z, r = model(par)
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(iterations):
+        pdf = np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi)
+        g = par[1] * pdf / par[2]
+        jac = np.column_stack([np.ones_like(z), _phi(z), -g * z, -g, -g * u])
+        jac[clip & (r == 0.0)] = 0.0
+        jtj, jtr = jac.T @ jac, jac.T @ r
+        while True:
+            step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-9), jtr)
+            cand = par + step
+            if cand[2] > 0.1:
+                z_c, r_c = model(cand)
+                c = float(r_c @ r_c)
+                if c < cost:
+                    break
+            lam *= 10.0
+            if lam > 1e6:
+                return par if np.all(np.isfinite(par)) else None
+        par, z, r, done = cand, z_c, r_c, cost - c < 1e-6 * cost
+        cost, lam = c, lam * 0.1
+        if done:
+            break
+    return par if np.all(np.isfinite(par)) else None
+
+
+def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] | None:
+    """Per side, the grey level its profiles cross at the true edge when the quiet zone
+    saturates (more than ``CLIPPED_FRACTION`` of the sides' outer samples at ``CLIP_LEVEL`` or
+    above); None when it does not (or a fit below fails).
+
+    A clipped paper level moves the half-way level down and the crossings inward (measured on
+    the tuning renders: corners 0.26 px inside at 2 m QVGA with a 1.2–1.35 exposure gain, range
+    +3.6 cm). The unclipped step is recovered from the pixels below the clip: the pixels of the
+    band the profiles cover (the side's middle, ``SIDE_SPAN``) are fitted as a blurred straight
+    edge, level = D + A Φ((t − e − k s) / σ) with t, s the pixel centre's offsets across and
+    along the side (Gauss–Newton on D, A, σ, e, k; a Gaussian point spread stands for the optics
+    blur and the pixel area); the true edge crosses D + A / 2."""
+    outer = np.concatenate([x[5][:, -(PROFILE_SAMPLES // 4) :].ravel() for x in sides])
+    if np.mean(outer >= CLIP_LEVEL) <= CLIPPED_FRACTION:
+        return None
+    h, w = gray.shape[:2]
+    out = []
+    for a, d, n, s, o, prof, dark, light, _ in sides:
+        d0 = dark if ink is None else ink
+        corners = [a + s[0] * d + o[0] * n, a + s[-1] * d + o[0] * n, a + s[-1] * d + o[-1] * n, a + s[0] * d + o[-1] * n]
+        box = np.array(corners)
+        x0, y0 = np.maximum(np.floor(box.min(axis=0)).astype(int), 0)
+        x1, y1 = np.minimum(np.ceil(box.max(axis=0)).astype(int), [w - 1, h - 1])
+        xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
+        q = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64) - a
+        t, u = q @ n, q @ d
+        v = gray[ys.ravel(), xs.ravel()].astype(np.float64)
+        use = (t >= o[0]) & (t <= o[-1]) & (u >= s[0]) & (u <= s[-1])
+        t, u, v = t[use], u[use] - 0.5 * (s[0] + s[-1]), v[use]
+        if len(v) < 8:
+            return None
+        half = 0.5 * (d0 + light)
+        x_half = _crossings(prof, o, np.array([half]))[:, 0]
+        if not np.any(np.isfinite(x_half)):
+            return None
+        par = _fit_step(t, u, v, np.array([d0, 2.0 * (half - d0), 0.8, float(np.nanmedian(x_half)), 0.0]))
+        if par is None:
+            return None
+        level = par[0] + 0.5 * par[1]
+        if not (half - 1.0 <= level < CLIP_LEVEL - 2.0):
+            return None
+        out.append(float(level))
+    return out
+
+
 def _edges(gray, c, cells, k, dist):
     h, w = gray.shape[:2]
     centre = c.mean(axis=0)
@@ -115,6 +225,8 @@ def _edges(gray, c, cells, k, dist):
     # INK_QUANTILE (its black cells), the paper the lightest side level.
     ink = min(x[6] for x in sides)
     paper = max(x[7] for x in sides)
+    small = min(x[8] for x in sides) < SMALL_CELL_PX
+    clipped = _clipped_levels(gray, sides, ink if small else None)
     if min(x[8] for x in sides) < SMALL_CELL_PX:
         x0, y0 = np.floor(c.min(axis=0)).astype(int)
         x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1
@@ -124,9 +236,11 @@ def _edges(gray, c, cells, k, dist):
         if inside.size:
             ink = min(ink, _quantile(inside.astype(np.float64), INK_QUANTILE))
     lines = []
-    for a, d, n, s, o, prof, dark, light, cell in sides:
+    for j, (a, d, n, s, o, prof, dark, light, cell) in enumerate(sides):
         if cell < SMALL_CELL_PX:
             dark, light = ink, paper
+        if clipped is not None:
+            light = 2.0 * clipped[j] - dark  # half-way = the fitted step's middle
         if light - dark < 20.0:
             return None
         f = (prof - dark) / (light - dark) - 0.5  # < 0 inside, > 0 outside
