@@ -105,31 +105,43 @@ def _phi(z: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.sign(z) * erf)
 
 
-def _fit_step(t: np.ndarray, u: np.ndarray, v: np.ndarray, par: np.ndarray, iterations: int = 25) -> np.ndarray | None:
-    """Levenberg–Marquardt fit of v ≈ D + A Φ((t − e − k u) / σ), `par` = (D, A, σ, e, k) the
-    start and the result (None if not finite). A clipped pixel (v ≥ ``CLIP_LEVEL``) only says the
-    level there is at least the clip: it adds a residual where the model falls below it."""
+def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | None:
+    """Levenberg–Marquardt fit of the pixels of every side j, v ≈ D + A Φ((t − e_j − k_j u) /
+    σ_j): one ink level D and step A for the marker, each side its blur σ_j (motion blur is
+    directional) and line e_j + k_j u. `bands`: per side (t, u, v), the pixel centres' offsets
+    across and along the side (px) and their grey levels; `start`: (D, A, σ_0.., e_0.., k_0..).
+    A clipped pixel (v ≥ ``CLIP_LEVEL``) only says the level there is at least the clip: it adds a
+    residual where the model falls below it. None if the result is not finite."""
+    m = len(bands)
+    side = np.concatenate([np.full(len(b[0]), j) for j, b in enumerate(bands)])
+    t, u, v = (np.concatenate([b[i] for b in bands]) for i in range(3))
     clip = v >= CLIP_LEVEL
+    rows = np.arange(len(v))
 
     def model(p):
-        z = (t - p[3] - p[4] * u) / p[2]
+        z = (t - p[2 + m + side] - p[2 + 2 * m + side] * u) / p[2 + side]
         r = v - (p[0] + p[1] * _phi(z))
         r[clip] = np.maximum(r[clip], 0.0)
         return z, r
 
+    par = start.astype(np.float64).copy()
     z, r = model(par)
     cost = float(r @ r)
     lam = 1e-3
     for _ in range(iterations):
-        pdf = np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi)
-        g = par[1] * pdf / par[2]
-        jac = np.column_stack([np.ones_like(z), _phi(z), -g * z, -g, -g * u])
+        g = par[1] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / par[2 + side]
+        jac = np.zeros((len(v), 2 + 3 * m))
+        jac[:, 0] = 1.0
+        jac[:, 1] = _phi(z)
+        jac[rows, 2 + side] = -g * z
+        jac[rows, 2 + m + side] = -g
+        jac[rows, 2 + 2 * m + side] = -g * u
         jac[clip & (r == 0.0)] = 0.0
         jtj, jtr = jac.T @ jac, jac.T @ r
         while True:
             step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-9), jtr)
             cand = par + step
-            if cand[2] > 0.1:
+            if np.all(cand[2 : 2 + m] > 0.1):
                 z_c, r_c = model(cand)
                 c = float(r_c @ r_c)
                 if c < cost:
@@ -147,24 +159,23 @@ def _fit_step(t: np.ndarray, u: np.ndarray, v: np.ndarray, par: np.ndarray, iter
 def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] | None:
     """Per side, the grey level its profiles cross at the true edge when the quiet zone
     saturates (more than ``CLIPPED_FRACTION`` of the sides' outer samples at ``CLIP_LEVEL`` or
-    above); None when it does not (or a fit below fails).
+    above); None when it does not (or the fit below fails).
 
     A clipped paper level moves the half-way level down and the crossings inward (measured on
     the tuning renders: corners 0.26 px inside at 2 m QVGA with a 1.2–1.35 exposure gain, range
-    +3.6 cm). The unclipped step is recovered from the pixels below the clip: the pixels of the
-    band the profiles cover (the side's middle, ``SIDE_SPAN``) are fitted as a blurred straight
-    edge, level = D + A Φ((t − e − k s) / σ) with t, s the pixel centre's offsets across and
-    along the side (Gauss–Newton on D, A, σ, e, k; a Gaussian point spread stands for the optics
-    blur and the pixel area); the true edge crosses D + A / 2."""
+    +3.6 cm). The unclipped step is recovered from the pixels: those of the band each side's
+    profiles cover (its middle, ``SIDE_SPAN``) are fitted together as blurred straight edges
+    (``_fit_steps``; a Gaussian point spread stands for the optics blur and the pixel area, the
+    clipped pixels as lower bounds); the true edge crosses D + A / 2. The profiles are then
+    crossed at that level as in the unclipped case."""
     outer = np.concatenate([x[5][:, -(PROFILE_SAMPLES // 4) :].ravel() for x in sides])
     if np.mean(outer >= CLIP_LEVEL) <= CLIPPED_FRACTION:
         return None
     h, w = gray.shape[:2]
-    out = []
+    bands, sigma0, e0, half = [], [], [], []
     for a, d, n, s, o, prof, dark, light, _ in sides:
         d0 = dark if ink is None else ink
-        corners = [a + s[0] * d + o[0] * n, a + s[-1] * d + o[0] * n, a + s[-1] * d + o[-1] * n, a + s[0] * d + o[-1] * n]
-        box = np.array(corners)
+        box = np.array([a + s[0] * d + o[0] * n, a + s[-1] * d + o[0] * n, a + s[-1] * d + o[-1] * n, a + s[0] * d + o[-1] * n])
         x0, y0 = np.maximum(np.floor(box.min(axis=0)).astype(int), 0)
         x1, y1 = np.minimum(np.ceil(box.max(axis=0)).astype(int), [w - 1, h - 1])
         xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
@@ -172,21 +183,24 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
         t, u = q @ n, q @ d
         v = gray[ys.ravel(), xs.ravel()].astype(np.float64)
         use = (t >= o[0]) & (t <= o[-1]) & (u >= s[0]) & (u <= s[-1])
-        t, u, v = t[use], u[use] - 0.5 * (s[0] + s[-1]), v[use]
-        if len(v) < 8:
+        if use.sum() < 8:
             return None
-        half = 0.5 * (d0 + light)
-        x_half = _crossings(prof, o, np.array([half]))[:, 0]
+        half.append(0.5 * (d0 + light))
+        x_half = _crossings(prof, o, np.array([half[-1]]))[:, 0]
         if not np.any(np.isfinite(x_half)):
             return None
-        par = _fit_step(t, u, v, np.array([d0, 2.0 * (half - d0), 0.8, float(np.nanmedian(x_half)), 0.0]))
-        if par is None:
-            return None
-        level = par[0] + 0.5 * par[1]
-        if not (half - 1.0 <= level < CLIP_LEVEL - 2.0):
-            return None
-        out.append(float(level))
-    return out
+        bands.append((t[use], u[use] - 0.5 * (s[0] + s[-1]), v[use]))
+        sigma0.append(0.8)
+        e0.append(float(np.nanmedian(x_half)))
+    d0 = min(x[6] for x in sides) if ink is None else ink
+    start = np.array([d0, 2.0 * (min(half) - d0)] + sigma0 + e0 + [0.0] * len(sides))
+    par = _fit_steps(bands, start)
+    if par is None:
+        return None
+    level = par[0] + 0.5 * par[1]
+    if not (max(half) - 1.0 <= level < CLIP_LEVEL - 2.0):
+        return None
+    return [float(level)] * len(sides)
 
 
 def _edges(gray, c, cells, k, dist):

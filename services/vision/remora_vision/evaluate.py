@@ -92,6 +92,7 @@ class Cell:
     detected: int = 0
     errors: list = field(default_factory=list)  # (3,) per detection
     nees: list = field(default_factory=list)  # eᵀ Σ⁻¹ e per detection
+    variances: list = field(default_factory=list)  # (3,) diagonal of the published Σ, m²
     false_poses: int = 0
     ambiguous: int = 0
 
@@ -109,6 +110,7 @@ class Cell:
         self.detected += other.detected
         self.errors.extend(other.errors)
         self.nees.extend(other.nees)
+        self.variances.extend(other.variances)
         self.false_poses += other.false_poses
         self.ambiguous += other.ambiguous
 
@@ -190,6 +192,9 @@ def markdown(result: dict) -> str:
 HELD_OUT_HEIGHTS_M = (0.3, 0.4, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0)
 HELD_OUT_BANDS_M = ((0.3, 0.5), (0.75, 1.0), (1.25, 1.5), (1.75, 2.0), (2.5, 3.0))
 HELD_OUT_SEED = 1000
+#: 95 % quantile of χ² with 3 degrees of freedom: a consistent covariance has 95 % of the
+#: detections' eᵀ Σ⁻¹ e below it.
+CHI2_3_95 = 7.815
 
 
 def _turned(v: np.ndarray, rng, max_deg: float) -> np.ndarray:
@@ -234,6 +239,7 @@ def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, 
             cell.false_poses += 1  # reported as a confident pose, and wrong
         cell.errors.append(e)
         cell.nees.append(float(e @ np.linalg.solve(det.covariance_camera_m2, e)))
+        cell.variances.append(np.diag(det.covariance_camera_m2).copy())
     return cell
 
 
@@ -264,10 +270,11 @@ def nested_grid(frames: int = 10, seed: int = HELD_OUT_SEED):
 
 def held_out_markdown(result: dict, bands=HELD_OUT_BANDS_M) -> str:
     """The Table I analog: μ, σ per axis and height band, per resolution, plus detection, false
-    poses, ambiguous flags and the NEES."""
+    poses, ambiguous flags, the NEES, the share of detections within the χ²₃ 95 % bound and the
+    published standard deviations (RMS over the detections of √Σ_ii)."""
     names = {320: "QVGA", 640: "VGA"}
-    lines = ["| resolution | heights [m] | frames | detected | false poses | ambiguous | μ_x, σ_x [cm] | μ_y, σ_y [cm] | μ_z, σ_z [cm] | NEES (3 = consistent) |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| resolution | heights [m] | frames | detected | false poses | ambiguous | μ_x, σ_x [cm] | μ_y, σ_y [cm] | μ_z, σ_z [cm] | NEES (3 = consistent) | NEES ≤ 7.81 (95 % if consistent) | published σ_x, σ_y, σ_z [cm] |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for (w, h), cells in result.items():
         for lo, hi in list(bands) + [(min(hm for hm, _ in cells), max(hm for hm, _ in cells))]:
             c = Cell()
@@ -277,7 +284,10 @@ def held_out_markdown(result: dict, bands=HELD_OUT_BANDS_M) -> str:
             mu, sd = 100 * c.mean(), 100 * c.std()
             axes = " | ".join(f"{mu[i]:+.2f}, {sd[i]:.2f}" for i in range(3))
             nees = float(np.mean(c.nees)) if c.nees else float("nan")
-            lines.append(f"| {names.get(w, f'{w}×{h}')} {w}×{h} | {lo:g}–{hi:g} | {c.frames} | {100 * c.rate():.1f} % | {c.false_poses} | {c.ambiguous} | {axes} | {nees:.2f} |")
+            inside = 100 * float(np.mean(np.asarray(c.nees) <= CHI2_3_95)) if c.nees else float("nan")
+            pub = 100 * np.sqrt(np.mean(c.variances, axis=0)) if c.variances else np.full(3, np.nan)
+            lines.append(f"| {names.get(w, f'{w}×{h}')} {w}×{h} | {lo:g}–{hi:g} | {c.frames} | {100 * c.rate():.1f} % | {c.false_poses} | {c.ambiguous} | {axes} | {nees:.2f} | {inside:.0f} % | "
+                         + ", ".join(f"{x:.2f}" for x in pub) + " |")
     return "\n".join(lines) + "\n"
 
 

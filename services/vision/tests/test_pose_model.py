@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from remora_vision import corners as corners_mod
 from remora_vision import evaluate, geometry
 from remora_vision.corners import edge_corners
 from remora_vision.detector import FLAG_AT_BORDER, Detector
@@ -51,6 +52,37 @@ def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
     assert np.mean(aruco) < -0.12, np.mean(aruco)
     assert abs(np.mean(edges)) < 0.03, np.mean(edges)
     assert np.std(edges) < np.std(aruco)
+
+
+def test_edge_corners_stay_unbiased_when_the_white_clips(monkeypatch):
+    # GIVEN renders at 1.75-2 m QVGA with an exposure gain of 1.3: the quiet zone (paper 240)
+    # clips at 255, the half-way level between ink and the clipped paper is too low
+    r, det, rng = _setup(seed=24)
+    k, dist = r.k, r.dist
+    fitted, half_way, clipped = [], [], []
+    for hm in (1.75, 2.0):
+        for _ in range(8):
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose, gain=1.3)
+            corners, ids, _ = det._find(img, None)
+            assert ids is not None and len(ids) == 1
+            c = corners[0].reshape(4, 2).astype(np.float64)
+            truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
+            x0, y0 = np.floor(c.min(axis=0)).astype(int) - 2
+            x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 3
+            clipped.append(np.mean(img[y0:y1, x0:x1] >= 255))  # the marker and its quiet zone
+            # WHEN the edge corners are located with the clipped-step fit and without it
+            found = edge_corners(img, c, 6, k, dist)
+            assert found is not None
+            fitted.extend(_radial(found[0], truth))
+            with monkeypatch.context() as m:
+                m.setattr(corners_mod, "_clipped_levels", lambda *a: None)
+                plain = edge_corners(img, c, 6, k, dist)
+            half_way.extend(_radial(plain[0], truth))
+    assert np.mean(clipped) > 0.3, np.mean(clipped)  # the paper is saturated
+    # THEN the plain half-way corners lie inside (range long), the fitted ones do not
+    assert np.mean(half_way) < -0.15, np.mean(half_way)
+    assert abs(np.mean(fitted)) < 0.05, np.mean(fitted)
 
 
 def test_range_is_unbiased_within_a_centimetre():
