@@ -47,7 +47,8 @@ CLIPPED_FRACTION = 0.25
 
 def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2):
     """(corners (4, 2) in undistorted pixels (camera matrix `k`), same order as `corners_px`;
-    their standard deviation per coordinate, px), or None if an edge cannot be located (too
+    their standard deviation per coordinate, px; whether the quiet zone was clipped and the
+    crossing level came from ``_clipped_levels``), or None if an edge cannot be located (too
     small, no contrast, a side leaving the image). `corners_px`: distorted image corners of one
     marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits). The
     profiles of the first pass are centred on ArUco's sides (≈ 0.2–0.4 px inside), those of the
@@ -62,9 +63,9 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
         found = _edges(gray, c, cells, k, dist)
         if found is None:
             return None
-        und, sigma = found
+        und, sigma, clipped = found
         c = distort(und, k, dist)
-    return und, sigma
+    return und, sigma, clipped
 
 
 def _quantile(x: np.ndarray, q: float) -> float:
@@ -288,4 +289,4 @@ def _edges(gray, c, cells, k, dist):
         if abs(np.linalg.det(a_mat)) < 1e-3:
             return None
         out[i] = np.linalg.solve(a_mat, [d1, d2])
-    return out, sigma
+    return out, sigma, clipped is not None

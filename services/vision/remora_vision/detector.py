@@ -77,6 +77,9 @@ class Detection:
     marker_corners_px: np.ndarray = field(default_factory=lambda: np.zeros((4, 2)))
     #: the region the marker was found in, (x0, y0, x1, y1) px, x1/y1 exclusive
     roi_px: tuple = (0, 0, 0, 0)
+    #: the marker's quiet zone was clipped (its edges from the clipped-step fit, the covariance
+    #: widened along the line of sight by ``scale_covariance``)
+    clipped: bool = False
 
 
 @dataclass
@@ -93,10 +96,17 @@ class DetectorStats:
 # Shortest candidate perimeter, as a fraction of the frame's larger side (OpenCV's default: 0.03).
 MIN_PERIMETER_RATE = 0.02
 #: Corner noise floor (px, per coordinate) of the covariance, added to the corners' own scatter
-#: (the edge fit's): what that scatter does not see — the corner bias a saturated white leaves
-#: (≈ 0.05 px, see corners.py), blur and noise beyond the fit's. Chosen on the tuning seeds'
-#: NEES (clean renders ≈ 0.5, harsh ones ≈ 6: conservative where it can be), not the held-out grid's.
-CORNER_SIGMA_PX = 0.1
+#: (the edge fit's): what that scatter does not see — the errors along a side that the fitted
+#: line shares (blur, the bit pattern beside the border), 0.01–0.03 px on unclipped renders.
+#: Chosen on the tuning seeds' NEES with ``CLIPPED_SCALE_SIGMA_PX`` (3, 21: mean 1.5 QVGA, 1.7 VGA
+#: unclipped; 0.6–3.8 per band), not the held-out grid's.
+CORNER_SIGMA_PX = 0.03
+#: Standard deviation (px, along the diagonals) of the corners' common shift when the quiet zone
+#: clips (``corners._clipped_levels``: the fitted step's middle level is uncertain, and all four
+#: sides share it; measured 0.04–0.19 px by height on the tuning seeds). Chosen with
+#: ``CORNER_SIGMA_PX`` on the tuning seeds' NEES (clipped: mean 2.4 QVGA, 1.8 VGA), not the
+#: held-out grid's.
+CLIPPED_SCALE_SIGMA_PX = 0.08
 #: Contour-to-polygon tolerance, a fraction of the contour's perimeter (OpenCV's default: 0.03).
 POLYGON_ACCURACY_RATE = 0.06
 #: Rejected candidates template-decoded per search when ArUco found no layout marker.
@@ -248,20 +258,21 @@ class Detector:
         return cv2.undistortPoints(pts.reshape(-1, 1, 2), self._k, self._d, P=self._k).reshape(-1, 2)
 
     def _corners(self, gray: np.ndarray, img: np.ndarray):
-        """(undistorted corners of one marker, their σ per coordinate in px or None): from its
-        edges, else ArUco's undistorted (σ then from the pose's residuals)."""
+        """(undistorted corners of one marker, their σ per coordinate in px or None, clipped):
+        from its edges, else ArUco's undistorted (σ then from the pose's residuals). `clipped`:
+        the quiet zone saturated and the edges came from the clipped-step fit."""
         found = edge_corners(gray, img, self._cells, self._k, self._d)
-        return found if found is not None else (self._undistort(img), None)
+        return found if found is not None else (self._undistort(img), None, False)
 
     def _pose(self, gray, found, w: int, h: int, used_roi: bool, expected_normal) -> Detection | None:
         best = None
         und_of = {}
         for marker_id, img in found:
             marker = self._ids[marker_id]
-            und, sigma = self._corners(gray, img)
+            und, sigma, clipped = self._corners(gray, img)
             area = cv2.contourArea(img.astype(np.float32))
             if marker_id not in und_of or area > und_of[marker_id][0]:
-                und_of[marker_id] = (area, img, und, sigma)
+                und_of[marker_id] = (area, img, und, sigma, clipped)
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
                 marker.object_points(), und, self._k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
@@ -310,6 +321,9 @@ class Detector:
         cov = pose_covariance(jac[:, :6], res, edge_sigma)
         if cov is None:
             return None
+        clipped = bool(und_of[marker_id][4])
+        if clipped:
+            cov = cov + scale_covariance(pos, und_of[marker_id][2])
         flags = FLAG_SUBPIXEL
         if ambiguous and len(ids_used) == 1:
             flags |= FLAG_AMBIGUOUS
@@ -330,6 +344,7 @@ class Detector:
             corners_px=np.stack([und_of[mid][1] for mid in ids_used]),
             used_roi=used_roi,
             marker_corners_px=distort(und_of[marker_id][2], self._k, self._d),
+            clipped=clipped,
         )
 
 
@@ -351,6 +366,16 @@ def pose_covariance(jac_pose: np.ndarray, residuals_px: np.ndarray, edge_sigma_p
         return None
     cov = var * np.linalg.inv(info)[3:6, 3:6]
     return 0.5 * (cov + cov.T)
+
+
+def scale_covariance(position_m: np.ndarray, corners_und_px: np.ndarray, sigma_px: float = CLIPPED_SCALE_SIGMA_PX) -> np.ndarray:
+    """Covariance (3, 3, m²) of the error a common outward or inward shift of the four corners
+    (standard deviation `sigma_px` along the diagonals) leaves in `position_m`: the marker looks
+    larger or smaller, the position scales by −√2 δ / L (L: the mean side, px)."""
+    c = np.asarray(corners_und_px, np.float64).reshape(4, 2)
+    side = float(np.mean(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
+    t = np.asarray(position_m, np.float64).reshape(3, 1)
+    return (math.sqrt(2.0) * sigma_px / side) ** 2 * (t @ t.T)
 
 
 def _choose(sols, expected_normal):
