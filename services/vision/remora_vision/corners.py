@@ -12,9 +12,12 @@ crosses half-way between the marker's black border and the white quiet zone is t
 a line is fitted to each side (total least squares) and adjacent lines intersect at the corners.
 The result is in undistorted pixels (the pinhole the pose is solved on).
 
-Known limit: a saturated white (clipped at 255) moves the half-way level down and the edge
-points ≈ 0.05 px inward (measured on renders with a +25 % gain: the corners 0.03–0.06 px inside
-against 0.00 unsaturated); the covariance's floor ``detector.CORNER_SIGMA_PX`` covers it.
+A saturated white (the quiet zone clipped at 255) moves the half-way level down and the edge
+points inward (tuning renders, 1.75–2 m QVGA: corners 0.26 px inside, range +3.6 cm, at an
+exposure gain of 1.2–1.35). When the quiet zone clips, the level crossed is instead the middle of
+the unclipped step, fitted to the marker's edge pixels with the clipped ones as lower bounds
+(``_clipped_levels``); what that fit leaves (its Gaussian point spread is an approximation) is
+the line-of-sight term of the covariance (``detector.scale_covariance``).
 """
 
 from __future__ import annotations

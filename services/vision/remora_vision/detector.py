@@ -35,7 +35,9 @@ Pure: no clock, no port. ``Detector.detect(gray)`` returns a ``Detection`` or No
   Jacobian of the corners' projections in undistorted pixels with respect to rotation and
   translation, ``cv2.projectPoints``), its translation block; σ² = σ₀² + the corners' own
   variance (from the scatter of the edge points about their lines: blur, noise, contrast), σ₀ =
-  ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ.
+  ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ. When the
+  quiet zone clipped (``Detection.clipped``), plus ``scale_covariance``: the four corners' common
+  shift left by the clipped-step fit scales the position along the line of sight.
 - Reported: the marker's image corners (the edge-located ones, distorted back to image pixels)
   and the region it was found in (the ROI, or the whole frame), the RMS reprojection error of the used corners (px), the id of the marker the pose
   came from (the one with the most pixels), flags (SUBPIXEL; AMBIGUOUS; AT_BORDER when a corner
