@@ -48,12 +48,14 @@ CLIPPED_FRACTION = 0.25
 
 
 
-def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2):
+def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2,
+                 fit_clipped: bool = True):
     """(corners (4, 2) in undistorted pixels (camera matrix `k`), same order as `corners_px`;
     their standard deviation per coordinate, px; whether the quiet zone was clipped and the
     crossing level came from ``_clipped_levels``), or None if an edge cannot be located (too
     small, no contrast, a side leaving the image). `corners_px`: distorted image corners of one
-    marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits). The
+    marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits);
+    `fit_clipped`: False crosses the plain half-way level even where the quiet zone clips. The
     profiles of the first pass are centred on ArUco's sides (≈ 0.2–0.4 px inside), those of the
     next passes (when a cell is under 4 px) on the sides found before. The standard deviation comes from the scatter of the
     edge points about their lines (rms r over n points, extrapolated from the middle of a side
@@ -63,7 +65,7 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
     if side / cells >= 4.0:
         passes = 1  # cells of 4 px and more: ArUco's offset is well within the first profiles
     for _ in range(passes):
-        found = _edges(gray, c, cells, k, dist)
+        found = _edges(gray, c, cells, k, dist, fit_clipped)
         if found is None:
             return None
         und, sigma, clipped = found
@@ -207,7 +209,7 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
     return [float(level)] * len(sides)
 
 
-def _edges(gray, c, cells, k, dist):
+def _edges(gray, c, cells, k, dist, fit_clipped: bool = True):
     h, w = gray.shape[:2]
     centre = c.mean(axis=0)
     sides = []
@@ -244,7 +246,7 @@ def _edges(gray, c, cells, k, dist):
     ink = min(x[6] for x in sides)
     paper = max(x[7] for x in sides)
     small = min(x[8] for x in sides) < SMALL_CELL_PX
-    clipped = _clipped_levels(gray, sides, ink if small else None)
+    clipped = _clipped_levels(gray, sides, ink if small else None) if fit_clipped else None
     if min(x[8] for x in sides) < SMALL_CELL_PX:
         x0, y0 = np.floor(c.min(axis=0)).astype(int)
         x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1

@@ -125,6 +125,8 @@ class Detector:
     roi_margin: float = 0.6
     roi_min_px: int = 32
     decode_small: bool = True
+    #: where the quiet zone clips, cross the fitted step's middle (``corners._clipped_levels``)
+    fit_clipped: bool = True
     stats: DetectorStats = field(default_factory=DetectorStats)
 
     def __post_init__(self):
@@ -196,7 +198,7 @@ class Detector:
         quads.sort(key=lambda a: -a[0])
         for _, q in quads[:MAX_SMALL_CANDIDATES]:
             self.stats.small_candidates += 1
-            refined = edge_corners(gray, q, self._cells, self._k, self._d)
+            refined = edge_corners(gray, q, self._cells, self._k, self._d, fit_clipped=self.fit_clipped)
             if refined is not None:
                 q = distort(refined[0], self._k, self._d)
             got = smallmarker.decode(gray, q, self._book, self._ids)
@@ -263,7 +265,7 @@ class Detector:
         """(undistorted corners of one marker, their σ per coordinate in px or None, clipped):
         from its edges, else ArUco's undistorted (σ then from the pose's residuals). `clipped`:
         the quiet zone saturated and the edges came from the clipped-step fit."""
-        found = edge_corners(gray, img, self._cells, self._k, self._d)
+        found = edge_corners(gray, img, self._cells, self._k, self._d, fit_clipped=self.fit_clipped)
         return found if found is not None else (self._undistort(img), None, False)
 
     def _pose(self, gray, found, w: int, h: int, used_roi: bool, expected_normal) -> Detection | None:

@@ -4,6 +4,7 @@ resolutions), used by the tests and to regenerate the table of services/vision/R
     .venv/bin/python -m remora_vision.evaluate [--frames N] [--markdown]
     .venv/bin/python -m remora_vision.evaluate --held-out [--frames N] [--seed S]
     .venv/bin/python -m remora_vision.evaluate --nested [--frames N] [--seed S]
+    .venv/bin/python -m remora_vision.evaluate --by-gain [--seeds 3,21,22,23] [--heights 1.75,2] [--no-clipped-fit]
 
 Each frame: a level deck, the Follower's camera ``height`` above it, tilted by ``tilt`` about a
 random horizontal axis, random yaw, the deck centre at a random point of the central half of
@@ -93,6 +94,7 @@ class Cell:
     errors: list = field(default_factory=list)  # (3,) per detection
     nees: list = field(default_factory=list)  # eᵀ Σ⁻¹ e per detection
     variances: list = field(default_factory=list)  # (3,) diagonal of the published Σ, m²
+    gains: list = field(default_factory=list)  # exposure gain of each frame in `errors` (held out)
     false_poses: int = 0
     ambiguous: int = 0
 
@@ -111,6 +113,7 @@ class Cell:
         self.errors.extend(other.errors)
         self.nees.extend(other.nees)
         self.variances.extend(other.variances)
+        self.gains.extend(other.gains)
         self.false_poses += other.false_poses
         self.ambiguous += other.ambiguous
 
@@ -220,7 +223,8 @@ def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, 
         p.blur_sigma_px = rng.uniform(0.3, 1.1)
         p.ground_level = int(rng.uniform(20, 230))
         motion = tuple(rng.uniform(-1.0, 1.0, 2) * rng.uniform(0.0, 2.0) / math.sqrt(2))
-        img, _ = renderer.render(pose, image_motion_px=motion, gain=rng.uniform(0.6, 1.35))
+        gain = rng.uniform(0.6, 1.35)
+        img, _ = renderer.render(pose, image_motion_px=motion, gain=gain)
         normal = pose.rotation_deck_to_camera[:, 2]
         detector.reset()
         det = detector.detect(img, _turned(normal, rng, 8.0) if prior else None)
@@ -238,19 +242,21 @@ def held_out_cell(renderer: Renderer, detector: Detector, rng, height_m: float, 
         if np.linalg.norm(e) > max(0.10, 0.1 * rng_m) or ang > 10.0:
             cell.false_poses += 1  # reported as a confident pose, and wrong
         cell.errors.append(e)
+        cell.gains.append(gain)
         cell.nees.append(float(e @ np.linalg.solve(det.covariance_camera_m2, e)))
         cell.variances.append(np.diag(det.covariance_camera_m2).copy())
     return cell
 
 
 def held_out_grid(frames: int = 10, resolutions=((320, 240), (640, 480)), heights=HELD_OUT_HEIGHTS_M, tilts=TILTS_DEG, layout: Layout | None = None, seed: int = HELD_OUT_SEED, prior: bool = True,
-                  require_ids=None, centre_fraction: float = 0.5):
-    """{(w, h): {(height, tilt): Cell}} on the held-out conditions."""
+                  require_ids=None, centre_fraction: float = 0.5, fit_clipped: bool = True):
+    """{(w, h): {(height, tilt): Cell}} on the held-out conditions; `fit_clipped`: the detector's
+    ``Detector.fit_clipped``."""
     layout = layout or Layout.single(0.15)
     out = {}
     for k, (w, h) in enumerate(resolutions):
         renderer = Renderer(render_params(w, h, seed + k, exposure_variation=0.0), layout)
-        detector = Detector(renderer.calibration(), layout)
+        detector = Detector(renderer.calibration(), layout, fit_clipped=fit_clipped)
         rng = np.random.default_rng(seed + k)
         out[(w, h)] = {(hm, t): held_out_cell(renderer, detector, rng, hm, t, frames, prior, require_ids, centre_fraction)
                        for hm in heights for t in tilts}
@@ -291,6 +297,26 @@ def held_out_markdown(result: dict, bands=HELD_OUT_BANDS_M) -> str:
     return "\n".join(lines) + "\n"
 
 
+GAIN_GROUPS = ((0.6, 0.9), (0.9, 1.05), (1.05, 1.2), (1.2, 1.35))
+
+
+def by_gain_markdown(seeds, heights, frames: int = 10, resolution=(320, 240), fit_clipped: bool = True) -> str:
+    """The held-out conditions on `seeds` (tuning seeds by default: 3, 21-23), `heights`, one
+    resolution, every cell pooled; the range error grouped by the frame's exposure gain (the
+    paper, grey 240, clips above 255 / 240 = 1.06)."""
+    total = Cell()
+    for seed in seeds:
+        for c in held_out_grid(frames, resolutions=(resolution,), heights=heights, seed=seed, fit_clipped=fit_clipped)[resolution].values():
+            total.add(c)
+    err, gains = np.asarray(total.errors), np.asarray(total.gains)
+    lines = ["| exposure gain | detections | μ_z [cm] | standard error [cm] | σ_z [cm] |", "|---|---:|---:|---:|---:|"]
+    for lo, hi in GAIN_GROUPS:
+        z = err[(gains >= lo) & (gains < hi), 2] if len(err) else np.zeros(0)
+        if len(z) > 1:
+            lines.append(f"| {lo:g}–{hi:g} | {len(z)} | {100 * z.mean():+.2f} | {100 * z.std() / math.sqrt(len(z)):.2f} | {100 * z.std():.2f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m remora_vision.evaluate")
     ap.add_argument("--frames", type=int, default=12, help="frames per (height, tilt) cell")
@@ -298,7 +324,21 @@ def main(argv=None) -> int:
     ap.add_argument("--held-out", action="store_true", help="the held-out grid (module doc) instead of the default renders")
     ap.add_argument("--no-prior", action="store_true", help="held out: no deck-normal prior (IPPE ambiguity unresolved)")
     ap.add_argument("--nested", action="store_true", help="held out, nested layout, 0.12–0.4 m (nested_grid)")
+    ap.add_argument("--by-gain", action="store_true", help="the range error by exposure gain on --seeds, --heights (QVGA)")
+    ap.add_argument("--seeds", default="3,21,22,23", help="--by-gain: comma-separated seeds (default: tuning seeds 3,21,22,23)")
+    ap.add_argument("--heights", default="1.75,2", help="--by-gain: comma-separated heights, m (default 1.75,2)")
+    ap.add_argument("--no-clipped-fit", action="store_true", help="--by-gain: the plain half-way edge level where the quiet zone clips")
     args = ap.parse_args(argv)
+    if args.by_gain:
+        try:
+            seeds = [int(x) for x in args.seeds.split(",")]
+            heights = tuple(float(x) for x in args.heights.split(","))
+        except ValueError:
+            ap.error(f"--seeds and --heights: comma-separated numbers (got {args.seeds!r}, {args.heights!r})")
+        if not heights or not all(0.1 <= h <= 10.0 for h in heights):
+            ap.error(f"--heights: each in [0.1, 10] m (got {args.heights!r})")
+        print(by_gain_markdown(seeds, heights, args.frames if args.frames != 12 else 10, fit_clipped=not args.no_clipped_fit))
+        return 0
     if args.nested:
         seed = HELD_OUT_SEED if args.seed is None else args.seed
         print(held_out_markdown(nested_grid(args.frames, seed=seed), bands=NESTED_BANDS_M))

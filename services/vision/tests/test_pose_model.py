@@ -9,7 +9,6 @@ import cv2
 import numpy as np
 import pytest
 
-from remora_vision import corners as corners_mod
 from remora_vision import evaluate, geometry
 from remora_vision.corners import edge_corners
 from remora_vision.detector import FLAG_AT_BORDER, Detector
@@ -54,7 +53,7 @@ def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
     assert np.std(edges) < np.std(aruco)
 
 
-def test_edge_corners_stay_unbiased_when_the_white_clips(monkeypatch):
+def test_edge_corners_stay_unbiased_when_the_white_clips():
     # GIVEN renders at 1.75-2 m QVGA with an exposure gain of 1.3: the quiet zone (paper 240)
     # clips at 255, the half-way level between ink and the clipped paper is too low; optics
     # blur σ 0.3-1.1 px (the fit's Gaussian point spread is only approximate: with a fixed
@@ -79,9 +78,7 @@ def test_edge_corners_stay_unbiased_when_the_white_clips(monkeypatch):
             found = edge_corners(img, c, 6, k, dist)
             assert found is not None
             fitted.extend(_radial(found[0], truth))
-            with monkeypatch.context() as m:
-                m.setattr(corners_mod, "_clipped_levels", lambda *a: None)
-                plain = edge_corners(img, c, 6, k, dist)
+            plain = edge_corners(img, c, 6, k, dist, fit_clipped=False)
             half_way.extend(_radial(plain[0], truth))
     assert len(clipped) >= 16 and np.mean(clipped) > 0.3, (len(clipped), np.mean(clipped))  # the paper is saturated
     # THEN the plain half-way corners lie inside (range long, ≈ 0.23 px), the fitted ones within
@@ -184,3 +181,12 @@ def test_the_attitude_prior_picks_the_solution_and_refuses_a_contradicted_one():
     det.reset()
     wrong = geometry.axis_angle(np.cross(normal, [1.0, 0.0, 0.0]), math.radians(60.0)) @ normal
     assert det.detect(img, wrong) is None
+
+
+def test_evaluate_by_gain_refuses_a_malformed_height_list(capsys):
+    # GIVEN a height list that is not numbers WHEN evaluate --by-gain parses it THEN it exits 2
+    # naming both options, before rendering anything
+    with pytest.raises(SystemExit) as e:
+        evaluate.main(["--by-gain", "--heights", "1,abc"])
+    assert e.value.code == 2
+    assert "--heights" in capsys.readouterr().err
