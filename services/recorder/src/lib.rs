@@ -40,6 +40,7 @@
 //! the stats and the summary, and exits 0.
 
 pub mod foxglove;
+pub mod ports;
 mod reader;
 mod schema;
 mod stats;

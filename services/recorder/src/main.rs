@@ -22,12 +22,9 @@
 use remora_bus::{Bus, FrameSubscriber, WaitSet, now_ns};
 use remora_config::graph::{self, InPort};
 use remora_config::ports::Ports;
-use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierTelemetry, FollowerState, FrameHeader, GroundTruth,
-    MarkerMeasurement, Message, RateThrustCommand, SupervisorCommand, Topic, VelocityReference,
-    topic,
-};
+use remora_msgs::{FrameHeader, Message, Topic, topic};
 use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams, image_message};
+use remora_recorder::ports::{ByType, by_type};
 use remora_recorder::{
     DRAIN_INTERVAL, FLUSH_INTERVAL, FlightLogWriter, Recordable, Verdict, default_log_path,
 };
@@ -227,49 +224,28 @@ impl Input for FrameInput {
     }
 }
 
-/// The recorder's input on `port`, by the sample type the topic carries: one arm per type
-/// of `remora_msgs::TOPICS` (a topic of a new type needs its arm, a `Recordable` and a `Feed`).
+/// The recorder's input on `port`, by the sample type the topic carries
+/// (`remora_recorder::ports::by_type`).
 fn input(ports: &mut Ports, port: &InPort) -> Result<Box<dyn Input>, String> {
-    fn sample<T: Message + Recordable + Feed>(
-        ports: &mut Ports,
-        port: &InPort,
-    ) -> Result<Box<dyn Input>, String> {
-        let topic = Topic::<T>::new(port.topic.name);
-        let subscriber = ports.input(topic).map_err(|e| e.to_string())?;
-        Ok(Box::new(SampleInput {
-            subscriber,
-            topic: port.topic.name,
-        }))
+    struct Open<'a, 'b>(&'a mut Ports<'b>);
+    impl ByType for Open<'_, '_> {
+        type Out = Result<Box<dyn Input>, String>;
+        fn sample<T: Message + Recordable + Feed>(self, topic: Topic<T>) -> Self::Out {
+            let subscriber = self.0.input(topic).map_err(|e| e.to_string())?;
+            Ok(Box::new(SampleInput {
+                subscriber,
+                topic: topic.name,
+            }))
+        }
+        fn frame(self) -> Self::Out {
+            let subscriber = self
+                .0
+                .frame_input(topic::CAMERA_FRAME)
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(FrameInput { subscriber }))
+        }
     }
-    let t = port.topic;
-    if t.type_name == remora_msgs::FRAME_TYPE_NAME {
-        let subscriber = ports
-            .frame_input(topic::CAMERA_FRAME)
-            .map_err(|e| e.to_string())?;
-        return Ok(Box::new(FrameInput { subscriber }));
-    }
-    macro_rules! by_type {
-        ($($ty:ty),*) => {
-            $(if t.type_name == <$ty as Message>::TYPE_NAME {
-                return sample::<$ty>(ports, port);
-            })*
-        };
-    }
-    by_type!(
-        FollowerState,
-        MarkerMeasurement,
-        CarrierEstimate,
-        CarrierTelemetry,
-        VelocityReference,
-        RateThrustCommand,
-        SupervisorCommand,
-        AutopilotStatus,
-        GroundTruth
-    );
-    Err(format!(
-        "topic {}: the recorder cannot record type {} (add it to remora-recorder's input())",
-        t.name, t.type_name
-    ))
+    by_type(port.topic, Open(ports))?
 }
 
 /// `--output` as given (must not exist), else the default name, made unique with a suffix.

@@ -6,7 +6,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | every `remora/<namespace>/<topic>` the recorder records, polled, only while a client is connected (camera frames with pixels) | WebSocket `foxglove.websocket.v1` on `--listen`, else `[viewer] listen` (default `127.0.0.1:8765`) |
+//! | every input of its graph entry `graph::VIEWER` (opened from the entry by sample type; lossless 64, polled), only while a client is connected (camera frames with pixels) | WebSocket `foxglove.websocket.v1` on `--listen`, else `[viewer] listen` (default `127.0.0.1:8765`) |
 //!
 //! Binds the address (a failure names it and exits 1), prints
 //! `remora-viewer: ready: namespace NS, Foxglove WebSocket on ws://ADDR` on stderr, and waits.
@@ -17,9 +17,14 @@
 //! it subscribed to. SIGINT/SIGTERM: closes the connections and exits 0. Exit 1: the address
 //! or the bus failed; 2: bad arguments or config.
 
-use remora_bus::{Bus, FrameSubscriber, Subscriber, SubscriberOptions};
-use remora_msgs::Message;
+use remora_bus::{Bus, FrameSubscriber, Input};
+use remora_config::Config;
+use remora_config::graph;
+use remora_config::ports::Ports;
+use remora_msgs::{Message, Topic, topic};
+use remora_recorder::Recordable;
 use remora_recorder::foxglove::{Feed, FoxgloveView, Output, SceneParams};
+use remora_recorder::ports::{ByType, by_type};
 use remora_viewer::protocol::Client;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, TcpListener};
@@ -76,7 +81,8 @@ trait Tap {
 }
 
 struct SampleTap<T: Message + Feed> {
-    subscriber: Subscriber<T>,
+    /// Read past its gate: the view draws every valid sample, of any age.
+    input: Input<T>,
     topic: &'static str,
 }
 
@@ -87,7 +93,12 @@ impl<T: Message + Feed> Tap for SampleTap<T> {
         out: &mut Vec<(Output, u64)>,
         scratch: &mut Vec<Output>,
     ) -> Result<(), String> {
-        while let Some(rx) = self.subscriber.receive().map_err(|e| e.to_string())? {
+        while let Some(rx) = self
+            .input
+            .subscriber()
+            .receive()
+            .map_err(|e| e.to_string())?
+        {
             view.received(self.topic, rx.publisher.0, rx.received_ns, scratch);
             // invalid samples (NaN, …) are not drawn
             if rx.sample.validate().is_ok() {
@@ -126,32 +137,38 @@ impl Tap for FrameTap {
     }
 }
 
-fn tap<T: Message + Feed>(bus: &Bus, topic: &'static str) -> Result<Box<dyn Tap>, String> {
-    let subscriber = bus
-        .subscriber_on::<T>(topic, SubscriberOptions::lossless(64).polled())
-        .map_err(|e| e.to_string())?;
-    Ok(Box::new(SampleTap { subscriber, topic }))
+/// Every input of the viewer's graph entry (`graph::VIEWER`), opened by the sample type its
+/// topic carries, buffered as the entry says.
+fn open_taps(bus: &Bus, config: &Config) -> Result<Vec<Box<dyn Tap>>, String> {
+    struct Open<'a, 'b>(&'a mut Ports<'b>);
+    impl ByType for Open<'_, '_> {
+        type Out = Result<Box<dyn Tap>, String>;
+        fn sample<T: Message + Recordable + Feed>(self, topic: Topic<T>) -> Self::Out {
+            let input = self.0.input(topic).map_err(|e| e.to_string())?;
+            Ok(Box::new(SampleTap {
+                input,
+                topic: topic.name,
+            }))
+        }
+        fn frame(self) -> Self::Out {
+            let subscriber = self
+                .0
+                .frame_input(topic::CAMERA_FRAME)
+                .map_err(|e| e.to_string())?;
+            Ok(Box::new(FrameTap { subscriber }))
+        }
+    }
+    let mut ports = Ports::open(bus, &graph::VIEWER, config).map_err(|e| e.to_string())?;
+    let taps = graph::VIEWER
+        .inputs
+        .iter()
+        .map(|port| by_type(port.topic, Open(&mut ports))?)
+        .collect::<Result<Vec<_>, _>>()?;
+    ports.finish().map_err(|e| e.to_string())?;
+    Ok(taps)
 }
 
-fn open_taps(bus: &Bus) -> Result<Vec<Box<dyn Tap>>, String> {
-    use remora_msgs::*;
-    let frames = bus
-        .frame_subscriber(SubscriberOptions::frames().polled())
-        .map_err(|e| e.to_string())?;
-    Ok(vec![
-        tap::<GroundTruth>(bus, TOPIC_GROUND_TRUTH)?,
-        tap::<FollowerState>(bus, TOPIC_FOLLOWER_STATE)?,
-        tap::<CarrierEstimate>(bus, TOPIC_CARRIER_ESTIMATE)?,
-        tap::<VelocityReference>(bus, TOPIC_VELOCITY_REFERENCE)?,
-        tap::<SupervisorCommand>(bus, TOPIC_SUPERVISOR_COMMAND)?,
-        tap::<AutopilotStatus>(bus, TOPIC_AUTOPILOT_STATUS)?,
-        tap::<MarkerMeasurement>(bus, TOPIC_MARKER)?,
-        tap::<RateThrustCommand>(bus, TOPIC_SETPOINT_SENT)?,
-        Box::new(FrameTap { subscriber: frames }),
-    ])
-}
-
-fn run(config: &remora_config::Config, addr: SocketAddr) -> Result<(), String> {
+fn run(config: &Config, addr: SocketAddr) -> Result<(), String> {
     let namespace = config.vehicle.namespace.as_str();
     let listener = TcpListener::bind(addr).map_err(|e| format!("cannot listen on {addr}: {e}"))?;
     listener
@@ -197,7 +214,7 @@ fn run(config: &remora_config::Config, addr: SocketAddr) -> Result<(), String> {
         }
         let (inputs, view) = match &mut taps {
             Some(t) => t,
-            None => taps.insert((open_taps(&bus)?, FoxgloveView::new(params.clone()))),
+            None => taps.insert((open_taps(&bus, config)?, FoxgloveView::new(params.clone()))),
         };
         for input in inputs.iter() {
             input.drain(view, &mut out, &mut scratch)?;

@@ -44,6 +44,7 @@ class Settings:
     marker_loss: list = field(default_factory=list)  # [(at_s, duration_s)]
     follower_state_max_age_s: float = 0.05  # inputs.follower_state_max_age_s
     has_scenario: bool = False
+    config_json: str = "{}"  # the effective configuration, for _bus.Ports (the age limits)
 
     def source(self) -> str:
         s = self.vision["source"]
@@ -83,6 +84,7 @@ def load(config_path: str | None, scenario_path: str | None, namespace: str | No
         mount=geometry.Mount(np.asarray(est["camera_rotation_body"], float),
                              np.asarray(est["camera_offset_body_m"], float)),
         follower_state_max_age_s=float(cfg["inputs"]["follower_state_max_age_s"]),
+        config_json=json.dumps(cfg),
     )
     if scen is not None:
         s.has_scenario = True

@@ -291,10 +291,13 @@ def main(argv=None) -> int:
     bus = truth_sub = frames = None
     try:
         bus = _bus.Bus(s.namespace, "camera")
-        # drained on the camera's own clock (30 Hz ticks and frame releases): polled, so the
-        # 200 Hz ground truth wakes nothing here (the simulator's load stays off the graph)
-        truth_sub = bus.ground_truth_subscriber(16, polled=True)
-        frames = bus.frame_publisher(params.width_px * params.height_px)
+        # the ports of graph::CAMERA_RENDER, as its entry says. The ground truth is drained on
+        # the camera's own clock (30 Hz ticks and frame releases): polled, so the 200 Hz ground
+        # truth wakes nothing here (the simulator's load stays off the graph)
+        ports = _bus.Ports(bus, "remora_vision.render", s.config_json)
+        truth_sub = ports.input(_bus.TOPIC_GROUND_TRUTH)
+        frames = ports.output(_bus.TOPIC_CAMERA_FRAME, max_frame_bytes=params.width_px * params.height_px)
+        ports.finish()
         return _loop(s, renderer, truth_sub, frames, _bus.now_ns)
     except _Shutdown:
         return 0

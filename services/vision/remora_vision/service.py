@@ -204,12 +204,15 @@ def main(argv=None) -> int:
     bus = publisher = source = follower = prior = None
     try:
         bus = _bus.Bus(s.namespace, "vision")
-        publisher = bus.marker_publisher()
+        # the ports of graph::VISION, as its entry says (a port it does not list is refused)
+        ports = _bus.Ports(bus, "remora_vision", s.config_json)
+        publisher = ports.output(_bus.TOPIC_MARKER)
         # the attitude prior: the Follower's attitude at each capture (IPPE's ambiguity)
-        follower = bus.follower_state_subscriber(s.follower_state_max_age_s)
+        follower = ports.input(_bus.TOPIC_FOLLOWER_STATE)
         prior = AttitudePrior(s.mount, int(s.follower_state_max_age_s * 1e9))
         if source_kind == "shm":
-            source = sources.ShmSource(bus)
+            source = sources.ShmSource(ports.input(_bus.TOPIC_CAMERA_FRAME))
+            ports.finish()  # every port of the entry open (a local camera leaves camera_frame)
         elif source_kind == "v4l2":
             source = sources.V4L2Source(s.vision["device"], s.resolution[0], s.resolution[1], s.rate_hz, float(s.vision["exposure_s"]))
         elif source_kind == "video":

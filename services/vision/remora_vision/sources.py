@@ -62,11 +62,12 @@ class ShmSource:
     """Frames from the SITL camera (or any FramePublisher) over iceoryx2: the image is a numpy
     view straight onto the shared-memory sample (zero copy for GRAY8)."""
 
-    def __init__(self, bus):
+    def __init__(self, subscriber):
+        """`subscriber`: the camera-frame input (`_bus.Ports.input("camera_frame")`)."""
         from . import _bus
 
         self._bus_mod = _bus
-        self.sub = bus.frame_subscriber(2)
+        self.sub = subscriber
 
     def read(self, timeout_s: float) -> Captured:
         frame = self.sub.latest()

@@ -182,6 +182,65 @@ def test_follower_states_pass_a_gate_and_bad_ones_are_counted(namespace):
             sub.close()
 
 
+def test_the_vision_ports_come_from_the_graph_and_others_are_refused(namespace):
+    """GIVEN the vision process's graph entry WHEN its ports are opened through _bus.Ports THEN
+    they carry the entry's gate (the age limit from the configuration), a port the entry does
+    not list or one opened twice is refused naming the process and topic, and finish() names
+    a port left unopened."""
+    from remora_vision import config
+
+    s = config.load(None, None, namespace)
+    cfg = json.loads(s.config_json)
+    cfg["inputs"]["follower_state_max_age_s"] = 0.2  # the gate takes the configuration's value
+    with _bus.Bus(namespace, "pytest") as bus:
+        ports = _bus.Ports(bus, "remora_vision", json.dumps(cfg))
+        assert ports.process == "vision"
+        with pytest.raises(ValueError, match="vision: ground_truth is not an input"):
+            ports.input(_bus.TOPIC_GROUND_TRUTH)
+        with pytest.raises(ValueError, match="vision: camera_frame is not an output"):
+            ports.output(_bus.TOPIC_CAMERA_FRAME, max_frame_bytes=100)
+        states = ports.input(_bus.TOPIC_FOLLOWER_STATE)
+        with pytest.raises(ValueError, match="follower_state opened twice"):
+            ports.input(_bus.TOPIC_FOLLOWER_STATE)
+        markers = ports.output(_bus.TOPIC_MARKER)
+        with pytest.raises(ValueError, match=r'not opened: \["camera_frame"\]'):
+            ports.finish()
+        frames = ports.input(_bus.TOPIC_CAMERA_FRAME)
+        ports.finish()
+        pub = bus.follower_state_publisher()
+        try:
+            q = [1.0, 0.0, 0.0, 0.0]
+            now = _bus.now_ns()
+            pub.publish(stamp_ns=now - 100_000_000, attitude_enu_flu=q)  # 0.1 s old: within 0.2 s
+            pub.publish(stamp_ns=now - 300_000_000, attitude_enu_flu=q)  # 0.3 s old: stale
+            assert [g["stamp_ns"] for g in states.drain()] == [now - 100_000_000]
+            assert states.counters()["stale"] == 1
+        finally:
+            for p in (pub, states, markers, frames):
+                p.close()
+    with _bus.Bus(namespace, "pytest2") as bus, pytest.raises(ValueError, match="no process"):
+        _bus.Ports(bus, "remora_nothing", s.config_json)
+
+
+def test_the_render_camera_ports_come_from_the_graph(namespace):
+    from remora_vision import config
+
+    s = config.load(None, None, namespace)
+    with _bus.Bus(namespace, "pytest") as bus:
+        ports = _bus.Ports(bus, "remora_vision.render", s.config_json)
+        assert ports.process == "camera"
+        with pytest.raises(ValueError, match="needs max_frame_bytes"):
+            ports.output(_bus.TOPIC_CAMERA_FRAME)
+        frames = ports.output(_bus.TOPIC_CAMERA_FRAME, max_frame_bytes=64)
+        truth = ports.input(_bus.TOPIC_GROUND_TRUTH)
+        with pytest.raises(ValueError, match="camera: marker is not an output"):
+            ports.output(_bus.TOPIC_MARKER)
+        ports.finish()
+        assert frames.max_frame_bytes == 64
+        frames.close()
+        truth.close()
+
+
 def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
     """GroundTruth (this test) -> python -m remora_vision.render -> frames -> python -m
     remora_vision -> MarkerMeasurement (this test): the SITL chain with real pixels."""

@@ -61,6 +61,12 @@ impl<T: Message> Input<T> {
         Ok(None)
     }
 
+    /// The subscriber and its gate, apart (the Python extension's subscriber objects hold
+    /// them as two fields).
+    pub fn into_parts(self) -> (Subscriber<T>, InputGate) {
+        (self.subscriber, self.gate.into_inner())
+    }
+
     /// `remora/<namespace>/<topic>`.
     pub fn service_name(&self) -> &str {
         self.subscriber.service_name()

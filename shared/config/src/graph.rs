@@ -389,11 +389,16 @@ pub const RECORDER: ProcessSpec = ProcessSpec {
     watchdog_s: WATCHDOG_S,
 };
 
-/// An input of the viewer: newest only, no age limit.
+/// An input of the viewer: every sample between two drains (the service maximum, 64; camera
+/// frames 2, newest kept), polled (it wakes on its own tick), no age limit.
 const fn watched(topic: TopicInfo) -> InPort {
     InPort {
         topic,
-        options: LATEST,
+        options: if is_frame(topic) {
+            SubscriberOptions::frames().polled()
+        } else {
+            SubscriberOptions::lossless(remora_bus::SAMPLE_QOS.subscriber_max_buffer_size).polled()
+        },
         max_age: MaxAge::Unlimited,
     }
 }
@@ -407,7 +412,7 @@ pub const VIEWER: ProcessSpec = ProcessSpec {
     binary: "remora-viewer",
     runtime: Runtime::Rust,
     role: Role::Flight,
-    // the viewer opens these itself, buffer 1 each, only while a client is connected
+    // opened only while a client is connected; drained 50 times a second
     inputs: &[
         watched(FOLLOWER_STATE),
         watched(MARKER),

@@ -23,7 +23,10 @@
 
 use crate::Config;
 use crate::graph::{InPort, MaxAge, ProcessSpec};
-use remora_bus::{Bus, BusError, FrameSubscriber, Input, InputGate, Publisher};
+use remora_bus::{
+    Bus, BusError, FramePublisher, FramePublisherOptions, FrameSubscriber, Input, InputGate,
+    Publisher,
+};
 use remora_msgs::{FrameHeader, Message, Topic};
 
 /// Why a port could not be opened from the graph.
@@ -63,10 +66,11 @@ pub enum PortError {
     Bus(#[from] BusError),
 }
 
-/// The ports of one process, taken one by one from its graph entry.
-#[derive(Debug)]
-pub struct Ports<'b> {
-    bus: &'b Bus,
+/// Which ports of one graph entry were opened, and the age limits of its inputs: the
+/// bookkeeping of [`Ports`], without the borrow of the bus (the Python extension keeps one next
+/// to its own bus object). Each method takes the bus it opens the port on.
+#[derive(Debug, Clone)]
+pub struct PortBook {
     spec: ProcessSpec,
     /// Gate age limit of each input, ns (u64::MAX: unlimited).
     ages_ns: Vec<u64>,
@@ -74,16 +78,15 @@ pub struct Ports<'b> {
     opened_out: Vec<bool>,
 }
 
-impl<'b> Ports<'b> {
-    /// The ports of `spec` on `bus`, with the age limits read from `config` now.
-    pub fn open(bus: &'b Bus, spec: &ProcessSpec, config: &Config) -> Result<Self, PortError> {
+impl PortBook {
+    /// The ports of `spec`, none opened yet, with the age limits read from `config` now.
+    pub fn new(spec: &ProcessSpec, config: &Config) -> Result<Self, PortError> {
         let ages_ns = spec
             .inputs
             .iter()
             .map(|p| max_age_ns(spec, p, config))
             .collect::<Result<_, _>>()?;
         Ok(Self {
-            bus,
             spec: *spec,
             ages_ns,
             opened_in: vec![false; spec.inputs.len()],
@@ -91,11 +94,17 @@ impl<'b> Ports<'b> {
         })
     }
 
-    /// The input on `topic`: a subscriber buffered as the entry says and its gate.
-    pub fn input<T: Message>(&mut self, topic: Topic<T>) -> Result<Input<T>, PortError> {
+    /// The graph entry.
+    pub fn spec(&self) -> &ProcessSpec {
+        &self.spec
+    }
+
+    /// The input on `topic`, opened on `bus`: a subscriber buffered as the entry says and its
+    /// gate.
+    pub fn input<T: Message>(&mut self, bus: &Bus, topic: Topic<T>) -> Result<Input<T>, PortError> {
         let i = self.take_input(topic.name, topic.type_name)?;
         let port = self.spec.inputs[i];
-        let subscriber = self.bus.subscriber_on::<T>(topic.name, port.options)?;
+        let subscriber = bus.subscriber_on::<T>(topic.name, port.options)?;
         Ok(Input::new(
             subscriber,
             InputGate::new(topic.name, self.ages_ns[i]),
@@ -103,51 +112,56 @@ impl<'b> Ports<'b> {
     }
 
     /// The camera-frame input (`topic::CAMERA_FRAME`), buffered as the entry says.
-    pub fn frame_input(&mut self, topic: Topic<FrameHeader>) -> Result<FrameSubscriber, PortError> {
+    pub fn frame_input(
+        &mut self,
+        bus: &Bus,
+        topic: Topic<FrameHeader>,
+    ) -> Result<FrameSubscriber, PortError> {
         let i = self.take_input(topic.name, topic.type_name)?;
-        Ok(self.bus.frame_subscriber(self.spec.inputs[i].options)?)
+        Ok(bus.frame_subscriber(self.spec.inputs[i].options)?)
     }
 
     /// The publisher of `topic`.
-    pub fn output<T: Message>(&mut self, topic: Topic<T>) -> Result<Publisher<T>, PortError> {
-        let found = self
-            .spec
-            .outputs
-            .iter()
-            .position(|t| t.name == topic.name && t.type_name == topic.type_name);
-        let i = found.ok_or(PortError::NotInGraph {
-            process: self.spec.name,
-            topic: topic.name,
-            direction: "output",
-        })?;
-        self.mark_output(i, topic.name)?;
-        Ok(self.bus.publisher_on::<T>(topic.name)?)
+    pub fn output<T: Message>(
+        &mut self,
+        bus: &Bus,
+        topic: Topic<T>,
+    ) -> Result<Publisher<T>, PortError> {
+        self.take_output(topic.name, topic.type_name)?;
+        Ok(bus.publisher_on::<T>(topic.name)?)
+    }
+
+    /// The camera-frame publisher (`topic::CAMERA_FRAME`), frames up to `options`'
+    /// `max_frame_bytes`.
+    pub fn frame_output(
+        &mut self,
+        bus: &Bus,
+        topic: Topic<FrameHeader>,
+        options: FramePublisherOptions,
+    ) -> Result<FramePublisher, PortError> {
+        self.take_output(topic.name, topic.type_name)?;
+        Ok(bus.frame_publisher(options)?)
     }
 
     /// The gate age limit of the input `topic`, ns (`None`: not an input, or unlimited).
-    pub fn max_age_ns(&self, topic: Topic<impl Message>) -> Option<u64> {
+    pub fn max_age_ns(&self, topic: &str) -> Option<u64> {
         let i = self
             .spec
             .inputs
             .iter()
-            .position(|p| p.topic.name == topic.name)?;
+            .position(|p| p.topic.name == topic)?;
         Some(self.ages_ns[i]).filter(|a| *a != u64::MAX)
     }
 
-    /// Marks the output `topic` as opened by another node of this process (a thread with its
-    /// own [`Bus`], which takes it from its own `Ports`).
-    pub fn opened_elsewhere<T>(&mut self, topic: Topic<T>) -> Result<(), PortError> {
-        let i = self.spec.outputs.iter().position(|t| t.name == topic.name);
-        let i = i.ok_or(PortError::NotInGraph {
-            process: self.spec.name,
-            topic: topic.name,
-            direction: "output",
-        })?;
-        self.mark_output(i, topic.name)
+    /// Marks the output `topic` as opened by another node of this process.
+    pub fn opened_elsewhere(&mut self, topic: &'static str) -> Result<(), PortError> {
+        let i = self.spec.outputs.iter().position(|t| t.name == topic);
+        let i = i.ok_or_else(|| self.not_in_graph(topic, "output"))?;
+        self.mark_output(i, topic)
     }
 
     /// Checks that every port of the entry was opened.
-    pub fn finish(self) -> Result<(), PortError> {
+    pub fn finish(&self) -> Result<(), PortError> {
         let unopened: Vec<&'static str> = self
             .spec
             .input_topics()
@@ -166,6 +180,14 @@ impl<'b> Ports<'b> {
         }
     }
 
+    fn not_in_graph(&self, topic: &'static str, direction: &'static str) -> PortError {
+        PortError::NotInGraph {
+            process: self.spec.name,
+            topic,
+            direction,
+        }
+    }
+
     fn take_input(
         &mut self,
         name: &'static str,
@@ -176,11 +198,7 @@ impl<'b> Ports<'b> {
             .inputs
             .iter()
             .position(|p| p.topic.name == name && p.topic.type_name == type_name);
-        let i = found.ok_or(PortError::NotInGraph {
-            process: self.spec.name,
-            topic: name,
-            direction: "input",
-        })?;
+        let i = found.ok_or_else(|| self.not_in_graph(name, "input"))?;
         if std::mem::replace(&mut self.opened_in[i], true) {
             return Err(PortError::Twice {
                 process: self.spec.name,
@@ -188,6 +206,20 @@ impl<'b> Ports<'b> {
             });
         }
         Ok(i)
+    }
+
+    fn take_output(
+        &mut self,
+        name: &'static str,
+        type_name: &'static str,
+    ) -> Result<(), PortError> {
+        let found = self
+            .spec
+            .outputs
+            .iter()
+            .position(|t| t.name == name && t.type_name == type_name);
+        let i = found.ok_or_else(|| self.not_in_graph(name, "output"))?;
+        self.mark_output(i, name)
     }
 
     fn mark_output(&mut self, i: usize, name: &'static str) -> Result<(), PortError> {
@@ -198,6 +230,54 @@ impl<'b> Ports<'b> {
             });
         }
         Ok(())
+    }
+}
+
+/// The ports of one process on one bus, taken one by one from its graph entry.
+#[derive(Debug)]
+pub struct Ports<'b> {
+    bus: &'b Bus,
+    book: PortBook,
+}
+
+impl<'b> Ports<'b> {
+    /// The ports of `spec` on `bus`, with the age limits read from `config` now.
+    pub fn open(bus: &'b Bus, spec: &ProcessSpec, config: &Config) -> Result<Self, PortError> {
+        Ok(Self {
+            bus,
+            book: PortBook::new(spec, config)?,
+        })
+    }
+
+    /// The input on `topic`: a subscriber buffered as the entry says and its gate.
+    pub fn input<T: Message>(&mut self, topic: Topic<T>) -> Result<Input<T>, PortError> {
+        self.book.input(self.bus, topic)
+    }
+
+    /// The camera-frame input (`topic::CAMERA_FRAME`), buffered as the entry says.
+    pub fn frame_input(&mut self, topic: Topic<FrameHeader>) -> Result<FrameSubscriber, PortError> {
+        self.book.frame_input(self.bus, topic)
+    }
+
+    /// The publisher of `topic`.
+    pub fn output<T: Message>(&mut self, topic: Topic<T>) -> Result<Publisher<T>, PortError> {
+        self.book.output(self.bus, topic)
+    }
+
+    /// The gate age limit of the input `topic`, ns (`None`: not an input, or unlimited).
+    pub fn max_age_ns(&self, topic: Topic<impl Message>) -> Option<u64> {
+        self.book.max_age_ns(topic.name)
+    }
+
+    /// Marks the output `topic` as opened by another node of this process (a thread with its
+    /// own [`Bus`], which takes it from its own `Ports`).
+    pub fn opened_elsewhere<T>(&mut self, topic: Topic<T>) -> Result<(), PortError> {
+        self.book.opened_elsewhere(topic.name)
+    }
+
+    /// Checks that every port of the entry was opened.
+    pub fn finish(self) -> Result<(), PortError> {
+        self.book.finish()
     }
 }
 

@@ -5,6 +5,8 @@
 //! | Python | reads / writes | topic |
 //! |---|---|---|
 //! | `Bus(namespace, node)` | one iceoryx2 node; `close()` drops it (no dead node at exit) | |
+//! | `Ports(bus, process, config_json)` | the ports of the graph entry of `process` (`remora_vision`, `remora_vision.render`; `remora_config::ports::PortBook`): `input(topic)`, `output(topic, max_frame_bytes=None)` give the objects below buffered and gated as the entry says, a port it does not list or one opened twice is `ValueError`, `finish()` names the ports left unopened. The vision and camera processes open their ports only this way | the entry's |
+//! | `Bus.*_publisher()`, `Bus.*_subscriber()` | by hand, for tests and tools: | |
 //! | `Bus.marker_publisher()` | writes `MarkerMeasurement` (v3: with the corners and ROI), validated (non-finite → `ValueError`, nothing sent) | `marker` |
 //! | `Bus.marker_subscriber()` | reads `MarkerMeasurement` as a dict (tests, tools) | `marker` |
 //! | `Bus.ground_truth_subscriber()` | reads `GroundTruth` as a dict (the SITL camera; `polled=True`: no listener, drained on its own clock) | `ground_truth` |

@@ -13,6 +13,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use remora_bus::iceoryx2::port::listener::ListenerWaitError;
 use remora_bus::{FramePublisherOptions, InputGate, SubscriberOptions};
+use remora_config::ports::{PortBook, PortError};
+use remora_msgs::topic;
 use remora_msgs::{
     FollowerState, FrameHeader, GroundTruth, Header, MarkerMeasurement, PixelFormat,
 };
@@ -165,10 +167,8 @@ impl Bus {
             .bus()?
             .subscriber::<FollowerState>(buffer(buffer_size).polled())
             .map_err(bus_err)?;
-        Ok(FollowerStateSubscriber {
-            inner: Some(inner),
-            gate: InputGate::new("follower_state", (max_age_s * 1e9) as u64),
-        })
+        let gate = InputGate::new("follower_state", (max_age_s * 1e9) as u64);
+        Ok(FollowerStateSubscriber::new(inner, gate))
     }
 
     /// Publisher of FollowerState on `follower_state` (tests and tools; the MAVLink bridge
@@ -238,6 +238,129 @@ impl Bus {
         self.close();
         false
     }
+}
+
+/// The ports of one process of the graph (`shared/config/src/graph.rs`), opened on a [`Bus`]
+/// as its entry says (buffering, polled or not, the gate's age limit from the configuration):
+/// a port the entry does not list is refused with `ValueError` naming the process and the
+/// topic, as is one opened twice; `finish()` raises if a port of the entry is left unopened.
+#[pyclass(unsendable, module = "remora_vision._bus")]
+struct Ports {
+    bus: Py<Bus>,
+    book: PortBook,
+}
+
+fn port_err(e: PortError) -> PyErr {
+    match e {
+        PortError::Bus(e) => bus_err(e),
+        other => PyValueError::new_err(other.to_string()),
+    }
+}
+
+#[pymethods]
+impl Ports {
+    /// The ports of the graph process whose binary or module is `process` (`remora_vision`,
+    /// `remora_vision.render`) on `bus`; `config_json`: the effective configuration as JSON
+    /// (the `"config"` of `load_settings()`), from which the age limits are read.
+    #[new]
+    fn new(bus: Py<Bus>, process: &str, config_json: &str) -> PyResult<Self> {
+        let spec = remora_config::graph::by_binary(process).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "no process {process:?} in the graph (shared/config/src/graph.rs)"
+            ))
+        })?;
+        let config: remora_config::Config = serde_json::from_str(config_json)
+            .map_err(|e| PyValueError::new_err(format!("config_json: {e}")))?;
+        let book = PortBook::new(&spec, &config).map_err(port_err)?;
+        Ok(Self { bus, book })
+    }
+
+    /// The graph entry's name (`vision`, `camera`).
+    #[getter]
+    fn process(&self) -> &'static str {
+        self.book.spec().name
+    }
+
+    /// The subscriber of the input `topic`: FollowerStateSubscriber (gated with the entry's age
+    /// limit), GroundTruthSubscriber, MarkerSubscriber or FrameSubscriber.
+    fn input(&mut self, py: Python<'_>, topic: &str) -> PyResult<Py<PyAny>> {
+        let b = self.bus.borrow(py);
+        let bus = b.bus()?;
+        let book = &mut self.book;
+        Ok(match topic {
+            remora_msgs::TOPIC_FOLLOWER_STATE => {
+                let (sub, gate) = book
+                    .input(bus, topic::FOLLOWER_STATE)
+                    .map_err(port_err)?
+                    .into_parts();
+                Py::new(py, FollowerStateSubscriber::new(sub, gate))?.into_any()
+            }
+            remora_msgs::TOPIC_GROUND_TRUTH => {
+                // ungated: the render loop judges the newest sample's age itself
+                let (sub, _) = book
+                    .input(bus, topic::GROUND_TRUTH)
+                    .map_err(port_err)?
+                    .into_parts();
+                Py::new(py, GroundTruthSubscriber { inner: Some(sub) })?.into_any()
+            }
+            remora_msgs::TOPIC_MARKER => {
+                let (sub, _) = book
+                    .input(bus, topic::MARKER)
+                    .map_err(port_err)?
+                    .into_parts();
+                Py::new(py, MarkerSubscriber { inner: Some(sub) })?.into_any()
+            }
+            remora_msgs::TOPIC_CAMERA_FRAME => {
+                let sub = book
+                    .frame_input(bus, topic::CAMERA_FRAME)
+                    .map_err(port_err)?;
+                Py::new(py, FrameSubscriber { inner: Some(sub) })?.into_any()
+            }
+            other => return Err(no_port(other, "input")),
+        })
+    }
+
+    /// The publisher of the output `topic`: MarkerPublisher, or FramePublisher (frames up to
+    /// `max_frame_bytes` bytes).
+    #[pyo3(signature = (topic, max_frame_bytes = None))]
+    fn output(
+        &mut self,
+        py: Python<'_>,
+        topic: &str,
+        max_frame_bytes: Option<usize>,
+    ) -> PyResult<Py<PyAny>> {
+        let b = self.bus.borrow(py);
+        let bus = b.bus()?;
+        let book = &mut self.book;
+        Ok(match topic {
+            remora_msgs::TOPIC_MARKER => {
+                let p = book.output(bus, topic::MARKER).map_err(port_err)?;
+                Py::new(py, MarkerPublisher { inner: Some(p) })?.into_any()
+            }
+            remora_msgs::TOPIC_CAMERA_FRAME => {
+                let max_frame_bytes = max_frame_bytes.ok_or_else(|| {
+                    PyValueError::new_err("output(\"camera_frame\") needs max_frame_bytes")
+                })?;
+                let options = FramePublisherOptions { max_frame_bytes };
+                let p = book
+                    .frame_output(bus, topic::CAMERA_FRAME, options)
+                    .map_err(port_err)?;
+                Py::new(py, FramePublisher { inner: Some(p) })?.into_any()
+            }
+            other => return Err(no_port(other, "output")),
+        })
+    }
+
+    /// Raises ValueError naming the ports of the entry not opened yet.
+    fn finish(&self) -> PyResult<()> {
+        self.book.finish().map_err(port_err)
+    }
+}
+
+fn no_port(topic: &str, direction: &str) -> PyErr {
+    PyValueError::new_err(format!(
+        "the extension has no {direction} port for topic {topic:?}"
+    ))
 }
 
 /// Publishes MarkerMeasurement; every sample is validated first.
@@ -496,6 +619,15 @@ fn follower_state_dict<'py>(
 struct FollowerStateSubscriber {
     inner: Option<remora_bus::Subscriber<FollowerState>>,
     gate: InputGate,
+}
+
+impl FollowerStateSubscriber {
+    fn new(subscriber: remora_bus::Subscriber<FollowerState>, gate: InputGate) -> Self {
+        Self {
+            inner: Some(subscriber),
+            gate,
+        }
+    }
 }
 
 #[pymethods]
@@ -894,6 +1026,7 @@ fn load_settings(
 #[pymodule]
 fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Bus>()?;
+    m.add_class::<Ports>()?;
     m.add_class::<MarkerPublisher>()?;
     m.add_class::<MarkerSubscriber>()?;
     m.add_class::<GroundTruthPublisher>()?;
