@@ -345,130 +345,34 @@ fn rejects_nonfinite<T: Message>(sample: T, set: impl Fn(&mut T, f64), field: &s
     }
 }
 
+/// `rejects_nonfinite` for each listed float of `sample` (an element of an array field: its
+/// index), the field named as the field.
+macro_rules! rejects_nonfinite {
+    ($sample:expr => $($field:ident $([$i:literal])?),+ $(,)?) => {
+        $(rejects_nonfinite($sample, |s, v| s.$field $([$i])? = v, stringify!($field));)+
+    };
+}
+
 #[test]
 fn validate_rejects_nan_and_inf_in_every_float_group() {
-    rejects_nonfinite(follower(), |s, v| s.position_enu_m[1] = v, "position_enu_m");
-    rejects_nonfinite(
-        follower(),
-        |s, v| s.velocity_enu_m_s[2] = v,
-        "velocity_enu_m_s",
-    );
-    rejects_nonfinite(
-        follower(),
-        |s, v| s.attitude_enu_flu[0] = v,
-        "attitude_enu_flu",
-    );
-    rejects_nonfinite(
-        follower(),
-        |s, v| s.body_rate_flu_rad_s[0] = v,
-        "body_rate_flu_rad_s",
-    );
-    rejects_nonfinite(
-        marker(),
-        |s, v| s.position_camera_m[2] = v,
-        "position_camera_m",
-    );
-    rejects_nonfinite(
-        marker(),
-        |s, v| s.reprojection_error_px = v,
-        "reprojection_error_px",
-    );
-    rejects_nonfinite(marker(), |s, v| s.quality = v, "quality");
-    rejects_nonfinite(
-        marker(),
-        |s, v| s.covariance_camera_m2[4] = v,
-        "covariance_camera_m2",
-    );
-    rejects_nonfinite(marker(), |s, v| s.corners_px[5] = v, "corners_px");
-    rejects_nonfinite(marker(), |s, v| s.roi_px[2] = v, "roi_px");
-    rejects_nonfinite(estimate(), |s, v| s.position_enu_m[0] = v, "position_enu_m");
-    rejects_nonfinite(
-        estimate(),
-        |s, v| s.velocity_enu_m_s[0] = v,
-        "velocity_enu_m_s",
-    );
-    rejects_nonfinite(estimate(), |s, v| s.position_std_m[0] = v, "position_std_m");
-    rejects_nonfinite(
-        estimate(),
-        |s, v| s.velocity_std_m_s[2] = v,
-        "velocity_std_m_s",
-    );
-    rejects_nonfinite(
-        estimate(),
-        |s, v| s.last_measurement_age_s = v,
-        "last_measurement_age_s",
-    );
-    rejects_nonfinite(
-        reference(),
-        |s, v| s.velocity_ref_enu_m_s[0] = v,
-        "velocity_ref_enu_m_s",
-    );
-    rejects_nonfinite(reference(), |s, v| s.gamma_enu_m_s[1] = v, "gamma_enu_m_s");
-    rejects_nonfinite(reference(), |s, v| s.jacobian[8] = v, "jacobian");
-    rejects_nonfinite(
-        reference(),
-        |s, v| s.carrier_velocity_enu_m_s[2] = v,
-        "carrier_velocity_enu_m_s",
-    );
-    rejects_nonfinite(
-        reference(),
-        |s, v| s.position_error_enu_m[0] = v,
-        "position_error_enu_m",
-    );
-    rejects_nonfinite(reference(), |s, v| s.hold_height_m = v, "hold_height_m");
-    rejects_nonfinite(
-        command(),
-        |s, v| s.body_rate_flu_rad_s[1] = v,
-        "body_rate_flu_rad_s",
-    );
-    rejects_nonfinite(
-        command(),
-        |s, v| s.thrust_specific_m_s2 = v,
-        "thrust_specific_m_s2",
-    );
-    rejects_nonfinite(supervisor(), |s, v| s.safe_height_m = v, "safe_height_m");
-    rejects_nonfinite(truth(), |s, v| s.sim_time_s = v, "sim_time_s");
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.follower_position_enu_m[0] = v,
-        "follower_position_enu_m",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.follower_velocity_enu_m_s[0] = v,
-        "follower_velocity_enu_m_s",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.follower_attitude_enu_flu[3] = v,
-        "follower_attitude_enu_flu",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.follower_body_rate_flu_rad_s[0] = v,
-        "follower_body_rate_flu_rad_s",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.carrier_position_enu_m[0] = v,
-        "carrier_position_enu_m",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.carrier_velocity_enu_m_s[0] = v,
-        "carrier_velocity_enu_m_s",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.carrier_acceleration_enu_m_s2[0] = v,
-        "carrier_acceleration_enu_m_s2",
-    );
-    rejects_nonfinite(
-        truth(),
-        |s, v| s.carrier_attitude_enu_flu[1] = v,
-        "carrier_attitude_enu_flu",
-    );
-    rejects_nonfinite(truth(), |s, v| s.deck_radius_m = v, "deck_radius_m");
+    rejects_nonfinite!(follower() =>
+        position_enu_m[1], velocity_enu_m_s[2], attitude_enu_flu[0], body_rate_flu_rad_s[0]);
+    rejects_nonfinite!(marker() =>
+        position_camera_m[2], reprojection_error_px, quality, covariance_camera_m2[4],
+        corners_px[5], roi_px[2]);
+    rejects_nonfinite!(estimate() =>
+        position_enu_m[0], velocity_enu_m_s[0], position_std_m[0], velocity_std_m_s[2],
+        last_measurement_age_s);
+    rejects_nonfinite!(reference() =>
+        velocity_ref_enu_m_s[0], gamma_enu_m_s[1], jacobian[8], carrier_velocity_enu_m_s[2],
+        position_error_enu_m[0], hold_height_m);
+    rejects_nonfinite!(command() => body_rate_flu_rad_s[1], thrust_specific_m_s2);
+    rejects_nonfinite!(supervisor() => safe_height_m);
+    rejects_nonfinite!(truth() =>
+        sim_time_s, follower_position_enu_m[0], follower_velocity_enu_m_s[0],
+        follower_attitude_enu_flu[3], follower_body_rate_flu_rad_s[0], carrier_position_enu_m[0],
+        carrier_velocity_enu_m_s[0], carrier_acceleration_enu_m_s2[0],
+        carrier_attitude_enu_flu[1], deck_radius_m);
 }
 
 fn assert_out_of_range<T: Message>(s: T, field: &str) {
@@ -479,6 +383,20 @@ fn assert_out_of_range<T: Message>(s: T, field: &str) {
         }
         other => panic!("{field}: expected OutOfRange/InvalidEnum, got {other:?}"),
     }
+}
+
+/// `assert_out_of_range` for `sample` with each listed field set to the value given, the field
+/// named as the field (or as given after `=>`).
+macro_rules! out_of_range {
+    ($sample:expr => $($field:ident $([$i:literal])? = $v:expr $(=> $name:literal)?),+ $(,)?) => {
+        $({
+            let mut s = $sample;
+            s.$field $([$i])? = $v;
+            assert_out_of_range(s, out_of_range!(@name $field $($name)?));
+        })+
+    };
+    (@name $field:ident) => { stringify!($field) };
+    (@name $field:ident $name:literal) => { $name };
 }
 
 #[test]
@@ -497,21 +415,9 @@ fn validate_rejects_out_of_range_values_and_undefined_enums() {
         Err(SampleError::NotUnitQuaternion { .. })
     ));
 
-    let mut m = marker();
-    m.quality = 1.5;
-    assert_out_of_range(m, "quality");
-    let mut m = marker();
-    m.reprojection_error_px = -0.1;
-    assert_out_of_range(m, "reprojection_error_px");
-    let mut m = marker();
-    m.detected = 2;
-    assert_out_of_range(m, "detected");
-    let mut m = marker();
-    m.flags = 1 << 20;
-    assert_out_of_range(m, "flags");
-    let mut m = marker();
-    m.position_camera_m[2] = -1.0;
-    assert_out_of_range(m, "position_camera_m[2]");
+    out_of_range!(marker() =>
+        quality = 1.5, reprojection_error_px = -0.1, detected = 2, flags = 1 << 20,
+        position_camera_m[2] = -1.0 => "position_camera_m[2]");
 }
 
 /// GIVEN a detection with its image corners and region WHEN read back THEN the accessors give
@@ -586,9 +492,7 @@ fn marker_covariance_must_be_symmetric_positive_semi_definite() {
             .is_none()
     );
 
-    let mut e = estimate();
-    e.status = 5;
-    assert_out_of_range(e, "status");
+    out_of_range!(estimate() => status = 5);
     let t = CarrierTelemetry::new(
         hdr(),
         &Vec3::new(3.0, -2.0, 1.0),
@@ -605,50 +509,13 @@ fn marker_covariance_must_be_symmetric_positive_semi_definite() {
             field: "velocity_enu_m_s"
         })
     ));
-    let mut bad = t;
-    bad.source_system_id = 0;
-    assert_out_of_range(bad, "source_system_id");
-    let mut e = estimate();
-    e.position_std_m[1] = -0.01;
-    assert_out_of_range(e, "position_std_m");
-
-    let mut r = reference();
-    r.mode = 3;
-    assert_out_of_range(r, "mode");
-    let mut r = reference();
-    r.hold_height_m = -1.0;
-    assert_out_of_range(r, "hold_height_m");
-
-    let mut c = command();
-    c.mode = 9;
-    assert_out_of_range(c, "mode");
-    let mut c = command();
-    c.thrust_specific_m_s2 = -0.1;
-    assert_out_of_range(c, "thrust_specific_m_s2");
-
-    let mut s = supervisor();
-    s.state = 6;
-    assert_out_of_range(s, "state");
-    let mut s = supervisor();
-    s.abort = 2;
-    assert_out_of_range(s, "abort");
-    let mut s = supervisor();
-    s.safe_height_m = 0.0;
-    assert_out_of_range(s, "safe_height_m");
-
-    let mut a = autopilot();
-    a.armed = 3;
-    assert_out_of_range(a, "armed");
-    let mut a = autopilot();
-    a.landed = 5;
-    assert_out_of_range(a, "landed");
-
-    let mut t = truth();
-    t.contact = 3;
-    assert_out_of_range(t, "contact");
-    let mut t = truth();
-    t.deck_radius_m = 0.0;
-    assert_out_of_range(t, "deck_radius_m");
+    out_of_range!(t => source_system_id = 0);
+    out_of_range!(estimate() => position_std_m[1] = -0.01);
+    out_of_range!(reference() => mode = 3, hold_height_m = -1.0);
+    out_of_range!(command() => mode = 9, thrust_specific_m_s2 = -0.1);
+    out_of_range!(supervisor() => state = 6, abort = 2, safe_height_m = 0.0);
+    out_of_range!(autopilot() => armed = 3, landed = 5);
+    out_of_range!(truth() => contact = 3, deck_radius_m = 0.0);
 
     let mut f = FrameHeader::packed(5, 320, 240, PixelFormat::Gray8);
     assert!(f.validate_with_payload(320 * 240 - 1).is_err());
