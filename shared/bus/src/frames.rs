@@ -1,7 +1,9 @@
 //! Camera frames: `[u8]` slices with a [`FrameHeader`] user header, zero-copy on the receiving
 //! side.
 
-use crate::pubsub::{PublisherId, create_notifier, create_subscriber, listener_of, notify, wait};
+use crate::pubsub::{
+    PublisherId, create_notifier, create_subscriber, notify, subscriber_wait_methods,
+};
 use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
 use iceoryx2::port::listener::Listener;
@@ -231,18 +233,5 @@ impl FrameSubscriber {
         Ok(last)
     }
 
-    /// Blocks until a publisher notifies or `timeout` passes; see [`crate::Subscriber::wait`].
-    pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        wait(&self.service, self.listener()?, timeout)
-    }
-
-    /// `remora/<namespace>/camera_frame`.
-    pub fn service_name(&self) -> &str {
-        &self.service
-    }
-
-    /// The listener of the topic's event service; [`BusError::NotWakeable`] if polled.
-    pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        listener_of(&self.service, &self.listener)
-    }
+    subscriber_wait_methods!("camera_frame");
 }

@@ -176,25 +176,35 @@ impl<T: Message> Subscriber<T> {
         Ok(last)
     }
 
-    /// Blocks until a publisher notifies or `timeout` passes (for a service with a single
-    /// input; several inputs: use a [`crate::Waiter`]). Consumes the pending notifications;
-    /// returns whether there were any. Drain with [`Subscriber::receive`] afterwards.
-    /// [`BusError::NotWakeable`] for a polled subscriber.
-    pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        wait(&self.service, self.listener()?, timeout)
-    }
-
-    /// `remora/<namespace>/<topic>`.
-    pub fn service_name(&self) -> &str {
-        &self.service
-    }
-
-    /// The listener of the topic's event service; [`BusError::NotWakeable`] for a polled
-    /// subscriber.
-    pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-        listener_of(&self.service, &self.listener)
-    }
+    subscriber_wait_methods!("<topic>");
 }
+
+/// `wait`, `service_name` and `listener` of a subscriber type with the fields `service`
+/// (`String`) and `listener` (`Option<Listener<Ipc>>`): [`Subscriber`] and
+/// [`crate::FrameSubscriber`] alike. `$topic`: the topic in the docs.
+macro_rules! subscriber_wait_methods {
+    ($topic:literal) => {
+        /// Blocks until a publisher notifies or `timeout` passes (for a service with a single
+        /// input; several inputs: use a [`crate::Waiter`]). Consumes the pending notifications;
+        /// returns whether there were any. Drain with `receive` afterwards.
+        /// [`BusError::NotWakeable`] for a polled subscriber.
+        pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
+            crate::pubsub::wait(&self.service, self.listener()?, timeout)
+        }
+
+        #[doc = concat!("`remora/<namespace>/", $topic, "`.")]
+        pub fn service_name(&self) -> &str {
+            &self.service
+        }
+
+        /// The listener of the topic's event service; [`BusError::NotWakeable`] for a polled
+        /// subscriber.
+        pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
+            crate::pubsub::listener_of(&self.service, &self.listener)
+        }
+    };
+}
+pub(crate) use subscriber_wait_methods;
 
 /// The listener of a subscriber of `service`, [`BusError::NotWakeable`] if it is polled.
 pub(crate) fn listener_of<'a>(
