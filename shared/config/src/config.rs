@@ -440,8 +440,6 @@ pub enum ConfigError {
     },
 }
 
-toml_file::impl_file_error!(ConfigError);
-
 impl Config {
     /// Reads and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {

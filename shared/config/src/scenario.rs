@@ -233,29 +233,12 @@ pub struct Scenario {
 /// A scenario that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("cannot read {path}")]
-    Read {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("{origin}: invalid TOML: {message}")]
-    Syntax { origin: String, message: String },
-    #[error("{origin}: {key}: {message}")]
-    Key {
-        origin: String,
-        key: String,
-        message: String,
-    },
-    #[error("{origin}: invalid values:\n{values}")]
-    Values {
-        origin: String,
-        values: InvalidValues,
-    },
+    /// The scenario file itself: unreadable, not TOML, a bad key, values out of range.
+    #[error(transparent)]
+    File(#[from] ConfigError),
     #[error("{origin}: [config] overrides: {source}")]
     Config { origin: String, source: ConfigError },
 }
-
-toml_file::impl_file_error!(ScenarioError);
 
 impl Scenario {
     /// Reads and validates a scenario file (its `[config]` overrides included, against the
@@ -575,7 +558,7 @@ dropout_prob = 0.0
         let text = DOC_EXAMPLE.replace("radius = 1.0", "radius = 1.0\nradious = 2.0");
         let err = Scenario::from_toml_str(&text, "s.toml").unwrap_err();
         match &err {
-            ScenarioError::Key { key, message, .. } => {
+            ScenarioError::File(ConfigError::Key { key, message, .. }) => {
                 assert!(key.starts_with("carrier"), "{key}");
                 assert!(message.contains("radious"), "{message}");
             }
