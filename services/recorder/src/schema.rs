@@ -6,9 +6,11 @@
 //! `#[repr(C)]` structs of numbers and arrays, that describes them exactly, with the field names
 //! serde writes, so the schema can never drift from the type.
 
+use remora_core::{Mat3, Quat, Vec3};
 use remora_msgs::{
-    AutopilotStatus, CarrierEstimate, CarrierTelemetry, FollowerState, FrameHeader, GroundTruth,
-    Header, MarkerMeasurement, RateThrustCommand, SupervisorCommand, VelocityReference,
+    AutopilotStatus, BodyTruth, CarrierEstimate, CarrierStatus, CarrierTelemetry, Contact,
+    FollowerState, FrameHeader, GroundTruth, GuidanceMode, Header, MarkerMeasurement,
+    RateThrustCommand, SupervisorCommand, SupervisorState, VelocityReference,
 };
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -102,85 +104,55 @@ macro_rules! recordable_message {
     };
 }
 
+// Examples built by the types' own constructors (all zeros, unit quaternions): a schema
+// needs only the field names and kinds.
 const H: Header = Header {
     seq: 0,
     stamp_ns: 0,
     origin_ns: 0,
     publish_ns: 0,
 };
-const UNIT_Q: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+const O: Vec3 = Vec3::new(0.0, 0.0, 0.0);
+
+fn at_rest() -> BodyTruth {
+    BodyTruth {
+        position: O,
+        velocity: O,
+        attitude: Quat::identity(),
+        rate_or_acceleration: O,
+    }
+}
 
 recordable_message!(
     FollowerState,
-    FollowerState {
-        header: H,
-        position_enu_m: [0.0; 3],
-        velocity_enu_m_s: [0.0; 3],
-        attitude_enu_flu: UNIT_Q,
-        body_rate_flu_rad_s: [0.0; 3],
-    }
+    FollowerState::new(H, &O, &O, &Quat::identity(), &O)
 );
 recordable_message!(MarkerMeasurement, MarkerMeasurement::no_detection(H));
 recordable_message!(
     CarrierEstimate,
-    CarrierEstimate {
-        header: H,
-        position_enu_m: [0.0; 3],
-        velocity_enu_m_s: [0.0; 3],
-        position_std_m: [0.0; 3],
-        velocity_std_m_s: [0.0; 3],
-        last_measurement_age_s: 0.0,
-        accepted: 0,
-        rejected: 0,
-        status: 0,
-        reserved: [0; 7],
-    }
+    CarrierEstimate::new(H, CarrierStatus::Initializing, &O, &O, &O, &O, 0.0, 0, 0)
 );
-recordable_message!(
-    CarrierTelemetry,
-    CarrierTelemetry {
-        header: H,
-        position_enu_m: [0.0; 3],
-        velocity_enu_m_s: [0.0; 3],
-        source_system_id: 1,
-        reserved: [0; 7],
-    }
-);
+recordable_message!(CarrierTelemetry, CarrierTelemetry::new(H, &O, &O, 1));
 recordable_message!(
     VelocityReference,
-    VelocityReference {
-        header: H,
-        velocity_ref_enu_m_s: [0.0; 3],
-        gamma_enu_m_s: [0.0; 3],
-        jacobian: [0.0; 9],
-        carrier_velocity_enu_m_s: [0.0; 3],
-        position_error_enu_m: [0.0; 3],
-        hold_height_m: 0.0,
-        mode: 0,
-        reserved: [0; 7],
-    }
+    VelocityReference::new(
+        H,
+        GuidanceMode::Synchronize,
+        &O,
+        &O,
+        &Mat3::zeros(),
+        &O,
+        &O,
+        0.0
+    )
 );
 recordable_message!(
     RateThrustCommand,
-    RateThrustCommand {
-        header: H,
-        body_rate_flu_rad_s: [0.0; 3],
-        thrust_specific_m_s2: 0.0,
-        mode: 0,
-        reserved: [0; 7],
-    }
+    RateThrustCommand::new(H, GuidanceMode::Synchronize, &O, 0.0)
 );
 recordable_message!(
     SupervisorCommand,
-    SupervisorCommand {
-        header: H,
-        safe_height_m: 1.0,
-        state: 0,
-        request_offboard: 0,
-        hold_descent: 0,
-        abort: 0,
-        reserved: [0; 4],
-    }
+    SupervisorCommand::new(H, SupervisorState::Idle, false, false, false, 1.0)
 );
 recordable_message!(
     AutopilotStatus,
@@ -198,22 +170,7 @@ recordable_message!(
 );
 recordable_message!(
     GroundTruth,
-    GroundTruth {
-        header: H,
-        sim_time_s: 0.0,
-        follower_position_enu_m: [0.0; 3],
-        follower_velocity_enu_m_s: [0.0; 3],
-        follower_attitude_enu_flu: UNIT_Q,
-        follower_body_rate_flu_rad_s: [0.0; 3],
-        carrier_position_enu_m: [0.0; 3],
-        carrier_velocity_enu_m_s: [0.0; 3],
-        carrier_acceleration_enu_m_s2: [0.0; 3],
-        carrier_attitude_enu_flu: UNIT_Q,
-        deck_radius_m: 1.0,
-        armed: 0,
-        contact: 0,
-        reserved: [0; 6],
-    }
+    GroundTruth::new(H, 0.0, &at_rest(), &at_rest(), 1.0, false, Contact::None)
 );
 
 /// Camera frames are recorded by their header only (the pixels are not logged).

@@ -135,7 +135,7 @@ mod tests {
         let mut inputs = Inputs::default();
         let e = CarrierEstimate {
             header: Header::stamped(1_000_000_000, 0),
-            ..bytemuck_zero()
+            ..tracking_estimate()
         };
         inputs.estimate.set(e, 1_000_000_000);
         let fresh = inputs.observations(1_050_000_000, &limits, true, false);
@@ -146,18 +146,10 @@ mod tests {
         assert!(stale.autopilot.is_none() && stale.follower_height_m.is_none());
     }
 
-    fn bytemuck_zero() -> CarrierEstimate {
-        CarrierEstimate {
-            header: Header::stamped(0, 0),
-            position_enu_m: [0.0; 3],
-            velocity_enu_m_s: [0.0; 3],
-            position_std_m: [0.0; 3],
-            velocity_std_m_s: [0.0; 3],
-            last_measurement_age_s: 0.0,
-            accepted: 0,
-            rejected: 0,
-            status: 1,
-            reserved: [0; 7],
-        }
+    /// A tracking estimate at the origin, at rest.
+    fn tracking_estimate() -> CarrierEstimate {
+        let o = remora_core::Vec3::zeros();
+        let tracking = remora_msgs::CarrierStatus::Tracking;
+        CarrierEstimate::new(Header::stamped(0, 0), tracking, &o, &o, &o, &o, 0.0, 0, 0)
     }
 }
