@@ -210,16 +210,29 @@ mod tests {
 
     #[test]
     fn every_schema_lists_every_field_with_its_json_type() {
-        check_schema::<FollowerState>();
-        check_schema::<MarkerMeasurement>();
-        check_schema::<CarrierEstimate>();
-        check_schema::<CarrierTelemetry>();
-        check_schema::<VelocityReference>();
-        check_schema::<RateThrustCommand>();
-        check_schema::<SupervisorCommand>();
-        check_schema::<AutopilotStatus>();
-        check_schema::<GroundTruth>();
-        check_schema::<FrameHeader>();
+        // every recorded type: the sample type of each topic of remora_msgs::TOPICS
+        struct Check;
+        impl crate::ports::ByType for Check {
+            type Out = &'static str;
+            fn sample<T: remora_msgs::Message + Recordable + crate::foxglove::Feed>(
+                self,
+                _: remora_msgs::Topic<T>,
+            ) -> &'static str {
+                check_schema::<T>();
+                <T as Recordable>::TYPE_NAME
+            }
+            fn frame(self) -> &'static str {
+                check_schema::<FrameHeader>();
+                <FrameHeader as Recordable>::TYPE_NAME
+            }
+        }
+        let mut checked: Vec<_> = remora_msgs::TOPICS
+            .iter()
+            .map(|t| crate::ports::by_type(*t, Check).unwrap())
+            .collect();
+        checked.sort();
+        checked.dedup();
+        assert_eq!(checked.len(), 10, "{checked:?}");
         let s = json_schema::<FollowerState>();
         let pos = &s["properties"]["position_enu_m"];
         assert_eq!(pos["type"], "array");
