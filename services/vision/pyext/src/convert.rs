@@ -33,35 +33,25 @@ impl MarkerFields {
     /// zero measurement fields.
     pub fn to_sample(&self) -> Result<MarkerMeasurement, SampleError> {
         let header = Header::stamped(self.stamp_ns, self.origin_ns);
+        let given = MarkerMeasurement {
+            header,
+            position_camera_m: self.position_camera_m,
+            covariance_camera_m2: self.covariance_camera_m2,
+            corners_px: self.corners_px,
+            roi_px: self.roi_px,
+            reprojection_error_px: self.reprojection_error_px,
+            quality: self.quality,
+            marker_id: self.marker_id,
+            flags: self.flags,
+            detected: u8::from(self.detected),
+            reserved: [0; 7],
+        };
         let m = if self.detected {
-            MarkerMeasurement {
-                header,
-                position_camera_m: self.position_camera_m,
-                covariance_camera_m2: self.covariance_camera_m2,
-                corners_px: self.corners_px,
-                roi_px: self.roi_px,
-                reprojection_error_px: self.reprojection_error_px,
-                quality: self.quality,
-                marker_id: self.marker_id,
-                flags: self.flags,
-                detected: 1,
-                reserved: [0; 7],
-            }
+            given
         } else {
             let m = MarkerMeasurement::no_detection(header);
             // the measurement fields of a non-detection are defined as zero: refuse others
             // rather than silently dropping what the caller meant to send
-            let given = MarkerMeasurement {
-                position_camera_m: self.position_camera_m,
-                covariance_camera_m2: self.covariance_camera_m2,
-                corners_px: self.corners_px,
-                roi_px: self.roi_px,
-                reprojection_error_px: self.reprojection_error_px,
-                quality: self.quality,
-                marker_id: self.marker_id,
-                flags: self.flags,
-                ..m
-            };
             given.validate()?;
             if given != m {
                 return Err(SampleError::OutOfRange {
