@@ -285,12 +285,18 @@ KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
 
 
-def test_signed_bridge_accepts_the_right_key(spawn, port, key_files):
-    m = autopilot(port, key=KEY)
+def fly_signed(spawn, port, key_files, peer_key):
+    """The bridge signing with KEY (and requiring signed frames) against pymavlink signing with
+    `peer_key` (None: unsigned) for 2 s, the autopilot armed: (received, bridge counters)."""
+    m = autopilot(port, key=peer_key)
     key = key_files("remora.key", KEY)
     b = spawn(port, "--duration-s", 2, "--key-file", key, "--require-signing")
     got = collect(m, 2.3, heartbeat=lambda t: (ARMED, 0))
-    stats = b.finish()
+    return got, b.finish()
+
+
+def test_signed_bridge_accepts_the_right_key(spawn, port, key_files):
+    got, stats = fly_signed(spawn, port, key_files, KEY)
     sp = setpoints(got)
     assert sp, "pymavlink with the right key accepts the bridge's signed frames"
     assert all(s.get_msgbuf()[2] & 0x01 for _, s in sp), "incompatibility flag SIGNED"
@@ -299,22 +305,15 @@ def test_signed_bridge_accepts_the_right_key(spawn, port, key_files):
 
 
 def test_signed_bridge_rejects_a_wrong_key_both_ways(spawn, port, key_files):
-    m = autopilot(port, key=OTHER_KEY)
-    key = key_files("remora.key", KEY)
-    b = spawn(port, "--duration-s", 2, "--key-file", key, "--require-signing")
-    got = collect(m, 2.3, heartbeat=lambda t: (ARMED, 0))
-    stats = b.finish()
+    got, stats = fly_signed(spawn, port, key_files, OTHER_KEY)
     assert not setpoints(got), "wrong key: pymavlink rejects the bridge's frames"
     assert stats["link"]["rejected_bad_signature"] > 0
     assert stats["link"]["received"] == 0 and not stats["status"]["heartbeat_seen"]
 
 
 def test_signed_bridge_rejects_unsigned_frames(spawn, port, key_files):
-    m = autopilot(port)  # no signing: pymavlink accepts signed frames without checking them
-    key = key_files("remora.key", KEY)
-    b = spawn(port, "--duration-s", 2, "--key-file", key, "--require-signing")
-    got = collect(m, 2.3, heartbeat=lambda t: (ARMED, 0))
-    stats = b.finish()
+    # no signing: pymavlink accepts signed frames without checking them
+    got, stats = fly_signed(spawn, port, key_files, None)
     assert of_type(got, "HEARTBEAT"), "the bridge was heard (so the peer did send)"
     assert stats["link"]["rejected_unsigned"] > 0
     assert stats["link"]["received"] == 0 and not stats["status"]["heartbeat_seen"]
