@@ -69,15 +69,26 @@ fn main() -> ExitCode {
     }
 }
 
+/// Where the inputs' samples go: the view that derives the channels, and what it derived,
+/// paired with the receive time of the sample it came from.
+struct Sink {
+    view: FoxgloveView,
+    out: Vec<(Output, u64)>,
+    scratch: Vec<Output>,
+}
+
+impl Sink {
+    /// Moves what the view just derived to `out`, stamped `received_ns`.
+    fn take(&mut self, received_ns: u64) {
+        self.out
+            .extend(self.scratch.drain(..).map(|o| (o, received_ns)));
+    }
+}
+
 /// One polled input and how its samples reach the view.
 trait Tap {
-    /// Feeds every buffered sample to the view; the outputs are paired with the receive time.
-    fn drain(
-        &self,
-        view: &mut FoxgloveView,
-        out: &mut Vec<(Output, u64)>,
-        scratch: &mut Vec<Output>,
-    ) -> Result<(), String>;
+    /// Feeds every buffered sample to the sink's view.
+    fn drain(&self, sink: &mut Sink) -> Result<(), String>;
 }
 
 struct SampleTap<T: Message + Feed> {
@@ -87,24 +98,20 @@ struct SampleTap<T: Message + Feed> {
 }
 
 impl<T: Message + Feed> Tap for SampleTap<T> {
-    fn drain(
-        &self,
-        view: &mut FoxgloveView,
-        out: &mut Vec<(Output, u64)>,
-        scratch: &mut Vec<Output>,
-    ) -> Result<(), String> {
+    fn drain(&self, sink: &mut Sink) -> Result<(), String> {
         while let Some(rx) = self
             .input
             .subscriber()
             .receive()
             .map_err(|e| e.to_string())?
         {
+            let (view, scratch) = (&mut sink.view, &mut sink.scratch);
             view.received(self.topic, rx.publisher.0, rx.received_ns, scratch);
             // invalid samples (NaN, …) are not drawn
             if rx.sample.validate().is_ok() {
                 rx.sample.feed(self.topic, view, scratch);
             }
-            out.extend(scratch.drain(..).map(|o| (o, rx.received_ns)));
+            sink.take(rx.received_ns);
         }
         Ok(())
     }
@@ -115,23 +122,18 @@ struct FrameTap {
 }
 
 impl Tap for FrameTap {
-    fn drain(
-        &self,
-        view: &mut FoxgloveView,
-        out: &mut Vec<(Output, u64)>,
-        scratch: &mut Vec<Output>,
-    ) -> Result<(), String> {
+    fn drain(&self, sink: &mut Sink) -> Result<(), String> {
         while let Some(frame) = self.subscriber.receive().map_err(|e| e.to_string())? {
             let header = *frame.header();
             let received_ns = frame.received_ns();
             let ok = header.validate_with_payload(frame.pixels().len()).is_ok();
-            let pixels =
-                (ok && view.frame_due(header.header.stamp_ns)).then(|| frame.pixels().to_vec());
+            let pixels = (ok && sink.view.frame_due(header.header.stamp_ns))
+                .then(|| frame.pixels().to_vec());
             drop(frame);
             if let Some(p) = pixels {
-                view.frame(&header, &p, scratch)?;
+                sink.view.frame(&header, &p, &mut sink.scratch)?;
             }
-            out.extend(scratch.drain(..).map(|o| (o, received_ns)));
+            sink.take(received_ns);
         }
         Ok(())
     }
@@ -184,9 +186,7 @@ fn run(config: &Config, addr: SocketAddr) -> Result<(), String> {
     let mut watchdog = remora_bus::sd_notify::Watchdog::from_env();
 
     let mut clients: Vec<Client> = Vec::new();
-    let mut taps: Option<(Vec<Box<dyn Tap>>, FoxgloveView)> = None;
-    let mut out = Vec::new();
-    let mut scratch = Vec::new();
+    let mut taps: Option<(Vec<Box<dyn Tap>>, Sink)> = None;
     while !stop {
         watchdog.kick();
         loop {
@@ -212,23 +212,30 @@ fn run(config: &Config, addr: SocketAddr) -> Result<(), String> {
             stop = bus.node().wait(IDLE_TICK).is_err();
             continue;
         }
-        let (inputs, view) = match &mut taps {
+        let (inputs, sink) = match &mut taps {
             Some(t) => t,
-            None => taps.insert((open_taps(&bus, config)?, FoxgloveView::new(params.clone()))),
+            None => {
+                let sink = Sink {
+                    view: FoxgloveView::new(params.clone()),
+                    out: Vec::new(),
+                    scratch: Vec::new(),
+                };
+                taps.insert((open_taps(&bus, config)?, sink))
+            }
         };
         for input in inputs.iter() {
-            input.drain(view, &mut out, &mut scratch)?;
+            input.drain(sink)?;
         }
         for c in clients.iter_mut() {
             c.read();
-            for (o, received_ns) in &out {
+            for (o, received_ns) in &sink.out {
                 if c.wants(o.channel) {
                     c.send(o.channel, *received_ns, &o.json);
                 }
             }
             c.flush();
         }
-        out.clear();
+        sink.out.clear();
         clients.retain(|c| {
             if c.is_closed() {
                 eprintln!("{NAME}: client {} disconnected", c.peer);
