@@ -29,24 +29,39 @@ def _radial(c, truth):
     return np.sum((c - truth) * u, axis=1)
 
 
+def _renders(r, rng, heights_m, per_height):
+    """`per_height` random poses (tilt up to 30 deg) at each height, m, with their renders."""
+    for hm in heights_m:
+        for _ in range(per_height):
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose)
+            yield pose, img
+
+
+def _detections(r, det, rng, per_height):
+    """The detection of each render at 1, 1.5 and 2 m (each must be found) and its pose."""
+    for pose, img in _renders(r, rng, (1.0, 1.5, 2.0), per_height):
+        det.reset()
+        d = det.detect(img)
+        assert d is not None
+        yield pose, d
+
+
 def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
     # GIVEN renders at 0.5-2 m, tilts up to 30 deg, QVGA
     r, det, rng = _setup()
     k, dist = r.k, r.dist
     aruco, edges = [], []
-    for hm in (0.5, 1.0, 1.5, 2.0):
-        for _ in range(6):
-            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
-            img, _ = r.render(pose)
-            corners, ids, _ = det._find(img, None)
-            assert ids is not None and len(ids) == 1
-            c = corners[0].reshape(4, 2).astype(np.float64)
-            truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
-            # WHEN ArUco's sub-pixel corners and the edge-line corners are compared with the truth
-            aruco.extend(_radial(cv2.undistortPoints(c.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2), truth))
-            found = edge_corners(img, c, 6, k, dist)
-            assert found is not None
-            edges.extend(_radial(found[0], truth))
+    for pose, img in _renders(r, rng, (0.5, 1.0, 1.5, 2.0), 6):
+        corners, ids, _ = det._find(img, None)
+        assert ids is not None and len(ids) == 1
+        c = corners[0].reshape(4, 2).astype(np.float64)
+        truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
+        # WHEN ArUco's sub-pixel corners and the edge-line corners are compared with the truth
+        aruco.extend(_radial(cv2.undistortPoints(c.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2), truth))
+        found = edge_corners(img, c, 6, k, dist)
+        assert found is not None
+        edges.extend(_radial(found[0], truth))
     # THEN ArUco's lie inside (the bias the issue measured), the edge corners do not
     assert np.mean(aruco) < -0.12, np.mean(aruco)
     assert abs(np.mean(edges)) < 0.03, np.mean(edges)
@@ -56,15 +71,7 @@ def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
 def test_range_is_unbiased_within_a_centimetre():
     # GIVEN 1-2 m QVGA renders WHEN detected THEN the mean range error is within 1 cm
     r, det, rng = _setup(seed=22)
-    err = []
-    for hm in (1.0, 1.5, 2.0):
-        for _ in range(10):
-            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
-            img, _ = r.render(pose)
-            det.reset()
-            d = det.detect(img)
-            assert d is not None
-            err.append(d.position_camera_m - pose.deck_centre_camera_m)
+    err = [d.position_camera_m - pose.deck_centre_camera_m for pose, d in _detections(r, det, rng, 10)]
     mu = np.mean(err, axis=0)
     assert np.all(np.abs(mu) < 0.01), mu
 
@@ -120,15 +127,9 @@ def test_covariance_is_consistent_with_the_errors():
     # conservative on clean frames (≈ 0.3), consistent on harsh ones (README, held-out grid)
     r, det, rng = _setup(seed=25, noise_std=3.0)
     nees = []
-    for hm in (1.0, 1.5, 2.0):
-        for _ in range(12):
-            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
-            img, _ = r.render(pose)
-            det.reset()
-            d = det.detect(img)
-            assert d is not None
-            e = d.position_camera_m - pose.deck_centre_camera_m
-            nees.append(e @ np.linalg.solve(d.covariance_camera_m2, e))
+    for pose, d in _detections(r, det, rng, 12):
+        e = d.position_camera_m - pose.deck_centre_camera_m
+        nees.append(e @ np.linalg.solve(d.covariance_camera_m2, e))
     assert 0.1 < np.mean(nees) < 7.0, np.mean(nees)
 
 
