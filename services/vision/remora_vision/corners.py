@@ -22,6 +22,8 @@ the line-of-sight term of the covariance (``detector.scale_covariance``).
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -102,13 +104,18 @@ def _crossings(prof: np.ndarray, o: np.ndarray, levels: np.ndarray) -> np.ndarra
     return np.where(up.sum(axis=2) == 1, x, np.nan)
 
 
-def _phi(z: np.ndarray) -> np.ndarray:
-    """The standard normal CDF (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7)."""
-    x = np.abs(z) / np.sqrt(2.0)
-    t = 1.0 / (1.0 + 0.3275911 * x)
+def _phi(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the standard normal CDF Φ(z) (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7), its density
+    φ(z)), sharing one exponential."""
+    gauss = np.exp(-0.5 * z * z)
+    t = 1.0 / (1.0 + (0.3275911 / math.sqrt(2.0)) * np.abs(z))
     poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
-    erf = 1.0 - poly * np.exp(-x * x)
-    return 0.5 * (1.0 + np.sign(z) * erf)
+    return 0.5 + np.copysign(0.5 - 0.5 * poly * gauss, z), gauss * (1.0 / math.sqrt(2.0 * math.pi))
+
+
+#: ``_fit_steps`` stops when no parameter moves by more than this in one step (px for the edges
+#: and blurs, grey levels for D and A).
+FIT_STEP_TOL = 1e-4
 
 
 def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | None:
@@ -117,45 +124,64 @@ def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | N
     directional) and line e_j + k_j u. `bands`: per side (t, u, v), the pixel centres' offsets
     across and along the side (px) and their grey levels; `start`: (D, A, σ_0.., e_0.., k_0..).
     A clipped pixel (v ≥ ``CLIP_LEVEL``) only says the level there is at least the clip: it adds a
-    residual where the model falls below it. None if the result is not finite."""
+    residual where the model falls below it (its Jacobian row is zero where the model is above).
+    Stops when the cost falls by less than 1e-6 of itself or no parameter moves by more than
+    ``FIT_STEP_TOL`` in a step (converged), after `iterations` steps, or when no damping lowers
+    the cost. None if the result is not finite.
+
+    Analytic Jacobian; the pixels come grouped by side, so each side's three parameters are
+    spread to its pixels with one ``np.repeat`` and its Jacobian columns are masked by side."""
     m = len(bands)
-    side = np.concatenate([np.full(len(b[0]), j) for j, b in enumerate(bands)])
     t, u, v = (np.concatenate([b[i] for b in bands]) for i in range(3))
+    counts = np.array([len(b[0]) for b in bands])
+    onehot = (np.repeat(np.arange(m), counts)[:, None] == np.arange(m)[None, :]).astype(np.float64)
     clip = v >= CLIP_LEVEL
-    rows = np.arange(len(v))
+    any_clip = bool(clip.any())
 
     def model(p):
-        z = (t - p[2 + m + side] - p[2 + 2 * m + side] * u) / p[2 + side]
-        r = v - (p[0] + p[1] * _phi(z))
-        r[clip] = np.maximum(r[clip], 0.0)
-        return z, r
+        sig, e, k = np.repeat(p[2:].reshape(3, m), counts, axis=1)
+        z = (t - e - k * u) / sig
+        phi, dens = _phi(z)
+        r = v - p[0] - p[1] * phi
+        if any_clip:
+            np.maximum(r, 0.0, out=r, where=clip)
+        return sig, z, phi, dens, r
 
     par = start.astype(np.float64).copy()
-    z, r = model(par)
+    sig, z, phi, dens, r = model(par)
     cost = float(r @ r)
     lam = 1e-3
+    jac = np.empty((len(v), 2 + 3 * m))
+    diag = np.diag_indices(2 + 3 * m)
     for _ in range(iterations):
-        g = par[1] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / par[2 + side]
-        jac = np.zeros((len(v), 2 + 3 * m))
+        g = -par[1] * dens / sig  # ∂model/∂e_j
         jac[:, 0] = 1.0
-        jac[:, 1] = _phi(z)
-        jac[rows, 2 + side] = -g * z
-        jac[rows, 2 + m + side] = -g
-        jac[rows, 2 + 2 * m + side] = -g * u
-        jac[clip & (r == 0.0)] = 0.0
+        jac[:, 1] = phi
+        np.multiply(onehot, (g * z)[:, None], out=jac[:, 2 : 2 + m])
+        np.multiply(onehot, g[:, None], out=jac[:, 2 + m : 2 + 2 * m])
+        np.multiply(onehot, (g * u)[:, None], out=jac[:, 2 + 2 * m :])
+        if any_clip:
+            jac[clip & (r == 0.0)] = 0.0
         jtj, jtr = jac.T @ jac, jac.T @ r
+        damp = jtj[diag] + 1e-9
         while True:
-            step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-9), jtr)
+            a = jtj.copy()
+            a[diag] += lam * damp
+            ok, step = cv2.solve(a, jtr[:, None], flags=cv2.DECOMP_CHOLESKY)  # one C call, cheaper than np.linalg.solve
+            step = step.ravel()
+            if not ok:
+                step = np.linalg.solve(a, jtr)
             cand = par + step
-            if np.all(cand[2 : 2 + m] > 0.1):
-                z_c, r_c = model(cand)
-                c = float(r_c @ r_c)
+            if cand[2 : 2 + m].min() > 0.1:
+                trial = model(cand)
+                c = float(trial[4] @ trial[4])
                 if c < cost:
                     break
             lam *= 10.0
             if lam > 1e6:
                 return par if np.all(np.isfinite(par)) else None
-        par, z, r, done = cand, z_c, r_c, cost - c < 1e-6 * cost
+        par, (sig, z, phi, dens, r) = cand, trial
+        done = cost - c < 1e-6 * cost or float(np.abs(step).max()) < FIT_STEP_TOL
         cost, lam = c, lam * 0.1
         if done:
             break
