@@ -294,11 +294,25 @@ impl Guidance {
     /// last known height above the deck (not below h_s_floor), and inhibit approach until
     /// [`Guidance::release`]. Before any valid update h_s is kept. No effect once landed.
     pub fn hold(&mut self) {
+        self.hold_at_least(0.0);
+    }
+
+    /// A supervisor hold that climbs: as [`Guidance::hold`], with h_s also at least
+    /// `min_height_m` above the deck (the go-around height): the synchronize law climbs there at
+    /// most v_s, tracking the deck in the plane. A non-finite `min_height_m` is ignored.
+    pub fn hold_at_least(&mut self, min_height_m: f64) {
         if self.mode == Mode::Land {
             return;
         }
+        let min = if min_height_m.is_finite() {
+            min_height_m.max(self.params.h_s_floor)
+        } else {
+            self.params.h_s_floor
+        };
         if let Some(h) = self.last_height_m {
-            self.sync_height_m = h.max(self.params.h_s_floor);
+            self.sync_height_m = h.max(min);
+        } else {
+            self.sync_height_m = self.sync_height_m.max(min);
         }
         if self.mode == Mode::Approach {
             self.mode = Mode::Synchronize;
@@ -549,6 +563,30 @@ mod tests {
         at(&mut g, Vec3::new(0.0, 0.0, 0.2));
         g.hold();
         assert_eq!(g.sync_height_m(), 0.3);
+    }
+
+    #[test]
+    fn hold_at_least_climbs_to_the_go_around_height() {
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 0.3));
+        // GIVEN 0.3 m above the deck WHEN held at least 1.0 m THEN h_s = 1.0, climbing
+        g.hold_at_least(1.0);
+        let out = at(&mut g, Vec3::new(0.0, 0.0, 0.3));
+        assert_eq!(
+            (out.mode, out.sync_height_m, out.held),
+            (Mode::Synchronize, 1.0, true)
+        );
+        assert!(out.velocity_cmd_enu.z > 0.0 && out.velocity_cmd_enu.z <= g.params().v_s);
+        // Above it: hold the height reached
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 1.4));
+        g.hold_at_least(1.0);
+        assert!((g.sync_height_m() - 1.4).abs() < 1e-12);
+        // A non-finite height is ignored (the floor applies)
+        let mut g = Guidance::new(GuidanceParams::default());
+        at(&mut g, Vec3::new(0.0, 0.0, 0.2));
+        g.hold_at_least(f64::NAN);
+        assert_eq!(g.sync_height_m(), g.params().h_s_floor);
     }
 
     #[test]

@@ -29,6 +29,7 @@ pub struct LandingObserver {
     max_descent: f64,
     contact: Option<(f64, Contact)>,
     aborted: bool,
+    go_arounds: u32,
     /// The supervisor's reason for ending the flight (`Reason::name`), if it gave one.
     reason: Option<&'static str>,
     end_time_s: f64,
@@ -50,6 +51,7 @@ impl LandingObserver {
             max_descent: 0.0,
             contact: None,
             aborted: false,
+            go_arounds: 0,
             reason: None,
             end_time_s: 0.0,
             estimator: EstimatorMetrics::new(estimator_period_s, duration_s),
@@ -192,6 +194,11 @@ impl LandingObserver {
         self.end_time_s = self.end_time_s.max(t_s);
     }
 
+    /// The supervisor's go-around count at the end of the flight.
+    pub fn go_arounds(&mut self, n: u32) {
+        self.go_arounds = n;
+    }
+
     /// The time the flight was observed to, s.
     pub fn time(&mut self, t_s: f64) {
         self.end_time_s = self.end_time_s.max(t_s);
@@ -241,6 +248,7 @@ impl LandingObserver {
             inplane_error_mean_m: self.inplane.mean(),
             inplane_error_std_m: self.inplane.std(),
             mode_switches: self.switches,
+            go_arounds: self.go_arounds,
             touchdown_offset_m,
             estimator: if self.estimator_used {
                 self.estimator.finish()

@@ -580,6 +580,8 @@ fn run_inner(
             break;
         }
     }
+    let go_arounds = g.supervisor.policy().go_arounds();
+    g.observer.go_arounds(go_arounds);
     Ok((g.observer.finish(seed), g.counts))
 }
 

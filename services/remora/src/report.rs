@@ -38,6 +38,8 @@ pub struct RunMetrics {
     pub inplane_error_std_m: f64,
     /// Number of mode changes of the landing automaton.
     pub mode_switches: u32,
+    /// Go-arounds the supervisor flew (holds entered below `supervisor.go_around_height_m`).
+    pub go_arounds: u32,
     /// m: horizontal distance from the deck centre at touchdown (None without touchdown).
     pub touchdown_offset_m: Option<f64>,
     /// Carrier estimate against truth while tracking (vision only).
@@ -120,6 +122,10 @@ pub struct CampaignReport {
     pub outcomes: OutcomeCounts,
     /// Runs per ending reason ([`outcome_reasons`]).
     pub outcome_reasons: std::collections::BTreeMap<&'static str, usize>,
+    /// Go-arounds flown, summed over the runs.
+    pub go_arounds: u64,
+    /// Runs that landed after at least one go-around.
+    pub landed_after_go_around: usize,
     pub ttl_s: Option<Summary>,
     pub final_inplane_error_m: Option<Summary>,
     pub inplane_error_mean_m: Option<Summary>,
@@ -192,6 +198,11 @@ impl CampaignReport {
             },
             outcomes,
             outcome_reasons: outcome_reasons(runs),
+            go_arounds: runs.iter().map(|r| u64::from(r.go_arounds)).sum(),
+            landed_after_go_around: runs
+                .iter()
+                .filter(|r| r.success && r.go_arounds > 0)
+                .count(),
             ttl_s: Summary::of(runs.iter().filter_map(|r| r.ttl_s)),
             final_inplane_error_m: Summary::of(runs.iter().filter_map(|r| r.final_inplane_error_m)),
             inplane_error_mean_m: Summary::of(runs.iter().map(|r| r.inplane_error_mean_m)),
@@ -228,7 +239,12 @@ impl CampaignReport {
             .iter()
             .map(|(k, n)| format!("{k} {n}"))
             .collect();
-        out.push_str(&format!("reasons: {}\n", reasons.join(", ")));
+        out.push_str(&format!(
+            "reasons: {}  go-arounds: {} ({} runs landed after one)\n",
+            reasons.join(", "),
+            self.go_arounds,
+            self.landed_after_go_around
+        ));
         out.push_str(&format!(
             "{:<32} {:>10} {:>10} {:>10}\n",
             "metric", "median", "p95", "max"

@@ -569,6 +569,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     procs.stop_all(Duration::from_secs(3));
     drop(waiter);
 
+    observer.go_arounds(supervisor.policy().go_arounds());
     let metrics = observer.finish(scenario.seed);
     let success = metrics.success;
     let outcome = metrics.outcome;

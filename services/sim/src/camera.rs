@@ -16,14 +16,18 @@
 //! Error model: with c = x_f + R_f b_c the camera position (b_c = `mount.offset_body_m`) and x_t
 //! the marker (deck) centre, the measured relative position is
 //! `x_t − c + bias + σ ∘ n` **in ENU axes**, then expressed in the camera frame:
-//! `marker_camera_m = C_bc R_fᵀ (x_t − c + bias + σ ∘ n)`. The defaults are the paper's Table I,
-//! QVGA column (μ = [0.042, 0.014, 0.045] m, σ = [0.042, 0.035, 0.077] m), which the paper
-//! measured as the error of the estimated Carrier position in the arena's ENU axes with the
-//! Follower level and slow above it; applying them in ENU keeps that meaning whatever the
-//! Follower's yaw (a body- or camera-frame bias would rotate with the yaw). The sign is chosen so
-//! that the vision underestimates the Follower's height above the deck (Remark 8): the measured
-//! marker is 0.045 m less far below, so land mode fires at a true ≈0.20 m instead of 0.15 m, as
-//! docs/simulation.md notes. Noise is white (independent per frame). Each measurement carries
+//! `marker_camera_m = C_bc R_fᵀ (x_t − c + bias + σ ∘ n)`. The defaults are remora's own
+//! detector ([`DETECTOR_BIAS_ENU_M`], [`DETECTOR_NOISE_STD_ENU_M`]: measured on rendered QVGA
+//! frames, 0.2–1.5 m, the heights of a landing). [`CameraModelParams::table_one`] is the paper's
+//! Table I, QVGA column (μ = [0.042, 0.014, 0.045] m, σ = [0.042, 0.035, 0.077] m), the preset
+//! the `paper-*` vision scenarios pin in `[camera]`: the paper measured it as the error of the
+//! estimated Carrier position in the arena's ENU axes with the Follower level and slow above
+//! it (its board's calibration and mounting errors included); applying it in ENU keeps that
+//! meaning whatever the Follower's yaw (a body- or camera-frame bias would rotate with the
+//! yaw). Its sign is chosen so that the vision underestimates the Follower's height above the
+//! deck (Remark 8): the measured marker is 0.045 m less far below, so land mode fires at a true
+//! ≈0.20 m instead of 0.15 m, as docs/simulation.md notes. Noise is white (independent per
+//! frame). Each measurement carries
 //! the covariance of the noise drawn, C diag(σ²) Cᵀ (C = C_bc R_fᵀ), the bias excluded: the
 //! estimator is told the noise, not the bias (a real detector does not know its bias either).
 //!
@@ -79,7 +83,25 @@ impl CameraMount {
     }
 }
 
-/// Parameters of the camera measurement model. Defaults: the paper's QVGA camera.
+/// Bias of remora's detector (services/vision), m, ENU axes, Follower level: the μ of
+/// `python -m remora_vision.evaluate` on its tuning renders (seed 7, 12 frames per cell),
+/// QVGA, heights 0.2–1.5 m, tilts 0–30°, 277 frames: camera-frame μ = [+0.0001, +0.0000,
+/// +0.0093] m. Horizontal ≈ 0 (rounded to 0); the range reads 9 mm long, so the deck looks
+/// 9 mm lower (ENU z −0.009).
+pub const DETECTOR_BIAS_ENU_M: [f64; 3] = [0.0, 0.0, -0.009];
+/// Noise of remora's detector, m, ENU axes (same measurement): camera-frame σ = [0.0030,
+/// 0.0023, 0.0134] m; the camera's x (image right) is the Follower's −y and its y (image down)
+/// the Follower's −x (`down_camera_from_body`), so at yaw 0 ENU σ = [0.0023, 0.0030, 0.0134].
+/// The detector alone on a known camera: a real camera adds its calibration and mounting
+/// errors (the paper's Table I, [`TABLE_ONE_BIAS_ENU_M`], includes its board's).
+pub const DETECTOR_NOISE_STD_ENU_M: [f64; 3] = [0.0023, 0.0030, 0.0134];
+/// The paper's Table I, QVGA column: μ of the estimated Carrier position, m, ENU.
+pub const TABLE_ONE_BIAS_ENU_M: [f64; 3] = [0.042, 0.014, 0.045];
+/// The paper's Table I, QVGA column: σ, m, ENU.
+pub const TABLE_ONE_NOISE_STD_ENU_M: [f64; 3] = [0.042, 0.035, 0.077];
+
+/// Parameters of the camera measurement model. Defaults: a QVGA camera with remora's detector
+/// ([`DETECTOR_BIAS_ENU_M`]); [`CameraModelParams::table_one`]: the paper's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraModelParams {
@@ -95,11 +117,13 @@ pub struct CameraModelParams {
     pub latency_s: f64,
     /// Probability that a frame yields no detection, in [0, 1]. Default 0.
     pub dropout_prob: f64,
-    /// Bias of the measured relative position, m, ENU axes. Default Table I QVGA μ
-    /// [0.042, 0.014, 0.045].
+    /// Bias of the measured relative position, m, ENU axes. Default [`DETECTOR_BIAS_ENU_M`]
+    /// [0, 0, −0.009]; the paper's Table I QVGA μ [0.042, 0.014, 0.045] in
+    /// [`CameraModelParams::table_one`].
     pub bias_enu_m: [f64; 3],
     /// Standard deviation of the white noise on the measured relative position, m, ENU axes,
-    /// each ≥ 0. Default Table I QVGA σ [0.042, 0.035, 0.077].
+    /// each ≥ 0. Default [`DETECTOR_NOISE_STD_ENU_M`] [0.0023, 0.0030, 0.0134]; Table I QVGA σ
+    /// [0.042, 0.035, 0.077] in [`CameraModelParams::table_one`].
     pub noise_std_enu_m: [f64; 3],
     /// Side of the square marker, m, > 0. Default 0.15.
     pub marker_size_m: f64,
@@ -119,8 +143,8 @@ impl Default for CameraModelParams {
             rate_hz: 30.0,
             latency_s: 0.03,
             dropout_prob: 0.0,
-            bias_enu_m: [0.042, 0.014, 0.045],
-            noise_std_enu_m: [0.042, 0.035, 0.077],
+            bias_enu_m: DETECTOR_BIAS_ENU_M,
+            noise_std_enu_m: DETECTOR_NOISE_STD_ENU_M,
             marker_size_m: 0.15,
             inner_marker_size_m: 0.0,
             mount: CameraMount::default(),
@@ -129,6 +153,17 @@ impl Default for CameraModelParams {
 }
 
 impl CameraModelParams {
+    /// The paper's camera (Table I, QVGA column: μ [`TABLE_ONE_BIAS_ENU_M`], σ
+    /// [`TABLE_ONE_NOISE_STD_ENU_M`]), the rest as the defaults: the preset the `paper-*` vision
+    /// scenarios pin in `[camera]` (`bias`, `noise_std`).
+    pub fn table_one() -> Self {
+        Self {
+            bias_enu_m: TABLE_ONE_BIAS_ENU_M,
+            noise_std_enu_m: TABLE_ONE_NOISE_STD_ENU_M,
+            ..Self::default()
+        }
+    }
+
     /// The same camera without bias and noise (a perfect detector with the same timing and FOV).
     pub fn noiseless(self) -> Self {
         Self {
@@ -505,7 +540,7 @@ mod tests {
     fn bias_and_noise_statistics_match_table_one() {
         // GIVEN the default camera 1.5 m above the marker, Follower yawed (the error is in ENU)
         let q = Quat::from_euler_angles(0.05, -0.03, 0.8);
-        let mut cam = CameraModel::new(&zero_latency(CameraModelParams::default()), 11);
+        let mut cam = CameraModel::new(&zero_latency(CameraModelParams::table_one()), 11);
         let n = 20_000;
         let mut errs = Vec::with_capacity(n);
         let mut k = 0;
@@ -536,7 +571,7 @@ mod tests {
         let enu_to_cam = down_camera_from_body() * q.to_rotation_matrix().into_inner().transpose();
         let cam_errs: Vec<Vec3> = errs.iter().map(|e| enu_to_cam * (e - mean)).collect();
         let sample_cov = cam_errs.iter().map(|e| e * e.transpose()).sum::<Mat3>() / (n - 1) as f64;
-        let published = CameraModel::new(&zero_latency(CameraModelParams::default()), 11)
+        let published = CameraModel::new(&zero_latency(CameraModelParams::table_one()), 11)
             .sample(&truth(
                 0.0,
                 Vec3::new(0.1, -0.1, 2.5),
@@ -565,13 +600,24 @@ mod tests {
         let m = CameraModel::new(
             &zero_latency(CameraModelParams {
                 noise_std_enu_m: [0.0; 3],
-                ..Default::default()
+                ..CameraModelParams::table_one()
             }),
             1,
         )
         .sample(&level_above(0.0, 1.0))
         .unwrap();
         assert!((m.marker_camera_m.z - (1.0 - 0.045)).abs() < 1e-12);
+        // AND the default (remora's detector) reads the range 9 mm long
+        let m = CameraModel::new(
+            &zero_latency(CameraModelParams {
+                noise_std_enu_m: [0.0; 3],
+                ..Default::default()
+            }),
+            1,
+        )
+        .sample(&level_above(0.0, 1.0))
+        .unwrap();
+        assert!((m.marker_camera_m.z - (1.0 + 0.009)).abs() < 1e-12);
     }
 
     #[test]

@@ -80,7 +80,12 @@ pub enum Phase {
     Acquiring,
     /// remora in control, landing.
     InControl,
-    /// remora in control, no descent (marker lost for a while, or low and blind).
+    /// remora in control, no descent (the marker unseen past `marker_hold_s` and the blind
+    /// budget run out): guidance climbs at a bounded rate to `go_around_height_m` above the
+    /// predicted deck (or stays higher), tracking the predicted Carrier in the plane, and the
+    /// landing resumes once the marker is seen again. Entered below `go_around_height_m` it is
+    /// a go-around, counted and bounded by `max_go_arounds`; every hold is bounded by
+    /// `marker_abort_s` from the last marker capture.
     Holding,
     /// Climbing to the safe height before handing back.
     Aborting,
@@ -139,7 +144,8 @@ pub struct Decision {
     pub request_offboard: bool,
     pub hold_descent: bool,
     pub abort: bool,
-    /// m above the deck.
+    /// m above the deck: in a hold in control, the height guidance climbs to
+    /// (`go_around_height_m`); otherwise the abort climb's (`safe_height_m`).
     pub safe_height_m: f64,
 }
 
@@ -175,6 +181,8 @@ pub struct Policy {
     last_capture_s: Option<f64>,
     last_deck_height_m: Option<f64>,
     holds: u32,
+    /// Holds entered below `go_around_height_m` (go-arounds).
+    go_arounds: u32,
     /// When the marker became expected, s: offboard requested, then the acquisition.
     engaged_s: Option<f64>,
     /// An estimate was seen tracking (the marker acquired) since the start.
@@ -196,6 +204,7 @@ impl Policy {
             last_capture_s: None,
             last_deck_height_m: None,
             holds: 0,
+            go_arounds: 0,
             engaged_s: None,
             acquired: false,
             telemetry_last_s: None,
@@ -214,6 +223,11 @@ impl Policy {
     /// Number of times a hold was entered.
     pub fn holds(&self) -> u32 {
         self.holds
+    }
+
+    /// Number of go-arounds flown (holds entered below `go_around_height_m`).
+    pub fn go_arounds(&self) -> u32 {
+        self.go_arounds
     }
 
     /// When the Follower arrived over the telemetry's Carrier (rendezvous), s.
@@ -332,25 +346,39 @@ impl Policy {
                     self.abort(Reason::ProcessLost, now);
                 } else if in_offboard == Some(false) {
                     self.hand_back(Reason::AutopilotLeftOffboard, now);
-                } else if marker_age > p.marker_abort_s || estimate_lost {
-                    // A lost estimate (estimator.lost_after_s) silences guidance: waiting for
-                    // marker_abort_s would leave the autopilot without setpoints until its
-                    // failsafe. Abort at once (guidance's abort climb needs no estimate).
+                } else if marker_age > p.marker_abort_s
+                    || estimate_lost && self.phase == Phase::InControl
+                {
+                    // Descending with the estimate declared lost (estimator.lost_after_s):
+                    // abort at once. In a hold guidance climbs over the last known deck
+                    // without an estimate, so the go-around runs to marker_abort_s.
                     self.abort(Reason::MarkerLost, now);
                 } else {
                     // Unseen past marker_hold_s: descend on the prediction while its uncertainty
-                    // grants it (Remark 9's blind descent), else hold.
+                    // grants it (Remark 9's blind descent), else hold: climb back to where
+                    // the marker is seen again (a go-around when below go_around_height_m).
                     let budget = o
                         .estimate
                         .is_some_and(|e| e.grants_blind_descent(p.blind_error_limit_m));
                     let hold = marker_age > p.marker_hold_s && !budget;
-                    let next = if hold {
-                        Phase::Holding
+                    let go_around = hold
+                        && self.phase == Phase::InControl
+                        && height_above_deck
+                            .is_none_or(|h| h < p.go_around_height_m - ABORT_HEIGHT_TOLERANCE_M);
+                    if go_around && self.go_arounds >= p.max_go_arounds {
+                        self.abort(Reason::MarkerLost, now);
                     } else {
-                        Phase::InControl
-                    };
-                    if next != self.phase {
-                        self.enter(next, now);
+                        if go_around {
+                            self.go_arounds += 1;
+                        }
+                        let next = if hold {
+                            Phase::Holding
+                        } else {
+                            Phase::InControl
+                        };
+                        if next != self.phase {
+                            self.enter(next, now);
+                        }
                     }
                 }
             }
@@ -412,7 +440,10 @@ impl Policy {
 
     /// The command for the current phase.
     pub fn decision(&self) -> Decision {
-        let safe = self.params.safe_height_m;
+        let safe = match self.phase {
+            Phase::Holding => self.params.go_around_height_m,
+            _ => self.params.safe_height_m,
+        };
         let d = |state, request_offboard, hold_descent, abort| Decision {
             state,
             request_offboard,
@@ -556,17 +587,103 @@ mod tests {
     }
 
     #[test]
-    fn an_estimate_declared_lost_aborts_before_the_abort_time() {
-        // GIVEN in control, the marker unseen for 2.1 s (< marker_abort_s = 3 s)
+    fn an_estimate_declared_lost_while_descending_aborts_before_the_abort_time() {
+        // GIVEN in control, the marker unseen for 2.1 s (< marker_abort_s = 3 s), the blind
+        // budget still granted (the prediction's 3σ within the limit)
         let mut p = in_control();
         let mut o = obs(5.0);
         lose_marker(&mut o, 2.9);
+        o.estimate.as_mut().unwrap().horizontal_std_m = 0.05;
         assert!(!p.step(&o).abort);
-        // WHEN the estimator declares the estimate lost (guidance falls silent on it)
+        assert_eq!(p.phase(), Phase::InControl);
+        // WHEN the estimator declares the estimate lost
         o.estimate.as_mut().unwrap().status = Track::Lost;
-        // THEN abort at once, not after marker_abort_s with the autopilot left without setpoints
+        // THEN abort at once: no descent on a lost estimate
         let d = p.step(&o);
         assert!(d.abort && d.hold_descent && d.state == SupervisorState::Abort);
+        assert_eq!(p.reason(), Some(Reason::MarkerLost));
+    }
+
+    #[test]
+    fn a_loss_low_over_the_deck_is_a_go_around_that_resumes_the_landing() {
+        let params = params();
+        // GIVEN in control 0.3 m above the deck, the marker unseen since t = 2 s
+        let mut p = in_control();
+        let mut o = obs(2.6);
+        o.follower_height_m = Some(1.3);
+        lose_marker(&mut o, 2.0);
+        // WHEN the blind budget has run out (3σ = 0.27 m > 0.25 m)
+        let d = p.step(&o);
+        // THEN a go-around: no descent, guidance told to climb to go_around_height_m
+        assert_eq!(p.phase(), Phase::Holding);
+        assert!(d.hold_descent && !d.abort && d.state == SupervisorState::Hold);
+        assert_eq!(d.safe_height_m, params.go_around_height_m);
+        assert_eq!((p.go_arounds(), p.holds()), (1, 1));
+        // WHEN the estimate is declared lost during the climb, before marker_abort_s
+        o.now_s = 4.5;
+        o.follower_height_m = Some(1.8);
+        lose_marker(&mut o, 2.0);
+        o.estimate.as_mut().unwrap().status = Track::Lost;
+        // THEN the go-around goes on (guidance climbs over the last deck without an estimate)
+        assert!(!p.step(&o).abort);
+        // WHEN the marker is seen again THEN the landing resumes, the go-around counted once
+        let mut o = obs(4.7);
+        o.follower_height_m = Some(2.0);
+        let d = p.step(&o);
+        assert_eq!(p.phase(), Phase::InControl);
+        assert!(!d.hold_descent && d.safe_height_m == params.safe_height_m);
+        assert_eq!(p.go_arounds(), 1);
+        // AND a go-around that never sees the marker aborts at marker_abort_s
+        let mut o = obs(5.5);
+        o.follower_height_m = Some(1.3);
+        lose_marker(&mut o, 4.8);
+        assert_eq!(p.step(&o).state, SupervisorState::Hold);
+        assert_eq!(p.go_arounds(), 2);
+        o.now_s = 4.8 + params.marker_abort_s + 0.1;
+        lose_marker(&mut o, 4.8);
+        assert!(p.step(&o).abort);
+        assert_eq!(p.reason(), Some(Reason::MarkerLost));
+    }
+
+    #[test]
+    fn a_hold_high_above_the_deck_is_not_a_go_around() {
+        // GIVEN the Follower 1.5 m above the deck (above go_around_height_m)
+        let mut p = in_control();
+        let mut o = obs(2.6);
+        lose_marker(&mut o, 2.0);
+        // THEN a hold, not counted as a go-around
+        assert!(p.step(&o).hold_descent);
+        assert_eq!((p.holds(), p.go_arounds()), (1, 0));
+    }
+
+    #[test]
+    fn go_arounds_are_bounded_by_max_go_arounds() {
+        let mut p = Policy::new(SupervisorParams {
+            max_go_arounds: 2,
+            ..params()
+        });
+        p.step(&obs(0.0));
+        p.step(&obs(1.0));
+        let mut t = 1.0;
+        // GIVEN the marker lost low over the deck three times, seen again after each
+        for k in 0..3 {
+            t += 0.6;
+            let mut o = obs(t);
+            o.follower_height_m = Some(1.3);
+            lose_marker(&mut o, t - 0.6);
+            let d = p.step(&o);
+            if k < 2 {
+                // THEN the first two are go-arounds
+                assert!(d.hold_descent && !d.abort, "go-around {k}");
+                t += 0.1;
+                p.step(&obs(t));
+                assert_eq!(p.phase(), Phase::InControl);
+            } else {
+                // AND the third, beyond max_go_arounds, aborts
+                assert!(d.abort && d.state == SupervisorState::Abort);
+            }
+        }
+        assert_eq!(p.go_arounds(), 2);
         assert_eq!(p.reason(), Some(Reason::MarkerLost));
     }
 

@@ -72,6 +72,20 @@ pub struct SupervisorParams {
     /// the estimate: the predicted σ grows with the velocity uncertainty (≈ 0.1 m/s per axis
     /// with the default estimator and camera, ≈ 0.6–0.8 s of blind descent).
     pub blind_error_limit_m: f64,
+    /// Go-around (not in the paper): a hold in control (the marker unseen past
+    /// `marker_hold_s` and the blind budget run out) climbs at a bounded rate (guidance's v_s)
+    /// to this height above the predicted deck, tracking the predicted Carrier in the plane,
+    /// where the camera's footprint covers the prediction's error again; once the marker is
+    /// tracked again the landing resumes. m, in [0.2, 10]. Default 1.0: the QVGA image's
+    /// narrow half-angle (23.4°) then covers ±0.43 m around the axis, the 3σ of a prediction
+    /// a second or two old.
+    pub go_around_height_m: f64,
+    /// Go-arounds allowed per flight (holds entered below `go_around_height_m`); the next
+    /// loss that would need one aborts with reason `marker_lost`, count in [0, 20]. Default 10:
+    /// a slow camera (4 Hz, 20 % dropouts) needs up to a few per landing (envelope
+    /// slow-camera-4hz, 100 runs: 0.98 landed with 3, 1.00 with 10 or 20). Each go-around is
+    /// bounded by `marker_abort_s` from the last marker capture.
+    pub max_go_arounds: u32,
     /// Once offboard engages without the marker in view (no tracking estimate yet), the
     /// Follower holds position (no descent) this long waiting for the Carrier, then control is
     /// handed back with reason `not_acquired`, s, in [0.001, 600]. Default 20.
@@ -111,6 +125,8 @@ impl Default for SupervisorParams {
             marker_abort_s: 3.0,
             safe_height_m: 1.5,
             blind_error_limit_m: 0.25,
+            go_around_height_m: 1.0,
+            max_go_arounds: 10,
             acquire_timeout_s: 20.0,
             rendezvous_arrival_radius_m: 2.0,
             rendezvous_timeout_s: 60.0,
@@ -136,6 +152,13 @@ impl SupervisorParams {
         );
         c.positive("safe_height_m", self.safe_height_m);
         c.positive("blind_error_limit_m", self.blind_error_limit_m);
+        c.in_range("go_around_height_m", self.go_around_height_m, 0.2, 10.0);
+        if self.max_go_arounds > 20 {
+            c.fail(
+                "max_go_arounds",
+                format!("must be in [0, 20] (got {})", self.max_go_arounds),
+            );
+        }
         c.in_range("acquire_timeout_s", self.acquire_timeout_s, 1e-3, 600.0);
         c.in_range(
             "rendezvous_arrival_radius_m",

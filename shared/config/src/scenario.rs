@@ -110,7 +110,8 @@ pub enum CameraKind {
     Render,
 }
 
-/// `[camera]`: every value not given is the camera model's default (the paper's Table I QVGA).
+/// `[camera]`: every value not given is the camera model's default (a QVGA camera with remora's
+/// detector's bias and noise; the paper's Table I is `remora_sim::CameraModelParams::table_one`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraSpec {

@@ -277,10 +277,15 @@ impl GuidanceService {
         }
         let decision = decide(command, follower, estimate);
         let out = match (decision, command, follower) {
-            (Decision::Track { hold }, Some(_), Some(f)) => {
+            (Decision::Track { hold }, Some(c), Some(f)) => {
                 let e = estimate.expect("decide() tracks only with an estimate");
                 if hold && !self.guidance.is_held() {
-                    self.guidance.hold();
+                    if c.state() == Some(SupervisorState::Hold) {
+                        // the supervisor's hold in control: climb to its height (go-around)
+                        self.guidance.hold_at_least(c.safe_height_m);
+                    } else {
+                        self.guidance.hold();
+                    }
                 } else if !hold && self.guidance.is_held() {
                     self.guidance.release();
                 }
@@ -300,7 +305,19 @@ impl GuidanceService {
                     self.guidance.hold();
                 }
                 self.aborting = false;
-                let out = hold_reference(self.guidance.params(), c.safe_height_m);
+                let out = match self.last_deck {
+                    // A hold (go-around) after the estimate went unusable: climb straight up
+                    // to the hold's height above the last known deck, as the abort climb does.
+                    Some((deck_z, _)) if c.state() == Some(SupervisorState::Hold) => {
+                        abort_reference(
+                            self.guidance.params(),
+                            f.position_enu_m[2],
+                            Some(deck_z),
+                            c.safe_height_m,
+                        )
+                    }
+                    _ => hold_reference(self.guidance.params(), c.safe_height_m),
+                };
                 Some(to_message(&out, f.header.stamp_ns, 0))
             }
             (Decision::Rendezvous, Some(_), Some(f)) => {
@@ -595,6 +612,70 @@ mod tests {
         );
         assert_eq!(d, Decision::Track { hold: false });
         assert!(msg.unwrap().velocity_ref().x < 0.0);
+    }
+
+    #[test]
+    fn a_go_around_climbs_to_the_hold_height_with_or_without_an_estimate() {
+        let mut s = GuidanceService::new(GuidanceParams::default());
+        // GIVEN approaching 0.3 m above a deck at z = 1 m
+        let f = follower(100 * MS, Vec3::new(0.0, 0.0, 1.3));
+        let e = estimate(
+            100 * MS,
+            CarrierStatus::Coasting,
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::zeros(),
+        );
+        let go_around = |stamp| {
+            SupervisorCommand::new(
+                Header::stamped(stamp, 0),
+                SupervisorState::Hold,
+                true,
+                true,
+                false,
+                1.0,
+            )
+        };
+        s.step(
+            Some(&command(SupervisorState::Offboard, false, false)),
+            Some(&f),
+            Some(&e),
+        );
+        // WHEN the supervisor holds at 1.0 m (a go-around) on a coasting estimate
+        let (d, msg) = s.step(Some(&go_around(100 * MS)), Some(&f), Some(&e));
+        assert_eq!(d, Decision::Track { hold: true });
+        // THEN h_s = 1.0 m and the law climbs
+        assert_eq!(s.guidance().sync_height_m(), 1.0);
+        assert!(msg.unwrap().velocity_ref().z > 0.0);
+        // WHEN the estimate is lost THEN it still climbs over the last known deck
+        let lost = estimate(
+            120 * MS,
+            CarrierStatus::Lost,
+            Vec3::new(5.0, 0.0, 3.0),
+            Vec3::zeros(),
+        );
+        let f = follower(120 * MS, Vec3::new(0.0, 0.0, 1.5));
+        let (d, msg) = s.step(Some(&go_around(120 * MS)), Some(&f), Some(&lost));
+        assert!(matches!(d, Decision::HoldPosition(_)));
+        let v = msg.unwrap().velocity_ref();
+        assert!(v.z > 0.0 && v.x == 0.0 && v.y == 0.0, "{v:?}");
+        // AND stops at the hold height
+        let f = follower(140 * MS, Vec3::new(0.0, 0.0, 2.05));
+        let (_, msg) = s.step(Some(&go_around(140 * MS)), Some(&f), Some(&lost));
+        assert_eq!(msg.unwrap().velocity_ref(), Vec3::zeros());
+        // AND a hold of a Standby supervisor keeps the height reached (no climb)
+        let mut s = GuidanceService::new(GuidanceParams::default());
+        let f = follower(100 * MS, Vec3::new(0.0, 0.0, 1.8));
+        s.step(
+            Some(&command(SupervisorState::Offboard, false, false)),
+            Some(&f),
+            Some(&e),
+        );
+        s.step(
+            Some(&command(SupervisorState::Standby, true, false)),
+            Some(&f),
+            Some(&e),
+        );
+        assert!((s.guidance().sync_height_m() - 0.8).abs() < 1e-9);
     }
 
     #[test]
