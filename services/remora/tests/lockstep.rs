@@ -302,3 +302,55 @@ fn a_carrier_never_in_view_ends_not_acquired_without_descent() {
     let r = CampaignReport::new(&s.scenario.name, 1, &results);
     assert_eq!(r.outcome_reasons.get("not_acquired"), Some(&4), "{r:?}");
 }
+
+#[test]
+fn a_marker_lost_low_is_a_counted_go_around_that_lands() {
+    // GIVEN a hovering Carrier in 1.8 m/s² of wind, the defaults, one 15 cm marker: the wind's
+    // tilt loses the marker low over the deck in some runs
+    let name = "envelope/hover-wind-18";
+    let r = campaign(name, 20);
+    // THEN every run lands, some after a go-around, and the go-arounds are counted
+    assert_eq!(r.success_rate, 1.0, "{}", r.to_table());
+    assert!(r.go_arounds > 0, "{}", r.to_table());
+    assert!(r.landed_after_go_around > 0, "{}", r.to_table());
+    // AND without go-arounds (max_go_arounds = 0) those runs abort for the lost marker
+    let mut s = setup(name);
+    s.config.supervisor.max_go_arounds = 0;
+    let results = lockstep::campaign(&s, s.scenario.seed, 20, 2).unwrap();
+    let without = CampaignReport::new(name, s.scenario.seed, &results);
+    assert_eq!(without.go_arounds, 0);
+    assert_eq!(
+        without.outcomes.landed + r.landed_after_go_around,
+        20,
+        "{}",
+        without.to_table()
+    );
+    assert!(
+        without
+            .outcome_reasons
+            .get("marker_lost")
+            .is_some_and(|&n| n > 0)
+    );
+}
+
+#[test]
+fn the_paper_vision_scenarios_pin_the_table_one_camera_and_the_defaults_do_not() {
+    let table_one = remora_sim::CameraModelParams::table_one();
+    for name in [
+        "paper-circle-025-vision",
+        "paper-circle-040-vision",
+        "paper-line-040-vision",
+        "envelope/robustness-hover-wind-18-table-one-camera",
+    ] {
+        let c = setup(name).camera;
+        assert_eq!(c.bias_enu_m, table_one.bias_enu_m, "{name}");
+        assert_eq!(c.noise_std_enu_m, table_one.noise_std_enu_m, "{name}");
+    }
+    let c = setup("envelope/hover-wind-18").camera;
+    let d = remora_sim::CameraModelParams::default();
+    assert_eq!(
+        (c.bias_enu_m, c.noise_std_enu_m),
+        (d.bias_enu_m, d.noise_std_enu_m)
+    );
+    assert_ne!(d.bias_enu_m, table_one.bias_enu_m);
+}
