@@ -499,10 +499,17 @@ impl<F: TrackFilter> Estimator<F> {
         let ahead_s = (now_s - track.t_s).max(0.0);
         let mut predicted = self.filter.predict(&track.state, ahead_s);
         let mp = &self.params.manoeuvre;
-        if track.manoeuvre.manoeuvring(mp) {
-            predicted = self
-                .filter
-                .add_manoeuvre_noise(&predicted, mp.accel_psd_m2_s3, ahead_s);
+        // The published σ: the manoeuvre noise while the detector fires, else the noise of a
+        // manoeuvre that may have started unseen since the last measurement.
+        let psd = if track.manoeuvre.manoeuvring(mp) {
+            mp.accel_psd_m2_s3
+        } else if mp.enabled {
+            mp.unseen_accel_psd_m2_s3
+        } else {
+            0.0
+        };
+        if psd > 0.0 {
+            predicted = self.filter.add_manoeuvre_noise(&predicted, psd, ahead_s);
         }
         let (x, p) = self.filter.moments(&predicted);
         e.position_enu_m = x.fixed_rows::<3>(0).into_owned();
@@ -600,7 +607,7 @@ mod tests {
     fn converges_to_a_constant_velocity_carrier() {
         // GIVEN the paper's filter, a moving and rotating Follower, a constant-velocity Carrier,
         // 30 Hz measurements with the paper's noise (σ = 0.1 m) and 60 ms latency
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         let (mut n, mut sq_p, mut sq_v, mut nees) = (0.0, 0.0, 0.0, 0.0);
         // WHEN run for 30 s
         let results = run(
@@ -646,7 +653,7 @@ mod tests {
     fn gates_out_outliers_and_counts_them() {
         // GIVEN every 7th measurement displaced by 1.5 m (lower noise, so that false rejections
         // of good measurements are rare)
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         let mut rng = Rng(99);
         let outlier = |k: usize| k > 10 && k.is_multiple_of(7);
         let mut last = None;
@@ -741,7 +748,7 @@ mod tests {
         let outlier = |k: usize| (k > 30 && k.is_multiple_of(9)).then(|| Vec3::new(0.06, 0.0, 0.0));
         let params = EstimatorParams {
             r_meas: 1e-6,
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         };
         // WHEN fused with their covariances
         let mut est = CarrierEstimator::new(params.clone()).unwrap();
@@ -772,7 +779,7 @@ mod tests {
         );
 
         // AND without the covariance, the paper's fixed R (σ 0.1 m) lets the outliers in
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         let fixed = run_with_covariance(&mut est, 20.0, cov, outlier, false);
         let admitted = fixed.iter().filter(|r| r.1 && r.2.is_ok()).count();
         assert!(
@@ -783,7 +790,7 @@ mod tests {
         // AND a fixed R small enough to catch them (σ 3 mm) gates out good measurements too
         let mut est = CarrierEstimator::new(EstimatorParams {
             r_meas: 0.003f64.powi(2),
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         })
         .unwrap();
         let tight = run_with_covariance(&mut est, 20.0, cov, outlier, false);
@@ -828,7 +835,7 @@ mod tests {
         last_capture_s: f64,
         end_s: f64,
     ) -> (Vec<CarrierEstimate>, CarrierEstimate) {
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         let mut rng = Rng(11);
         let capture = |k: usize| 0.0123 + k as f64 / 30.0;
         let (mut k, mut i) = (0, 0);
@@ -893,7 +900,7 @@ mod tests {
     #[test]
     fn out_of_order_measurements_are_rejected_and_counted() {
         // GIVEN a filter that fused measurements captured at 1.0 and 1.1 s
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         for i in 0..=300 {
             est.push_follower(follower_at(follower_time(i))).unwrap();
         }
@@ -924,7 +931,7 @@ mod tests {
         // GIVEN a Follower history and no measurement yet
         let p = EstimatorParams {
             camera_offset_body_m: [0.05, -0.02, -0.08],
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         };
         let mut est = CarrierEstimator::new(p).unwrap();
         for i in 0..=100 {
@@ -955,9 +962,47 @@ mod tests {
     }
 
     #[test]
+    fn the_published_sigma_grows_with_the_unseen_manoeuvre_noise() {
+        // GIVEN two filters, with and without the unseen-manoeuvre noise, fed the same
+        // measurement at 0.3 s
+        let with = EstimatorParams::default();
+        let q = with.manoeuvre.unseen_accel_psd_m2_s3;
+        assert!(q > 0.0);
+        let mut without = with.clone();
+        without.manoeuvre.unseen_accel_psd_m2_s3 = 0.0;
+        let mut a = CarrierEstimator::new(with).unwrap();
+        let mut b = CarrierEstimator::new(without).unwrap();
+        for i in 0..=100 {
+            a.push_follower(follower_at(follower_time(i))).unwrap();
+            b.push_follower(follower_at(follower_time(i))).unwrap();
+        }
+        a.fuse(&observe(&a, 0.3, Vec3::zeros())).unwrap();
+        b.fuse(&observe(&b, 0.3, Vec3::zeros())).unwrap();
+        // WHEN predicted τ ahead THEN the position variance is larger by q τ³ / 3 per axis,
+        // the estimate itself unchanged
+        for tau in [0.0, 0.1, 0.35] {
+            let (ea, eb) = (a.estimate_at(0.3 + tau), b.estimate_at(0.3 + tau));
+            assert_eq!(ea.position_enu_m, eb.position_enu_m);
+            for i in 0..3 {
+                let extra = ea.position_std_m[i].powi(2) - eb.position_std_m[i].powi(2);
+                assert!(
+                    (extra - q * tau.powi(3) / 3.0).abs() < 1e-12,
+                    "τ {tau}: {extra}"
+                );
+            }
+        }
+        // AND the filter's own state is untouched: the next fusion is the same in both
+        let (ra, rb) = (
+            a.fuse(&observe(&a, 0.4, Vec3::zeros())),
+            b.fuse(&observe(&b, 0.4, Vec3::zeros())),
+        );
+        assert_eq!(ra, rb);
+    }
+
+    #[test]
     fn a_second_measurement_at_the_same_time_is_averaged() {
         // GIVEN a filter initialised from y1 at t = 0.2 s (P = r_meas I on position)
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         for i in 0..=100 {
             est.push_follower(follower_at(follower_time(i))).unwrap();
         }
@@ -986,7 +1031,7 @@ mod tests {
     #[test]
     fn status_goes_tracking_coasting_lost_and_reinitialises() {
         // GIVEN a filter tracking from measurements at 0.5 and 0.533 s
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         for i in 0..=120 {
             est.push_follower(follower_at(follower_time(i))).unwrap();
         }
@@ -1022,7 +1067,7 @@ mod tests {
     #[test]
     fn a_streak_of_gated_measurements_reinitialises() {
         // GIVEN a converged track
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         let mut next = 0;
         let mut follow_until = |est: &mut CarrierEstimator, t: f64| {
             while follower_time(next) <= t + FOLLOWER_DT {
@@ -1062,7 +1107,7 @@ mod tests {
     #[test]
     fn non_finite_inputs_are_rejected_and_counted() {
         // GIVEN a tracking filter
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         for i in 0..=100 {
             est.push_follower(follower_at(follower_time(i))).unwrap();
         }
@@ -1100,7 +1145,7 @@ mod tests {
     #[test]
     fn measurements_without_a_follower_pose_are_rejected() {
         // GIVEN no Follower state yet
-        let mut est = CarrierEstimator::new(EstimatorParams::default()).unwrap();
+        let mut est = CarrierEstimator::new(EstimatorParams::paper()).unwrap();
         let m = MarkerObservation {
             capture_s: 0.1,
             position_camera_m: Vec3::new(0.0, 0.0, 2.0),
@@ -1140,7 +1185,7 @@ mod tests {
         // GIVEN an arbitrary Follower pose, camera mounting and Carrier position
         let p = EstimatorParams {
             camera_offset_body_m: [0.1, -0.05, -0.12],
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         };
         let cam = CameraMount::from_params(&p);
         let mut rng = Rng(42);
@@ -1173,7 +1218,7 @@ mod tests {
             velocity_enu_m_s: Vec3::zeros(),
             attitude: Quat::identity(),
         };
-        let cam0 = CameraMount::from_params(&EstimatorParams::default());
+        let cam0 = CameraMount::from_params(&EstimatorParams::paper());
         let y = cam0.measure(&level, &Vec3::new(1.0, 2.0, 1.0));
         assert!((y - Vec3::new(0.0, 0.0, 2.0)).norm() < 1e-15);
         // AND facing north (yaw +90°), a marker 1 m north and 2 m below is 1 m ahead: towards
@@ -1194,7 +1239,7 @@ mod tests {
         // GIVEN coast_after_s ≥ lost_after_s
         let p = EstimatorParams {
             coast_after_s: 2.0,
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         };
         // THEN construction fails naming the key
         let err = CarrierEstimator::new(p).unwrap_err();
@@ -1274,7 +1319,7 @@ mod tests {
         // GIVEN the default filter (the IMM) told the measurement noise (r_meas below it)
         let params = EstimatorParams {
             r_meas: 1e-5,
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         };
         // WHEN the Carrier flies a steady circle (r = 1 m, ω = 0.4 rad/s)
         let circle = |t: f64| {

@@ -37,6 +37,16 @@ pub struct ManoeuvreParams {
     /// Spectral density of the white acceleration added on each axis while manoeuvring,
     /// m²/s³, > 0. Default 1.0.
     pub accel_psd_m2_s3: f64,
+    /// Spectral density of the white acceleration the *published* prediction adds on each
+    /// axis from the last accepted measurement to the estimate's time when the detector is
+    /// not firing, m²/s³, ≥ 0 (0: none). The Carrier may start a manoeuvre while unseen: the
+    /// published σ then grows as √(q τ³ / 3) with the blind time τ (3σ = 0.08 m at 0.2 s,
+    /// 0.20 m at 0.35 s with the default q = 0.3), which ends the blind descent (land commit,
+    /// blind budget) before a prediction that may have run off the deck. The filter's own
+    /// state and the fused measurements are unchanged. Default 0.3 (README "Landing
+    /// envelope", 100 runs: 1.0 ends too many blind descents, hover wind 0.74 landed; 0.1
+    /// leaves 9–15 crashes in the climbing corners; 0.3 none).
+    pub unseen_accel_psd_m2_s3: f64,
 }
 
 impl Default for ManoeuvreParams {
@@ -47,6 +57,7 @@ impl Default for ManoeuvreParams {
             nis_threshold: 6.0,
             nis_cap: 20.0,
             accel_psd_m2_s3: 1.0,
+            unseen_accel_psd_m2_s3: 0.3,
         }
     }
 }
@@ -58,6 +69,12 @@ impl ManoeuvreParams {
         c.positive("nis_threshold", self.nis_threshold);
         c.positive("nis_cap", self.nis_cap);
         c.positive("accel_psd_m2_s3", self.accel_psd_m2_s3);
+        c.in_range(
+            "unseen_accel_psd_m2_s3",
+            self.unseen_accel_psd_m2_s3,
+            0.0,
+            1e3,
+        );
         if self.nis_cap.is_finite()
             && self.nis_threshold.is_finite()
             && self.nis_cap < self.nis_threshold
@@ -160,13 +177,22 @@ mod tests {
             nis_threshold: 10.0,
             nis_cap: 5.0,
             accel_psd_m2_s3: f64::NAN,
+            unseen_accel_psd_m2_s3: -1.0,
             enabled: true,
         };
         let mut c = Checker::new();
         p.validate(&mut c);
         let err = c.finish().unwrap_err();
         let keys: Vec<&str> = err.0.iter().map(|e| e.key.as_str()).collect();
-        assert_eq!(keys, ["nis_time_constant_s", "accel_psd_m2_s3", "nis_cap"]);
+        assert_eq!(
+            keys,
+            [
+                "nis_time_constant_s",
+                "accel_psd_m2_s3",
+                "unseen_accel_psd_m2_s3",
+                "nis_cap"
+            ]
+        );
         let mut c = Checker::new();
         ManoeuvreParams::default().validate(&mut c);
         assert!(c.finish().is_ok());

@@ -213,13 +213,21 @@ pub struct EstimatorParams {
     pub telemetry: crate::telemetry::TelemetryParams,
     /// Velocity process noise variance per nominal step (m²/s² added to each velocity axis every
     /// `1 / rate_hz` seconds), the paper's Q = diag(0, q_v I). For a step of `dt` seconds it is
-    /// scaled by `dt · rate_hz`. Paper: 1e-4. Valid: finite, > 0.
+    /// scaled by `dt · rate_hz`. Paper: 1e-4. Default 1e-3: with the detector's floor
+    /// (`r_meas` = 2e-4) the paper's value follows a climbing corner too slowly (envelope
+    /// waypoints-corners-climb, 100 runs with unseen_accel_psd 0.3: 1 crashed at 1e-4, 0 at
+    /// 1e-3; lemniscate 1.00 / 0.96). Valid: finite, > 0.
     pub q_v: f64,
     /// Floor of the measurement noise variance (m²): the update's R is the measurement's own
     /// covariance (`MarkerMeasurement::covariance_camera_m2`) with every principal variance
     /// raised to at least `r_meas`; a measurement without a covariance gets the paper's
     /// R = r_meas I. Also the position variance of a (re-)initialisation. Paper: 1e-2
-    /// (σ = 0.1 m). Valid: finite, > 0.
+    /// (σ = 0.1 m), which the `paper-*` vision scenarios pin. Default 2e-4 (σ 1.4 cm): the
+    /// largest per-axis variance of remora's detector at landing heights (σ_z = 1.34 cm,
+    /// QVGA 0.2–1.5 m, the lockstep camera's default, services/sim/src/camera.rs). At 1e-2
+    /// the filter follows a manoeuvre too slowly (envelope lemniscate 0.06, corners 0.00
+    /// landed; 100 runs). A camera worse than its published covariance (the Table I camera's
+    /// 4 cm bias: robustness row 0.45 landed, 2 crashed) needs this raised. Valid: finite, > 0.
     pub r_meas: f64,
     /// Innovation gate: a measurement whose normalised innovation squared zᵀ Z⁻¹ z exceeds this
     /// is rejected (dimensionless, χ² with 3 degrees of freedom; 7.815 is the 0.95 quantile).
@@ -272,8 +280,8 @@ impl Default for EstimatorParams {
             imm: ImmParams::default(),
             manoeuvre: Default::default(),
             telemetry: crate::telemetry::TelemetryParams::default(),
-            q_v: 1e-4,
-            r_meas: 1e-2,
+            q_v: 1e-3,
+            r_meas: 2e-4,
             gate_chi2: 7.815,
             rate_hz: 100.0,
             coast_after_s: 0.25,
@@ -285,6 +293,21 @@ impl Default for EstimatorParams {
             follower_history_s: 1.0,
             follower_max_extrapolation_s: 0.01,
         }
+    }
+}
+
+impl EstimatorParams {
+    /// The paper's noise (Q = diag(0, 1e-4 I) per 10 ms step, R = 0.01 I; no unseen-manoeuvre
+    /// noise on the published σ), the rest as the defaults. The `paper-*` vision scenarios pin
+    /// `q_v` and `r_meas` in their `[config.estimator]`.
+    pub fn paper() -> Self {
+        let mut p = Self {
+            q_v: 1e-4,
+            r_meas: 1e-2,
+            ..Self::default()
+        };
+        p.manoeuvre.unseen_accel_psd_m2_s3 = 0.0;
+        p
     }
 }
 
@@ -391,12 +414,14 @@ mod tests {
     }
 
     #[test]
-    fn defaults_are_the_papers_and_valid() {
-        // GIVEN the defaults
-        let p = EstimatorParams::default();
-        // THEN they are the paper's values and pass validation
+    fn the_paper_preset_has_the_papers_noise_and_both_are_valid() {
+        // GIVEN the paper preset
+        let p = EstimatorParams::paper();
+        // THEN it has the paper's values and passes validation, as do the defaults
+        assert!(errors_of(&EstimatorParams::default()).is_empty());
         assert_eq!(p.q_v, 1e-4);
         assert_eq!(p.r_meas, 1e-2);
+        assert_eq!(p.manoeuvre.unseen_accel_psd_m2_s3, 0.0);
         assert_eq!(p.gate_chi2, 7.815);
         assert_eq!(p.rate_hz, 100.0);
         assert_eq!(

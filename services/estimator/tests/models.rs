@@ -74,7 +74,7 @@ fn follower_at(motion: Motion, t: f64) -> FollowerSample {
 fn params(model: ModelKind) -> EstimatorParams {
     EstimatorParams {
         model,
-        ..EstimatorParams::default()
+        ..EstimatorParams::paper()
     }
 }
 

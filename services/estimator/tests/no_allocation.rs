@@ -39,7 +39,7 @@ fn no_model_allocates_per_step() {
         // GIVEN a filter of this model (built: allocation allowed here)
         let mut f = CarrierFilter::new(EstimatorParams {
             model,
-            ..EstimatorParams::default()
+            ..EstimatorParams::paper()
         })
         .unwrap();
         let follower = |t: f64| FollowerSample {
