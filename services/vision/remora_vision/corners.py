@@ -12,9 +12,12 @@ crosses half-way between the marker's black border and the white quiet zone is t
 a line is fitted to each side (total least squares) and adjacent lines intersect at the corners.
 The result is in undistorted pixels (the pinhole the pose is solved on).
 
-Known limit: a saturated white (clipped at 255) moves the half-way level down and the edge
-points ≈ 0.05 px inward (measured on renders with a +25 % gain: the corners 0.03–0.06 px inside
-against 0.00 unsaturated); the covariance's floor ``detector.CORNER_SIGMA_PX`` covers it.
+A saturated white (the quiet zone clipped at 255) moves the half-way level down and the edge
+points inward (tuning renders, 1.75–2 m QVGA: corners 0.26 px inside, range +3.6 cm, at an
+exposure gain of 1.2–1.35). When the quiet zone clips, the level crossed is instead the middle of
+the unclipped step, fitted to the marker's edge pixels with the clipped ones as lower bounds
+(``_clipped_levels``); what that fit leaves (its Gaussian point spread is an approximation) is
+the line-of-sight term of the covariance (``detector.scale_covariance``).
 """
 
 from __future__ import annotations
@@ -38,14 +41,21 @@ SMALL_CELL_PX = 4.0
 INK_QUANTILE = 0.15
 #: Samples along a profile.
 PROFILE_SAMPLES = 25
+#: A sample at or above this grey level may be clipped (8-bit sensor).
+CLIP_LEVEL = 254.0
+#: The quiet zone is taken as clipped when more than this fraction of its samples are.
+CLIPPED_FRACTION = 0.25
 
 
 
-def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2):
+def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2,
+                 fit_clipped: bool = True):
     """(corners (4, 2) in undistorted pixels (camera matrix `k`), same order as `corners_px`;
-    their standard deviation per coordinate, px), or None if an edge cannot be located (too
+    their standard deviation per coordinate, px; whether the quiet zone was clipped and the
+    crossing level came from ``_clipped_levels``), or None if an edge cannot be located (too
     small, no contrast, a side leaving the image). `corners_px`: distorted image corners of one
-    marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits). The
+    marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits);
+    `fit_clipped`: False crosses the plain half-way level even where the quiet zone clips. The
     profiles of the first pass are centred on ArUco's sides (≈ 0.2–0.4 px inside), those of the
     next passes (when a cell is under 4 px) on the sides found before. The standard deviation comes from the scatter of the
     edge points about their lines (rms r over n points, extrapolated from the middle of a side
@@ -55,12 +65,12 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
     if side / cells >= 4.0:
         passes = 1  # cells of 4 px and more: ArUco's offset is well within the first profiles
     for _ in range(passes):
-        found = _edges(gray, c, cells, k, dist)
+        found = _edges(gray, c, cells, k, dist, fit_clipped)
         if found is None:
             return None
-        und, sigma = found
+        und, sigma, clipped = found
         c = distort(und, k, dist)
-    return und, sigma
+    return und, sigma, clipped
 
 
 def _quantile(x: np.ndarray, q: float) -> float:
@@ -79,7 +89,127 @@ def distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarr
     return img.reshape(-1, 2)
 
 
-def _edges(gray, c, cells, k, dist):
+def _crossings(prof: np.ndarray, o: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """(profiles, levels) offsets where each profile rises through each level (linear between
+    samples), NaN where it crosses it not exactly once."""
+    f = prof[:, None, :] - levels[None, :, None]  # (m, K, samples)
+    up = (f[..., :-1] < 0) & (f[..., 1:] >= 0)
+    idx = np.argmax(up, axis=2)
+    f0 = np.take_along_axis(f, idx[..., None], 2)[..., 0]
+    f1 = np.take_along_axis(f, idx[..., None] + 1, 2)[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = o[0] + (idx + f0 / (f0 - f1)) * (o[1] - o[0])
+    return np.where(up.sum(axis=2) == 1, x, np.nan)
+
+
+def _phi(z: np.ndarray) -> np.ndarray:
+    """The standard normal CDF (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7)."""
+    x = np.abs(z) / np.sqrt(2.0)
+    t = 1.0 / (1.0 + 0.3275911 * x)
+    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
+    erf = 1.0 - poly * np.exp(-x * x)
+    return 0.5 * (1.0 + np.sign(z) * erf)
+
+
+def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | None:
+    """Levenberg–Marquardt fit of the pixels of every side j, v ≈ D + A Φ((t − e_j − k_j u) /
+    σ_j): one ink level D and step A for the marker, each side its blur σ_j (motion blur is
+    directional) and line e_j + k_j u. `bands`: per side (t, u, v), the pixel centres' offsets
+    across and along the side (px) and their grey levels; `start`: (D, A, σ_0.., e_0.., k_0..).
+    A clipped pixel (v ≥ ``CLIP_LEVEL``) only says the level there is at least the clip: it adds a
+    residual where the model falls below it. None if the result is not finite."""
+    m = len(bands)
+    side = np.concatenate([np.full(len(b[0]), j) for j, b in enumerate(bands)])
+    t, u, v = (np.concatenate([b[i] for b in bands]) for i in range(3))
+    clip = v >= CLIP_LEVEL
+    rows = np.arange(len(v))
+
+    def model(p):
+        z = (t - p[2 + m + side] - p[2 + 2 * m + side] * u) / p[2 + side]
+        r = v - (p[0] + p[1] * _phi(z))
+        r[clip] = np.maximum(r[clip], 0.0)
+        return z, r
+
+    par = start.astype(np.float64).copy()
+    z, r = model(par)
+    cost = float(r @ r)
+    lam = 1e-3
+    for _ in range(iterations):
+        g = par[1] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / par[2 + side]
+        jac = np.zeros((len(v), 2 + 3 * m))
+        jac[:, 0] = 1.0
+        jac[:, 1] = _phi(z)
+        jac[rows, 2 + side] = -g * z
+        jac[rows, 2 + m + side] = -g
+        jac[rows, 2 + 2 * m + side] = -g * u
+        jac[clip & (r == 0.0)] = 0.0
+        jtj, jtr = jac.T @ jac, jac.T @ r
+        while True:
+            step = np.linalg.solve(jtj + lam * np.diag(np.diag(jtj) + 1e-9), jtr)
+            cand = par + step
+            if np.all(cand[2 : 2 + m] > 0.1):
+                z_c, r_c = model(cand)
+                c = float(r_c @ r_c)
+                if c < cost:
+                    break
+            lam *= 10.0
+            if lam > 1e6:
+                return par if np.all(np.isfinite(par)) else None
+        par, z, r, done = cand, z_c, r_c, cost - c < 1e-6 * cost
+        cost, lam = c, lam * 0.1
+        if done:
+            break
+    return par if np.all(np.isfinite(par)) else None
+
+
+def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] | None:
+    """Per side, the grey level its profiles cross at the true edge when the quiet zone
+    saturates (more than ``CLIPPED_FRACTION`` of the sides' outer samples at ``CLIP_LEVEL`` or
+    above); None when it does not (or the fit below fails).
+
+    A clipped paper level moves the half-way level down and the crossings inward (measured on
+    the tuning renders: corners 0.26 px inside at 2 m QVGA with a 1.2–1.35 exposure gain, range
+    +3.6 cm). The unclipped step is recovered from the pixels: those of the band each side's
+    profiles cover (its middle, ``SIDE_SPAN``) are fitted together as blurred straight edges
+    (``_fit_steps``; a Gaussian point spread stands for the optics blur and the pixel area, the
+    clipped pixels as lower bounds); the true edge crosses D + A / 2. The profiles are then
+    crossed at that level as in the unclipped case."""
+    outer = np.concatenate([x[5][:, -(PROFILE_SAMPLES // 4) :].ravel() for x in sides])
+    if np.mean(outer >= CLIP_LEVEL) <= CLIPPED_FRACTION:
+        return None
+    h, w = gray.shape[:2]
+    bands, sigma0, e0, half = [], [], [], []
+    for a, d, n, s, o, prof, dark, light, _ in sides:
+        d0 = dark if ink is None else ink
+        box = np.array([a + s[0] * d + o[0] * n, a + s[-1] * d + o[0] * n, a + s[-1] * d + o[-1] * n, a + s[0] * d + o[-1] * n])
+        x0, y0 = np.maximum(np.floor(box.min(axis=0)).astype(int), 0)
+        x1, y1 = np.minimum(np.ceil(box.max(axis=0)).astype(int), [w - 1, h - 1])
+        xs, ys = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1))
+        q = np.column_stack([xs.ravel(), ys.ravel()]).astype(np.float64) - a
+        t, u = q @ n, q @ d
+        v = gray[ys.ravel(), xs.ravel()].astype(np.float64)
+        use = (t >= o[0]) & (t <= o[-1]) & (u >= s[0]) & (u <= s[-1])
+        if use.sum() < 8:
+            return None
+        half.append(0.5 * (d0 + light))
+        x_half = _crossings(prof, o, np.array([half[-1]]))[:, 0]
+        if not np.any(np.isfinite(x_half)):
+            return None
+        bands.append((t[use], u[use] - 0.5 * (s[0] + s[-1]), v[use]))
+        sigma0.append(0.8)
+        e0.append(float(np.nanmedian(x_half)))
+    d0 = min(x[6] for x in sides) if ink is None else ink
+    start = np.array([d0, 2.0 * (min(half) - d0)] + sigma0 + e0 + [0.0] * len(sides))
+    par = _fit_steps(bands, start)
+    if par is None:
+        return None
+    level = par[0] + 0.5 * par[1]
+    if not (max(half) - 1.0 <= level < CLIP_LEVEL - 2.0):
+        return None
+    return [float(level)] * len(sides)
+
+
+def _edges(gray, c, cells, k, dist, fit_clipped: bool = True):
     h, w = gray.shape[:2]
     centre = c.mean(axis=0)
     sides = []
@@ -115,6 +245,8 @@ def _edges(gray, c, cells, k, dist):
     # INK_QUANTILE (its black cells), the paper the lightest side level.
     ink = min(x[6] for x in sides)
     paper = max(x[7] for x in sides)
+    small = min(x[8] for x in sides) < SMALL_CELL_PX
+    clipped = _clipped_levels(gray, sides, ink if small else None) if fit_clipped else None
     if min(x[8] for x in sides) < SMALL_CELL_PX:
         x0, y0 = np.floor(c.min(axis=0)).astype(int)
         x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1
@@ -124,9 +256,11 @@ def _edges(gray, c, cells, k, dist):
         if inside.size:
             ink = min(ink, _quantile(inside.astype(np.float64), INK_QUANTILE))
     lines = []
-    for a, d, n, s, o, prof, dark, light, cell in sides:
+    for j, (a, d, n, s, o, prof, dark, light, cell) in enumerate(sides):
         if cell < SMALL_CELL_PX:
             dark, light = ink, paper
+        if clipped is not None:
+            light = 2.0 * clipped[j] - dark  # half-way = the fitted step's middle
         if light - dark < 20.0:
             return None
         f = (prof - dark) / (light - dark) - 0.5  # < 0 inside, > 0 outside
@@ -160,4 +294,4 @@ def _edges(gray, c, cells, k, dist):
         if abs(np.linalg.det(a_mat)) < 1e-3:
             return None
         out[i] = np.linalg.solve(a_mat, [d1, d2])
-    return out, sigma
+    return out, sigma, clipped is not None

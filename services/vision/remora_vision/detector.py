@@ -35,7 +35,9 @@ Pure: no clock, no port. ``Detector.detect(gray)`` returns a ``Detection`` or No
   Jacobian of the corners' projections in undistorted pixels with respect to rotation and
   translation, ``cv2.projectPoints``), its translation block; σ² = σ₀² + the corners' own
   variance (from the scatter of the edge points about their lines: blur, noise, contrast), σ₀ =
-  ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ.
+  ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ. When the
+  quiet zone clipped (``Detection.clipped``), plus ``scale_covariance``: the four corners' common
+  shift left by the clipped-step fit scales the position along the line of sight.
 - Reported: the marker's image corners (the edge-located ones, distorted back to image pixels)
   and the region it was found in (the ROI, or the whole frame), the RMS reprojection error of the used corners (px), the id of the marker the pose
   came from (the one with the most pixels), flags (SUBPIXEL; AMBIGUOUS; AT_BORDER when a corner
@@ -77,6 +79,9 @@ class Detection:
     marker_corners_px: np.ndarray = field(default_factory=lambda: np.zeros((4, 2)))
     #: the region the marker was found in, (x0, y0, x1, y1) px, x1/y1 exclusive
     roi_px: tuple = (0, 0, 0, 0)
+    #: the marker's quiet zone was clipped (its edges from the clipped-step fit, the covariance
+    #: widened along the line of sight by ``scale_covariance``)
+    clipped: bool = False
 
 
 @dataclass
@@ -93,10 +98,17 @@ class DetectorStats:
 # Shortest candidate perimeter, as a fraction of the frame's larger side (OpenCV's default: 0.03).
 MIN_PERIMETER_RATE = 0.02
 #: Corner noise floor (px, per coordinate) of the covariance, added to the corners' own scatter
-#: (the edge fit's): what that scatter does not see — the corner bias a saturated white leaves
-#: (≈ 0.05 px, see corners.py), blur and noise beyond the fit's. Chosen on the tuning seeds'
-#: NEES (clean renders ≈ 0.5, harsh ones ≈ 6: conservative where it can be), not the held-out grid's.
-CORNER_SIGMA_PX = 0.1
+#: (the edge fit's): what that scatter does not see — the errors along a side that the fitted
+#: line shares (blur, the bit pattern beside the border), 0.01–0.03 px on unclipped renders.
+#: Chosen on the tuning seeds' NEES with ``CLIPPED_SCALE_SIGMA_PX`` (3, 21: mean 1.5 QVGA, 1.7 VGA
+#: unclipped; 0.6–3.8 per band), not the held-out grid's.
+CORNER_SIGMA_PX = 0.03
+#: Standard deviation (px, along the diagonals) of the corners' common shift when the quiet zone
+#: clips (``corners._clipped_levels``: the fitted step's middle level is uncertain, and all four
+#: sides share it; measured 0.04–0.19 px by height on the tuning seeds). Chosen with
+#: ``CORNER_SIGMA_PX`` on the tuning seeds' NEES (clipped: mean 2.4 QVGA, 1.8 VGA), not the
+#: held-out grid's.
+CLIPPED_SCALE_SIGMA_PX = 0.08
 #: Contour-to-polygon tolerance, a fraction of the contour's perimeter (OpenCV's default: 0.03).
 POLYGON_ACCURACY_RATE = 0.06
 #: Rejected candidates template-decoded per search when ArUco found no layout marker.
@@ -113,6 +125,8 @@ class Detector:
     roi_margin: float = 0.6
     roi_min_px: int = 32
     decode_small: bool = True
+    #: where the quiet zone clips, cross the fitted step's middle (``corners._clipped_levels``)
+    fit_clipped: bool = True
     stats: DetectorStats = field(default_factory=DetectorStats)
 
     def __post_init__(self):
@@ -184,7 +198,7 @@ class Detector:
         quads.sort(key=lambda a: -a[0])
         for _, q in quads[:MAX_SMALL_CANDIDATES]:
             self.stats.small_candidates += 1
-            refined = edge_corners(gray, q, self._cells, self._k, self._d)
+            refined = edge_corners(gray, q, self._cells, self._k, self._d, fit_clipped=self.fit_clipped)
             if refined is not None:
                 q = distort(refined[0], self._k, self._d)
             got = smallmarker.decode(gray, q, self._book, self._ids)
@@ -248,20 +262,21 @@ class Detector:
         return cv2.undistortPoints(pts.reshape(-1, 1, 2), self._k, self._d, P=self._k).reshape(-1, 2)
 
     def _corners(self, gray: np.ndarray, img: np.ndarray):
-        """(undistorted corners of one marker, their σ per coordinate in px or None): from its
-        edges, else ArUco's undistorted (σ then from the pose's residuals)."""
-        found = edge_corners(gray, img, self._cells, self._k, self._d)
-        return found if found is not None else (self._undistort(img), None)
+        """(undistorted corners of one marker, their σ per coordinate in px or None, clipped):
+        from its edges, else ArUco's undistorted (σ then from the pose's residuals). `clipped`:
+        the quiet zone saturated and the edges came from the clipped-step fit."""
+        found = edge_corners(gray, img, self._cells, self._k, self._d, fit_clipped=self.fit_clipped)
+        return found if found is not None else (self._undistort(img), None, False)
 
     def _pose(self, gray, found, w: int, h: int, used_roi: bool, expected_normal) -> Detection | None:
         best = None
         und_of = {}
         for marker_id, img in found:
             marker = self._ids[marker_id]
-            und, sigma = self._corners(gray, img)
+            und, sigma, clipped = self._corners(gray, img)
             area = cv2.contourArea(img.astype(np.float32))
             if marker_id not in und_of or area > und_of[marker_id][0]:
-                und_of[marker_id] = (area, img, und, sigma)
+                und_of[marker_id] = (area, img, und, sigma, clipped)
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
                 marker.object_points(), und, self._k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
@@ -310,6 +325,9 @@ class Detector:
         cov = pose_covariance(jac[:, :6], res, edge_sigma)
         if cov is None:
             return None
+        clipped = bool(und_of[marker_id][4])
+        if clipped:
+            cov = cov + scale_covariance(pos, und_of[marker_id][2])
         flags = FLAG_SUBPIXEL
         if ambiguous and len(ids_used) == 1:
             flags |= FLAG_AMBIGUOUS
@@ -330,6 +348,7 @@ class Detector:
             corners_px=np.stack([und_of[mid][1] for mid in ids_used]),
             used_roi=used_roi,
             marker_corners_px=distort(und_of[marker_id][2], self._k, self._d),
+            clipped=clipped,
         )
 
 
@@ -351,6 +370,16 @@ def pose_covariance(jac_pose: np.ndarray, residuals_px: np.ndarray, edge_sigma_p
         return None
     cov = var * np.linalg.inv(info)[3:6, 3:6]
     return 0.5 * (cov + cov.T)
+
+
+def scale_covariance(position_m: np.ndarray, corners_und_px: np.ndarray, sigma_px: float = CLIPPED_SCALE_SIGMA_PX) -> np.ndarray:
+    """Covariance (3, 3, m²) of the error a common outward or inward shift of the four corners
+    (standard deviation `sigma_px` along the diagonals) leaves in `position_m`: the marker looks
+    larger or smaller, the position scales by −√2 δ / L (L: the mean side, px)."""
+    c = np.asarray(corners_und_px, np.float64).reshape(4, 2)
+    side = float(np.mean(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
+    t = np.asarray(position_m, np.float64).reshape(3, 1)
+    return (math.sqrt(2.0) * sigma_px / side) ** 2 * (t @ t.T)
 
 
 def _choose(sols, expected_normal):
