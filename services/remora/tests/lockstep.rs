@@ -354,3 +354,13 @@ fn the_paper_vision_scenarios_pin_the_table_one_camera_and_the_defaults_do_not()
     );
     assert_ne!(d.bias_enu_m, table_one.bias_enu_m);
 }
+
+#[test]
+fn sharp_corners_land_at_the_defaults() {
+    // GIVEN 135° waypoint corners at 0.4 m/s, the defaults, one 15 cm marker
+    let r = campaign("envelope/waypoints-corners-040", 6);
+    // THEN every run lands on the deck (the estimator follows the corner; nothing crashes)
+    assert_eq!(r.success_rate, 1.0, "{}", r.to_table());
+    assert_eq!(r.outcomes.crashed, 0);
+    assert!(r.touchdown_offset_m.unwrap().max < 0.1, "{}", r.to_table());
+}
