@@ -12,12 +12,11 @@
 //! `scenarios/paper-circle-025-vision.toml`), `REMORA_BENCH_LOG` (use this flight log instead of
 //! flying). Asserts nothing.
 
+mod common;
+
 use remora::latency::{Dist, LatencyReport};
 use remora_config::Config;
-use remora_control::{Controller, ControllerInputs, VelocityReference};
-use remora_core::{Quat, Vec3};
-use remora_guidance::Guidance;
-use std::hint::black_box;
+use remora_core::Vec3;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -72,24 +71,8 @@ fn row(name: &str, d: &Dist) {
 fn main() {
     let n = 20_000;
     let config = Config::default();
-    let mut controller = Controller::new(config.control.clone());
-    let reference = VelocityReference::from(&Guidance::new(config.guidance.clone()).update(
-        Vec3::new(0.0, 0.75, 2.5),
-        Vec3::new(0.0, 1.0, 1.0),
-        Vec3::new(-0.25, 0.0, 0.0),
-    ));
-    let control = time_each(n, |i| {
-        let s = i as f64 * 1e-3;
-        black_box(controller.step(
-            &ControllerInputs {
-                follower_velocity_enu: Vec3::new(0.1 * s.sin(), 0.0, 0.0),
-                follower_attitude: Quat::from_euler_angles(0.05 * s.cos(), 0.0, 0.0),
-                reference,
-                heading_enu_rad: 0.0,
-            },
-            0.004,
-        ));
-    });
+    let mut step = common::ControlStep::new(&config);
+    let control = time_each(n, |i| step.run(i));
     // the bridge's path for one command: Bridge::on_command (checks + SET_ATTITUDE_TARGET
     // encode) and Link::send (MAVLink 2 serialisation + sendto on a UDP socket), as in flight
     let sink = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();

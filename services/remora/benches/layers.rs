@@ -7,9 +7,11 @@
 //!
 //! Run: `cargo bench -p remora --bench layers`.
 
+mod common;
+
 use remora::lockstep::{self, Setup};
 use remora_config::{Config, Scenario};
-use remora_control::{Controller, ControllerInputs, VelocityReference};
+use remora_control::{ControllerInputs, VelocityReference};
 use remora_core::{Quat, Vec3};
 use remora_estimator::{CarrierEstimator, FollowerSample, MarkerObservation};
 use remora_guidance::Guidance;
@@ -87,26 +89,10 @@ fn main() {
     );
 
     // Control (velocity + attitude).
-    let mut controller = Controller::new(config.control.clone());
-    let reference = VelocityReference::from(&Guidance::new(config.guidance.clone()).update(
-        Vec3::new(0.0, 0.75, 2.5),
-        Vec3::new(0.0, 1.0, 1.0),
-        Vec3::new(-0.25, 0.0, 0.0),
-    ));
+    let mut step = common::ControlStep::new(&config);
     print_distribution(
         "control step (velocity+attitude)",
-        time_each(n, |i| {
-            let s = i as f64 * 1e-3;
-            black_box(controller.step(
-                &ControllerInputs {
-                    follower_velocity_enu: Vec3::new(0.1 * s.sin(), 0.0, 0.0),
-                    follower_attitude: Quat::from_euler_angles(0.05 * s.cos(), 0.0, 0.0),
-                    reference,
-                    heading_enu_rad: 0.0,
-                },
-                0.004,
-            ));
-        }),
+        time_each(n, |i| step.run(i)),
     );
 
     // World model, one 500 Hz physics step.
@@ -127,6 +113,7 @@ fn main() {
     );
 
     // Allocations per control step: a full layer chain, many steps.
+    let controller = step.controller();
     let before = CountingAllocator::allocations();
     for i in 0..10_000 {
         let tt = t + i as f64 * 0.004;
