@@ -4,22 +4,17 @@
 use remora_msgs::{GroundTruth, Header, MarkerMeasurement, SampleError};
 use serde_json::{Value, json};
 
-/// The producer's fields of a [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`).
+/// The producer's fields of a [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`):
+/// `stamp_ns`/`origin_ns` of its header, whether a marker was `detected`, and the measurement
+/// fields with the names, units and frames of [`MarkerMeasurement`]'s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkerFields {
-    /// Capture time of the processed frame, CLOCK_MONOTONIC ns (`stamp_ns`).
     pub stamp_ns: u64,
-    /// Capture time of the frame whose information it carries (normally = `stamp_ns`).
     pub origin_ns: u64,
     pub detected: bool,
-    /// Deck centre in the camera frame (OpenCV), m.
     pub position_camera_m: [f64; 3],
-    /// Its covariance, camera frame, m², row-major 3 × 3 (zeros = not estimated).
     pub covariance_camera_m2: [f64; 9],
-    /// The marker's four image corners, px, ArUco's order, `[u0, v0, …, u3, v3]` (zeros = not
-    /// given).
     pub corners_px: [f64; 8],
-    /// The region it was found in, `[x0, y0, x1, y1]`, px (zeros = not given).
     pub roi_px: [f64; 4],
     pub reprojection_error_px: f64,
     pub quality: f64,
