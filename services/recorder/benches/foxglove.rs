@@ -9,15 +9,17 @@
 //! CPU share = time per flight-second / 1 s. Run: `cargo bench -p remora-recorder --bench foxglove`.
 
 use remora_config::Config;
+use remora_core::{Mat3, Quat, Vec3};
 use remora_msgs::{
-    CarrierEstimate, FollowerState, FrameHeader, GroundTruth, Header, MarkerMeasurement,
-    PixelFormat, RateThrustCommand, SupervisorCommand, VelocityReference,
+    BodyTruth, CarrierEstimate, CarrierStatus, Contact, FollowerState, FrameHeader, GroundTruth,
+    GuidanceMode, Header, MarkerMeasurement, PixelFormat, RateThrustCommand, SupervisorCommand,
+    VelocityReference,
 };
 use remora_recorder::foxglove::{Feed, FoxgloveView, SceneParams, image_message};
 use remora_testkit::bench::{Distribution, time_each};
 use std::hint::black_box;
 
-const Q: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
+const O: Vec3 = Vec3::new(0.0, 0.0, 0.0);
 
 fn header(seq: u64, ns: u64) -> Header {
     Header {
@@ -32,74 +34,57 @@ fn header(seq: u64, ns: u64) -> Header {
 fn one_second(view: &mut FoxgloveView, s: u64) -> usize {
     let mut out = Vec::new();
     let mut bytes = 0;
+    let east = Vec3::new(0.25, 0.0, 0.0);
+    let (airborne, tracking) = (Contact::None, CarrierStatus::Tracking);
     for k in 0..200u64 {
         let i = s * 200 + k;
         let ns = 1_000_000_000 + i * 5_000_000;
         let t = i as f64 * 0.005;
-        let carrier = [(0.25 * t).cos(), (0.25 * t).sin(), 1.0];
-        let follower = [carrier[0] + 0.05, carrier[1], 2.0];
-        GroundTruth {
-            header: header(i + 1, ns),
-            sim_time_s: t,
-            follower_position_enu_m: follower,
-            follower_velocity_enu_m_s: [0.0; 3],
-            follower_attitude_enu_flu: Q,
-            follower_body_rate_flu_rad_s: [0.0; 3],
-            carrier_position_enu_m: carrier,
-            carrier_velocity_enu_m_s: [0.25, 0.0, 0.0],
-            carrier_acceleration_enu_m_s2: [0.0; 3],
-            carrier_attitude_enu_flu: Q,
-            deck_radius_m: 0.25,
-            armed: 1,
-            contact: 0,
-            reserved: [0; 6],
-        }
-        .feed("ground_truth", view, &mut out);
-        FollowerState {
-            header: header(i + 1, ns),
-            position_enu_m: follower,
-            velocity_enu_m_s: [0.25, 0.0, -0.1],
-            attitude_enu_flu: Q,
-            body_rate_flu_rad_s: [0.0; 3],
-        }
-        .feed("follower_state", view, &mut out);
-        let mut sent = RateThrustCommand {
-            header: header(i + 1, ns),
-            body_rate_flu_rad_s: [0.0; 3],
-            thrust_specific_m_s2: 9.81,
-            mode: 1,
-            reserved: [0; 7],
+        let carrier = Vec3::new((0.25 * t).cos(), (0.25 * t).sin(), 1.0);
+        let follower = Vec3::new(carrier[0] + 0.05, carrier[1], 2.0);
+        let body = |position, velocity| BodyTruth {
+            position,
+            velocity,
+            attitude: Quat::identity(),
+            rate_or_acceleration: O,
         };
+        let (follower_body, carrier_body) = (body(follower, O), body(carrier, east));
+        GroundTruth::new(
+            header(i + 1, ns),
+            t,
+            &follower_body,
+            &carrier_body,
+            0.25,
+            true,
+            airborne,
+        )
+        .feed("ground_truth", view, &mut out);
+        let velocity = Vec3::new(0.25, 0.0, -0.1);
+        FollowerState::new(
+            header(i + 1, ns),
+            &follower,
+            &velocity,
+            &Quat::identity(),
+            &O,
+        )
+        .feed("follower_state", view, &mut out);
+        let mut sent = RateThrustCommand::new(header(i + 1, ns), GuidanceMode::Approach, &O, 9.81);
         sent.header.publish_ns = ns + 1_500_000;
         sent.feed(remora_msgs::TOPIC_SETPOINT_SENT, view, &mut out);
         if k % 2 == 0 {
-            CarrierEstimate {
-                header: header(i / 2 + 1, ns),
-                position_enu_m: carrier,
-                velocity_enu_m_s: [0.25, 0.0, 0.0],
-                position_std_m: [0.01; 3],
-                velocity_std_m_s: [0.05; 3],
-                last_measurement_age_s: 0.03,
-                accepted: i,
-                rejected: 0,
-                status: 1,
-                reserved: [0; 7],
-            }
-            .feed("carrier_estimate", view, &mut out);
+            let (p_std, v_std) = (Vec3::repeat(0.01), Vec3::repeat(0.05));
+            let h = header(i / 2 + 1, ns);
+            CarrierEstimate::new(h, tracking, &carrier, &east, &p_std, &v_std, 0.03, i, 0).feed(
+                "carrier_estimate",
+                view,
+                &mut out,
+            );
         }
         if k % 4 == 0 {
-            VelocityReference {
-                header: header(i / 4 + 1, ns),
-                velocity_ref_enu_m_s: [0.0; 3],
-                gamma_enu_m_s: [0.0; 3],
-                jacobian: [0.0; 9],
-                carrier_velocity_enu_m_s: [0.25, 0.0, 0.0],
-                position_error_enu_m: [0.05, 0.0, 1.0],
-                hold_height_m: 1.5,
-                mode: 1,
-                reserved: [0; 7],
-            }
-            .feed("velocity_reference", view, &mut out);
+            let (h, error) = (header(i / 4 + 1, ns), Vec3::new(0.05, 0.0, 1.0));
+            let zero = Mat3::zeros();
+            VelocityReference::new(h, GuidanceMode::Approach, &O, &O, &zero, &east, &error, 1.5)
+                .feed("velocity_reference", view, &mut out);
         }
         if k % 7 == 0 {
             MarkerMeasurement::detection(
