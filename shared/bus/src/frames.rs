@@ -2,7 +2,7 @@
 //! side.
 
 use crate::pubsub::{
-    PublisherId, create_notifier, create_subscriber, notify, subscriber_wait_methods,
+    PublisherId, create_subscriber, notify, publisher_ports, subscriber_wait_methods,
 };
 use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
@@ -50,16 +50,12 @@ impl FramePublisher {
                 reason: "max_frame_bytes must be at least 1".to_owned(),
             });
         }
-        let publisher = pubsub
+        let created = pubsub
             .publisher_builder()
             .initial_max_slice_len(options.max_frame_bytes)
             .allocation_strategy(AllocationStrategy::Static)
-            .create()
-            .map_err(|source| BusError::CreatePublisher {
-                service: service.clone(),
-                source,
-            })?;
-        let notifier = create_notifier(&service, events)?;
+            .create();
+        let (publisher, notifier) = publisher_ports(&service, created, events)?;
         Ok(Self {
             service,
             publisher,

@@ -4,7 +4,7 @@ use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher as IoxPublisher;
+use iceoryx2::port::publisher::{Publisher as IoxPublisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::{IceoryxSend, ZeroCopySend};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
@@ -32,15 +32,8 @@ impl<T: Message> Publisher<T> {
         pubsub: &publish_subscribe::PortFactory<Ipc, T, ()>,
         events: &event::PortFactory<Ipc>,
     ) -> Result<Self, BusError> {
-        let publisher =
-            pubsub
-                .publisher_builder()
-                .create()
-                .map_err(|source| BusError::CreatePublisher {
-                    service: service.clone(),
-                    source,
-                })?;
-        let notifier = create_notifier(&service, events)?;
+        let (publisher, notifier) =
+            publisher_ports(&service, pubsub.publisher_builder().create(), events)?;
         Ok(Self {
             service,
             publisher,
@@ -256,6 +249,26 @@ where
             source,
         })?;
     Ok((subscriber, listener))
+}
+
+/// A publisher and the notifier that wakes its topic's listeners.
+pub(crate) type PublisherPorts<P, H> = (IoxPublisher<Ipc, P, H>, Notifier<Ipc>);
+
+/// A publisher (as its builder created it) and the notifier that wakes the topic's listeners.
+pub(crate) fn publisher_ports<P, H>(
+    service: &str,
+    created: Result<IoxPublisher<Ipc, P, H>, PublisherCreateError>,
+    events: &event::PortFactory<Ipc>,
+) -> Result<PublisherPorts<P, H>, BusError>
+where
+    P: Debug + IceoryxSend + ?Sized + 'static,
+    H: Debug + ZeroCopySend,
+{
+    let publisher = created.map_err(|source| BusError::CreatePublisher {
+        service: service.to_owned(),
+        source,
+    })?;
+    Ok((publisher, create_notifier(service, events)?))
 }
 
 /// The notifier that wakes the listeners of `service`.
