@@ -125,6 +125,22 @@ mod tests {
         }
     }
 
+    /// `detection()`'s stamps with every measurement field zero: a valid non-detection.
+    fn non_detection() -> MarkerFields {
+        MarkerFields {
+            detected: false,
+            position_camera_m: [0.0; 3],
+            covariance_camera_m2: [0.0; 9],
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
+            reprojection_error_px: 0.0,
+            quality: 0.0,
+            marker_id: 0,
+            flags: 0,
+            ..detection()
+        }
+    }
+
     #[test]
     fn a_detection_converts_field_for_field() {
         let m = detection().to_sample().unwrap();
@@ -146,16 +162,8 @@ mod tests {
             let mut f = detection();
             f.reprojection_error_px = bad;
             assert!(f.to_sample().is_err());
-            let mut f = detection();
-            f.detected = false;
+            let mut f = non_detection();
             f.position_camera_m = [0.0, 0.0, bad];
-            f.covariance_camera_m2 = [0.0; 9];
-            f.corners_px = [0.0; 8];
-            f.roi_px = [0.0; 4];
-            f.reprojection_error_px = 0.0;
-            f.quality = 0.0;
-            f.marker_id = 0;
-            f.flags = 0;
             assert!(f.to_sample().is_err(), "non-detection with {bad}");
         }
     }
@@ -165,18 +173,7 @@ mod tests {
         let mut f = detection();
         f.detected = false;
         assert!(f.to_sample().is_err());
-        let f = MarkerFields {
-            detected: false,
-            position_camera_m: [0.0; 3],
-            covariance_camera_m2: [0.0; 9],
-            corners_px: [0.0; 8],
-            roi_px: [0.0; 4],
-            reprojection_error_px: 0.0,
-            quality: 0.0,
-            marker_id: 0,
-            flags: 0,
-            ..detection()
-        };
+        let f = non_detection();
         assert_eq!(f.to_sample().unwrap().detected, 0);
     }
 
