@@ -4,22 +4,17 @@
 use remora_msgs::{GroundTruth, Header, MarkerMeasurement, SampleError};
 use serde_json::{Value, json};
 
-/// The producer's fields of a [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`).
+/// The producer's fields of a [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`):
+/// `stamp_ns`/`origin_ns` of its header, whether a marker was `detected`, and the measurement
+/// fields with the names, units and frames of [`MarkerMeasurement`]'s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkerFields {
-    /// Capture time of the processed frame, CLOCK_MONOTONIC ns (`stamp_ns`).
     pub stamp_ns: u64,
-    /// Capture time of the frame whose information it carries (normally = `stamp_ns`).
     pub origin_ns: u64,
     pub detected: bool,
-    /// Deck centre in the camera frame (OpenCV), m.
     pub position_camera_m: [f64; 3],
-    /// Its covariance, camera frame, m², row-major 3 × 3 (zeros = not estimated).
     pub covariance_camera_m2: [f64; 9],
-    /// The marker's four image corners, px, ArUco's order, `[u0, v0, …, u3, v3]` (zeros = not
-    /// given).
     pub corners_px: [f64; 8],
-    /// The region it was found in, `[x0, y0, x1, y1]`, px (zeros = not given).
     pub roi_px: [f64; 4],
     pub reprojection_error_px: f64,
     pub quality: f64,
@@ -130,6 +125,22 @@ mod tests {
         }
     }
 
+    /// `detection()`'s stamps with every measurement field zero: a valid non-detection.
+    fn non_detection() -> MarkerFields {
+        MarkerFields {
+            detected: false,
+            position_camera_m: [0.0; 3],
+            covariance_camera_m2: [0.0; 9],
+            corners_px: [0.0; 8],
+            roi_px: [0.0; 4],
+            reprojection_error_px: 0.0,
+            quality: 0.0,
+            marker_id: 0,
+            flags: 0,
+            ..detection()
+        }
+    }
+
     #[test]
     fn a_detection_converts_field_for_field() {
         let m = detection().to_sample().unwrap();
@@ -151,16 +162,8 @@ mod tests {
             let mut f = detection();
             f.reprojection_error_px = bad;
             assert!(f.to_sample().is_err());
-            let mut f = detection();
-            f.detected = false;
+            let mut f = non_detection();
             f.position_camera_m = [0.0, 0.0, bad];
-            f.covariance_camera_m2 = [0.0; 9];
-            f.corners_px = [0.0; 8];
-            f.roi_px = [0.0; 4];
-            f.reprojection_error_px = 0.0;
-            f.quality = 0.0;
-            f.marker_id = 0;
-            f.flags = 0;
             assert!(f.to_sample().is_err(), "non-detection with {bad}");
         }
     }
@@ -170,18 +173,7 @@ mod tests {
         let mut f = detection();
         f.detected = false;
         assert!(f.to_sample().is_err());
-        let f = MarkerFields {
-            detected: false,
-            position_camera_m: [0.0; 3],
-            covariance_camera_m2: [0.0; 9],
-            corners_px: [0.0; 8],
-            roi_px: [0.0; 4],
-            reprojection_error_px: 0.0,
-            quality: 0.0,
-            marker_id: 0,
-            flags: 0,
-            ..detection()
-        };
+        let f = non_detection();
         assert_eq!(f.to_sample().unwrap().detected, 0);
     }
 
