@@ -116,9 +116,14 @@ def _phi(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 #: ``_fit_steps`` stops when no parameter moves by more than this in one step (px for the edges
 #: and blurs, grey levels for D and A).
 FIT_STEP_TOL = 1e-4
+#: A fit that has not converged within this many steps is a failed fit (None: the caller keeps the
+#: plain half-way level). On sharp clipped edges the step height and the blur trade off freely and
+#: the fitted level drifts with the step count; those corners were measured farther from the
+#: render's truth (0.42 px) than the half-way level's (0.16 px).
+FIT_MAX_STEPS = 12
 
 
-def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | None:
+def _fit_steps(bands, start: np.ndarray, iterations: int = FIT_MAX_STEPS) -> np.ndarray | None:
     """Levenberg–Marquardt fit of the pixels of every side j, v ≈ D + A Φ((t − e_j − k_j u) /
     σ_j): one ink level D and step A for the marker, each side its blur σ_j (motion blur is
     directional) and line e_j + k_j u. `bands`: per side (t, u, v), the pixel centres' offsets
@@ -126,8 +131,8 @@ def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | N
     A clipped pixel (v ≥ ``CLIP_LEVEL``) only says the level there is at least the clip: it adds a
     residual where the model falls below it (its Jacobian row is zero where the model is above).
     Stops when the cost falls by less than 1e-6 of itself or no parameter moves by more than
-    ``FIT_STEP_TOL`` in a step (converged), after `iterations` steps, or when no damping lowers
-    the cost. None if the result is not finite.
+    ``FIT_STEP_TOL`` in a step (converged), or when no damping lowers the cost (a minimum). None
+    if it has not converged within `iterations` steps or the result is not finite.
 
     Analytic Jacobian; the pixels come grouped by side, so each side's three parameters are
     spread to its pixels with one ``np.repeat`` and its Jacobian columns are masked by side."""
@@ -184,8 +189,8 @@ def _fit_steps(bands, start: np.ndarray, iterations: int = 30) -> np.ndarray | N
         done = cost - c < 1e-6 * cost or float(np.abs(step).max()) < FIT_STEP_TOL
         cost, lam = c, lam * 0.1
         if done:
-            break
-    return par if np.all(np.isfinite(par)) else None
+            return par if np.all(np.isfinite(par)) else None
+    return None
 
 
 def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] | None:

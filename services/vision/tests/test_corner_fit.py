@@ -50,11 +50,22 @@ def test_the_fit_recovers_the_middle_of_a_clipped_step():
 
 
 def test_the_fit_stops_once_its_steps_vanish():
-    # GIVEN an unclipped step (paper 200) the fit converges on WHEN fitted with the 30-step cap
+    # GIVEN an unclipped step (paper 200) the fit converges on WHEN fitted with the default cap
     # and with a 300-step cap THEN both give the same parameters (it stopped on convergence)
     rng = np.random.default_rng(6)
     bands = _bands(rng, 30.0, 170.0, 0.9, [0.1, 0.2, 0.3, 0.0], [0.0] * 4, 2.0)
     start = np.array([30.0, 170.0] + [0.8] * 4 + [0.0] * 8)
-    short, long = corners._fit_steps(bands, start, 30), corners._fit_steps(bands, start, 300)
+    short, long = corners._fit_steps(bands, start), corners._fit_steps(bands, start, 300)
     assert short is not None and long is not None
     assert np.max(np.abs(short - long)) < 1e-3, short - long
+
+
+def test_a_fit_that_does_not_converge_is_a_failed_fit():
+    # GIVEN a sharp edge (blur 0.25 px) against a paper that clips on most of its pixels, where the
+    # step height and the blur trade off freely
+    rng = np.random.default_rng(11)
+    bands = _bands(rng, 30.0, 600.0, 0.25, [0.1, 0.25, 0.4, 0.2], [0.0] * 4, 2.0)
+    start = np.array([30.0, 2.0 * (142.5 - 30.0)] + [0.8] * 4 + [0.0] * 8)
+    # WHEN it is fitted with a cap of one step (it cannot converge in one)
+    # THEN it is a failed fit (None), not the parameters where the cap stopped it
+    assert corners._fit_steps(bands, start, 1) is None
