@@ -13,7 +13,10 @@
 //! call of the model (time = `sim_time_s`); a frame with a detection is published with
 //! `detected = 1`, a frame without one (dropout, out of view, or a `marker_loss` fault active at
 //! the capture's simulated time) with `detected = 0`, so that liveness shows. If simulated time
-//! runs backwards (a restarted sim) the model restarts.
+//! runs backwards (a restarted sim) the model restarts. A frame captured before the world clock
+//! started (`sim_time_s` = 0: the world is frozen until the autopilot hands over to remora) has
+//! `detected = 0`: frames flow (liveness, readiness) but the first detection is of the running
+//! world, the Carrier already moving, as in the lockstep simulator.
 //!
 //! stderr: one `ready` line once the ports are open, then the first frame, a summary at most
 //! every 5 s, fault starts/ends. Exit 0 on SIGINT/SIGTERM (ports dropped), 1 on a bus error, 2 on
@@ -104,7 +107,7 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
                 );
             }
             // The camera runs on the host clock (frames are taken while the world is frozen
-            // before offboard, as a real camera would); faults are on the world clock.
+            // before offboard, without a detection); faults are on the world clock.
             let camera_t = (gt.header.stamp_ns - *first_stamp_ns.get_or_insert(gt.header.stamp_ns))
                 as f64
                 * 1e-9;
@@ -114,8 +117,9 @@ fn run(config: &Config, scenario: &Scenario) -> Result<()> {
             let delivered = camera.sample(&truth);
             frames.on_sample(camera_t, corners, delivered, &mut out);
             for mut frame in out.drain(..) {
-                let capture_world_s = (gt.sim_time_s - (camera_t - frame.capture_t_s)).max(0.0);
-                if marker_lost(&scenario.faults, capture_world_s) {
+                let capture_world_s = gt.sim_time_s - (camera_t - frame.capture_t_s);
+                let world_frozen = gt.sim_time_s <= 0.0 || capture_world_s < 0.0;
+                if world_frozen || marker_lost(&scenario.faults, capture_world_s.max(0.0)) {
                     frame.detection = None;
                 }
                 let m = frame.message(&[], gt.header.stamp_ns, camera_t);

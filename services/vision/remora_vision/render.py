@@ -21,7 +21,11 @@ Image formation (``Renderer``, pure: pose and time in, pixels out):
   relative velocity; the streak at most ``MAX_MOTION_BLUR_PX``), an auto-exposure swing (gain varies with period ``exposure_period_s``),
   Gaussian sensor noise; saturation by clipping;
 - the marker leaves the field of view by the geometry itself; ``[[faults]] kind =
-  "marker_loss"`` hides the markers during its interval (sim time).
+  "marker_loss"`` hides the markers during its interval (sim time);
+- before the world clock starts (GroundTruth ``sim_time_s`` = 0: the simulated world is frozen
+  until the Follower's autopilot hands over to remora) the markers are hidden too, so frames
+  flow (the vision process is live and ready) but the first marker seen is of the running
+  world, the Carrier already moving, as in the lockstep simulator.
 """
 
 from __future__ import annotations
@@ -341,7 +345,8 @@ def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
                 warned = True
             continue
         warned = False
-        hidden = any(a <= truth["sim_time_s"] < a + d for a, d in s.marker_loss)
+        world_s = truth["sim_time_s"]
+        hidden = world_s <= 0.0 or any(a <= world_s < a + d for a, d in s.marker_loss)
         img, exposure = render_truth(renderer, truth, s.mount, hidden)
         # bytes now, so that the release itself is one copy into shared memory
         pending.append((truth["stamp_ns"] + latency_ns, img.tobytes(), truth["stamp_ns"], exposure))
