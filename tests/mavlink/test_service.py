@@ -430,3 +430,125 @@ def test_random_garbage_datagrams_do_not_crash_the_bridge_and_are_counted(graph,
     assert link["received"] >= 20, "real heartbeats still decoded"
     assert link["garbage_datagrams"] > 0.5 * n_garbage, link
     assert stats["bridge"]["setpoints_sent"] > 0
+
+
+# --------------------------------------------------------------------------------------------
+# The Carrier's telemetry (GLOBAL_POSITION_INT from mavlink.carrier_system_id)
+
+CARRIER_SYSID = 2
+# PX4 SITL's default home (Zurich): the Follower autopilot's GPS_GLOBAL_ORIGIN
+ORIGIN = (473_977_420, 85_455_940, 488_000)
+M_PER_E7 = 0.011131884502145034  # ArduPilot's LOCATION_SCALING_FACTOR
+KEY = bytes(range(32))
+OTHER_KEY = bytes(range(1, 33))
+
+
+def carrier_fix(enc, ms, dlat_e7, dlon_e7, up_mm, v_ned_cm_s):
+    """Packed GLOBAL_POSITION_INT from the MAVLink encoder `enc` (its srcSystem, its signing)."""
+    lat, lon, alt = ORIGIN
+    return enc.global_position_int_encode(
+        ms, lat + dlat_e7, lon + dlon_e7, alt + up_mm, up_mm, *v_ned_cm_s, 65535
+    ).pack(enc)
+
+
+def carrier_encoder(key=None):
+    enc = mavlink2.MAVLink(None, srcSystem=CARRIER_SYSID, srcComponent=1)
+    if key is not None:
+        enc.signing.secret_key = key
+        enc.signing.sign_outgoing = True
+        enc.signing.link_id = 0
+        enc.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+    return enc
+
+
+def telemetry(lines):
+    return [ln["sample"] for ln in lines if ln.get("topic") == "carrier_telemetry"]
+
+
+def test_carrier_global_position_is_published_in_the_followers_enu_frame(graph, port):
+    """pymavlink plays both autopilots on one link: the Follower's (system 1: HEARTBEAT,
+    GPS_GLOBAL_ORIGIN from 0.8 s) and the Carrier's (system 2: GLOBAL_POSITION_INT at 20 Hz,
+    4e-5° north and 6e-5° west of the origin, 1.5 m above it, moving NED (1.2, -0.4, 0.1) m/s).
+    Before the origin nothing is published; then every fix is ENU metres about it."""
+    start_service, start_feed = graph
+    m = autopilot(port)
+    svc = start_service(f"carrier_system_id = {CARRIER_SYSID}")
+    feed = start_feed("--duration-s", 2.2, "--watch", "--supervisor", "standby")
+    enc = carrier_encoder()
+    sent = {"fixes": 0, "before_origin": 0}
+
+    def hb(t):
+        if t > 0.3:
+            sent["fixes"] += 1
+            m.write(carrier_fix(enc, 1000 + 50 * sent["fixes"], 400, -600, 1500, (120, -40, 10)))
+            if t < 0.8:
+                sent["before_origin"] += 1
+            else:
+                lat, lon, alt = ORIGIN
+                m.mav.gps_global_origin_send(lat, lon, alt, 0)
+        return (ARMED, PX4_OFFBOARD)
+
+    collect(m, 2.0, heartbeat=hb)
+    lines = feed.finish()
+    stats = svc.stop()
+    got = telemetry(lines)
+    assert sent["before_origin"] > 0 and got, (sent, stats["decode"])
+    assert stats["decode"]["carrier_no_origin"] >= sent["before_origin"]
+    assert stats["decode"]["origins"] > 0
+    north = 400 * M_PER_E7
+    east = -600 * M_PER_E7 * math.cos(math.radians(47.397742))
+    for s in got:
+        assert s["position_enu_m"] == pytest.approx([east, north, 1.5], abs=1e-3)
+        assert s["velocity_enu_m_s"] == pytest.approx([-0.4, 1.2, -0.1], abs=1e-9)
+        assert s["source_system_id"] == CARRIER_SYSID
+        assert 0 < s["header"]["stamp_ns"] <= s["header"]["publish_ns"]
+    stamps = [s["header"]["stamp_ns"] for s in got]
+    assert stamps == sorted(stamps)
+    assert stats["carrier_telemetry_published"] == stats["decode"]["carrier_decoded"] >= len(got)
+    # the Carrier's fixes never become the Follower's state
+    states = [ln["sample"] for ln in lines if ln.get("topic") == "follower_state"]
+    assert not states
+
+
+def test_spoofed_carrier_messages_on_a_signed_link_are_dropped(graph, port, tmp_path):
+    """The bridge requires signing. A spoofer sends GLOBAL_POSITION_INT as system
+    carrier_system_id unsigned, then signed with a wrong key: nothing is published. Then the
+    Carrier's correctly signed fixes are (so the drop is the signature's doing)."""
+    start_service, start_feed = graph
+    key_file = tmp_path / "remora.key"
+    key_file.write_bytes(KEY)
+    key_file.chmod(0o600)
+    m = autopilot(port, key=KEY)
+    svc = start_service(
+        f"carrier_system_id = {CARRIER_SYSID}\n"
+        f'[mavlink.signing]\nkey_file = "{key_file}"\nrequire = true\n'
+    )
+    feed = start_feed("--duration-s", 2.7, "--watch", "--supervisor", "standby")
+    unsigned, wrong, right = carrier_encoder(), carrier_encoder(OTHER_KEY), carrier_encoder(KEY)
+    phase = {"spoofed": 0, "signed": 0}
+    lat, lon, alt = ORIGIN
+
+    def hb(t):
+        if t > 0.3:
+            m.mav.gps_global_origin_send(lat, lon, alt, 0)
+            ms = int(t * 1000)
+            if t < 1.6:
+                phase["spoofed"] += 2
+                m.write(carrier_fix(unsigned, ms, 90_000, 0, 0, (0, 0, 0)))
+                m.write(carrier_fix(wrong, ms, 90_000, 0, 0, (0, 0, 0)))
+            else:
+                phase["signed"] += 1
+                m.write(carrier_fix(right, ms, 100, 100, 0, (0, 0, 0)))
+        return (ARMED, PX4_OFFBOARD)
+
+    collect(m, 2.5, heartbeat=hb)
+    lines = feed.finish()
+    stats = svc.stop()
+    got = telemetry(lines)
+    assert phase["spoofed"] > 0 and phase["signed"] > 0
+    # the spoofer's fixes (1 km north) never appear; the Carrier's (1.1 m north) do
+    assert got, (stats["link"], stats["decode"])
+    assert all(s["position_enu_m"][1] == pytest.approx(100 * M_PER_E7, abs=1e-3) for s in got)
+    assert stats["link"]["rejected_unsigned"] >= phase["spoofed"] // 2, stats["link"]
+    assert stats["link"]["rejected_bad_signature"] >= phase["spoofed"] // 2, stats["link"]
+    assert stats["decode"]["carrier_decoded"] <= phase["signed"]

@@ -10,13 +10,30 @@
 //! | ODOMETRY (frame_id LOCAL_NED; child_frame_id BODY_FRD or LOCAL_NED) | Follower state |
 //! | LOCAL_POSITION_NED + ATTITUDE_QUATERNION | Follower state, combined, stamped with the newer time |
 //! | COMMAND_ACK | command and result |
+//! | GPS_GLOBAL_ORIGIN | the common origin of the Carrier's telemetry (the Follower's EKF origin) |
+//! | GLOBAL_POSITION_INT **from `carrier_system_id`** (any component) | the Carrier's telemetry, ENU about that origin ([`CarrierTelemetryIn`]) |
+//!
+//! **The Carrier's telemetry.** GLOBAL_POSITION_INT, not LOCAL_POSITION_NED or ODOMETRY: the
+//! Carrier's local frame is its own EKF's, with an origin (and, after a reset, a yaw) the
+//! Follower does not know; latitude/longitude/altitude AMSL is the one frame both autopilots
+//! share. It is converted to the Follower's local ENU frame on the tangent plane at the Follower
+//! autopilot's GPS_GLOBAL_ORIGIN ([`crate::geo`]), where the Follower's own LOCAL_POSITION_NED
+//! is zero. Before that origin has arrived nothing is published (counted:
+//! `carrier_no_origin`). Stamp: the **arrival time**. The Carrier's `time_boot_ms` is on the
+//! Carrier's clock, whose offset to this host is unknown (no TIMESYNC with the Carrier), so it
+//! orders the fixes (a repeated or older one is dropped, counted `carrier_out_of_order`; a jump
+//! back of more than [`CARRIER_REBOOT_MS`] is a Carrier reboot and restarts the order) but does not
+//! date them; the link and GNSS latency (0.1–0.3 s) is then inside the stamp's error, small
+//! against the fixes' metres of noise. Positions out of range, at (0, 0) or farther than
+//! [`crate::geo::MAX_RANGE_M`] from the origin are dropped (counted `carrier_rejected_range`).
 
 use crate::encode::FlightMode;
+use crate::geo::GeoOrigin;
 use crate::params::{AutopilotKind, MavlinkParams};
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    ATTITUDE_QUATERNION_DATA, LOCAL_POSITION_NED_DATA, MavCmd, MavFrame, MavLandedState,
-    MavMessage, MavModeFlag, MavResult, ODOMETRY_DATA,
+    ATTITUDE_QUATERNION_DATA, GLOBAL_POSITION_INT_DATA, LOCAL_POSITION_NED_DATA, MavCmd, MavFrame,
+    MavLandedState, MavMessage, MavModeFlag, MavResult, ODOMETRY_DATA,
 };
 use remora_core::frames::{attitude_ned_frd_to_enu_flu, frd_to_flu, ned_to_enu};
 use remora_core::nalgebra::Quaternion;
@@ -99,10 +116,31 @@ pub struct CommandAckIn {
     pub result: MavResult,
 }
 
+/// A Carrier's time_boot_ms further back than this from the last one: the Carrier autopilot
+/// rebooted, its order restarts, ms.
+pub const CARRIER_REBOOT_MS: u32 = 5_000;
+
+/// The Carrier autopilot's GLOBAL_POSITION_INT in the Follower's local ENU frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarrierTelemetryIn {
+    /// Arrival time, ns, CLOCK_MONOTONIC of this host: the stamp of the published sample (see
+    /// the module documentation for why not the Carrier's time_boot_ms).
+    pub received_ns: u64,
+    /// The Carrier autopilot's time of the fix, ms since its boot (its own clock).
+    pub time_boot_ms: u32,
+    /// Position about the common origin, ENU, m.
+    pub position_enu: Vec3,
+    /// Velocity, ENU, m/s.
+    pub velocity_enu: Vec3,
+    /// The sender's MAVLink system id (= `carrier_system_id`).
+    pub system_id: u8,
+}
+
 /// What one message produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Decoded {
     FollowerState(FollowerStateIn),
+    CarrierTelemetry(CarrierTelemetryIn),
     /// The updated aggregated status (after HEARTBEAT, EXTENDED_SYS_STATE or SYS_STATUS).
     Status(AutopilotStatusIn),
     CommandAck(CommandAckIn),
@@ -125,6 +163,20 @@ pub struct DecodeCounters {
     pub rejected_quaternion: u64,
     /// LOCAL_POSITION_NED / ATTITUDE_QUATERNION pairs too far apart in time to be combined.
     pub skew_skipped: u64,
+    /// GPS_GLOBAL_ORIGIN messages taken as the common origin.
+    pub origins: u64,
+    /// GPS_GLOBAL_ORIGIN messages out of range (latitude, longitude, (0, 0)), dropped.
+    pub origin_rejected: u64,
+    /// Carrier GLOBAL_POSITION_INT converted (published as CarrierTelemetry).
+    pub carrier_decoded: u64,
+    /// Carrier GLOBAL_POSITION_INT dropped: no GPS_GLOBAL_ORIGIN from the Follower yet.
+    pub carrier_no_origin: u64,
+    /// Carrier GLOBAL_POSITION_INT dropped: out of range, (0, 0), or too far from the origin.
+    pub carrier_rejected_range: u64,
+    /// Carrier GLOBAL_POSITION_INT dropped: time_boot_ms not after the last one.
+    pub carrier_out_of_order: u64,
+    /// Other messages from the Carrier's system id.
+    pub carrier_ignored: u64,
 }
 
 /// Stateful decoder: combines LOCAL_POSITION_NED with ATTITUDE_QUATERNION, aggregates status.
@@ -132,8 +184,11 @@ pub struct DecodeCounters {
 pub struct Decoder {
     target_system: u8,
     target_component: u8,
+    carrier_system_id: u8,
     autopilot: AutopilotKind,
     max_skew_ms: u32,
+    origin: Option<GeoOrigin>,
+    carrier_last_ms: Option<u32>,
     position: Option<LOCAL_POSITION_NED_DATA>,
     attitude: Option<ATTITUDE_QUATERNION_DATA>,
     status: AutopilotStatusIn,
@@ -166,8 +221,11 @@ impl Decoder {
         Self {
             target_system: params.target_system,
             target_component: params.target_component,
+            carrier_system_id: params.carrier_system_id,
             autopilot: params.autopilot,
             max_skew_ms: (params.state_max_skew_s * 1000.0).round() as u32,
+            origin: None,
+            carrier_last_ms: None,
             position: None,
             attitude: None,
             status: AutopilotStatusIn::default(),
@@ -184,9 +242,58 @@ impl Decoder {
         self.counters
     }
 
+    /// The common origin (the Follower autopilot's last GPS_GLOBAL_ORIGIN), if any.
+    pub fn origin(&self) -> Option<GeoOrigin> {
+        self.origin
+    }
+
+    /// The Carrier's GLOBAL_POSITION_INT in the Follower's ENU frame (module documentation).
+    fn carrier(
+        &mut self,
+        system_id: u8,
+        g: &GLOBAL_POSITION_INT_DATA,
+        now_ns: u64,
+    ) -> Option<CarrierTelemetryIn> {
+        let Some(origin) = self.origin else {
+            self.counters.carrier_no_origin += 1;
+            return None;
+        };
+        let Ok(position_enu) = origin.enu(g.lat, g.lon, f64::from(g.alt) * 1e-3) else {
+            self.counters.carrier_rejected_range += 1;
+            return None;
+        };
+        if let Some(last) = self.carrier_last_ms
+            && g.time_boot_ms <= last
+            && last - g.time_boot_ms <= CARRIER_REBOOT_MS
+        {
+            self.counters.carrier_out_of_order += 1;
+            return None;
+        }
+        self.carrier_last_ms = Some(g.time_boot_ms);
+        // cm/s, NED
+        let v_ned = Vec3::new(f64::from(g.vx), f64::from(g.vy), f64::from(g.vz)) * 0.01;
+        self.counters.carrier_decoded += 1;
+        Some(CarrierTelemetryIn {
+            received_ns: now_ns,
+            time_boot_ms: g.time_boot_ms,
+            position_enu,
+            velocity_enu: ned_to_enu(&v_ned),
+            system_id,
+        })
+    }
+
     /// Decodes one message received at `now_ns`. `None`: nothing to publish (foreign, unused,
     /// rejected, or half of a pair).
     pub fn decode(&mut self, header: &MavHeader, msg: &MavMessage, now_ns: u64) -> Option<Decoded> {
+        if self.carrier_system_id != 0 && header.system_id == u32::from(self.carrier_system_id) {
+            let MavMessage::GLOBAL_POSITION_INT(g) = msg else {
+                self.counters.carrier_ignored += 1;
+                return None;
+            };
+            return self
+                .carrier(self.carrier_system_id, g, now_ns)
+                .map(Decoded::CarrierTelemetry);
+        }
         if header.system_id != u32::from(self.target_system)
             || header.component_id != self.target_component
         {
@@ -232,6 +339,16 @@ impl Decoder {
                 command: a.command,
                 result: a.result,
             })),
+            MavMessage::GPS_GLOBAL_ORIGIN(o) => {
+                match GeoOrigin::new(o.latitude, o.longitude, f64::from(o.altitude) * 1e-3) {
+                    Ok(origin) => {
+                        self.origin = Some(origin);
+                        self.counters.origins += 1;
+                    }
+                    Err(_) => self.counters.origin_rejected += 1,
+                }
+                return None;
+            }
             MavMessage::ODOMETRY(o) => self.odometry(o, now_ns).map(Decoded::FollowerState),
             MavMessage::LOCAL_POSITION_NED(p) => {
                 if !all_finite(&[p.x, p.y, p.z, p.vx, p.vy, p.vz]) {
@@ -594,5 +711,122 @@ mod tests {
         };
         assert_eq!(s.landed, LandedState::OnGround);
         assert!(s.hold_active, "status aggregates");
+    }
+
+    const CARRIER: MavHeader = MavHeader {
+        system_id: 2,
+        component_id: 1,
+        sequence: 0,
+    };
+
+    fn with_carrier() -> Decoder {
+        Decoder::new(&MavlinkParams {
+            carrier_system_id: 2,
+            ..MavlinkParams::default()
+        })
+    }
+
+    fn origin_msg(lat: i32, lon: i32, alt_mm: i32) -> MavMessage {
+        MavMessage::GPS_GLOBAL_ORIGIN(mavlink::dialects::common::GPS_GLOBAL_ORIGIN_DATA {
+            latitude: lat,
+            longitude: lon,
+            altitude: alt_mm,
+            time_usec: 0,
+        })
+    }
+
+    fn global(
+        time_boot_ms: u32,
+        lat: i32,
+        lon: i32,
+        alt_mm: i32,
+        v_ned_cm_s: [i16; 3],
+    ) -> MavMessage {
+        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms,
+            lat,
+            lon,
+            alt: alt_mm,
+            relative_alt: 0,
+            vx: v_ned_cm_s[0],
+            vy: v_ned_cm_s[1],
+            vz: v_ned_cm_s[2],
+            hdg: u16::MAX,
+        })
+    }
+
+    #[test]
+    fn the_carriers_global_position_is_metres_enu_about_the_followers_origin() {
+        let mut d = with_carrier();
+        let (lat0, lon0) = (473_977_420, 85_455_940);
+        // GIVEN no origin yet: a Carrier fix is dropped and counted
+        let fix = global(1000, lat0 + 500, lon0 - 800, 490_500, [150, -50, 20]);
+        assert_eq!(d.decode(&CARRIER, &fix, 7), None);
+        assert_eq!(d.counters().carrier_no_origin, 1);
+        // WHEN the Follower's autopilot reports its EKF origin (488 m AMSL)
+        assert_eq!(d.decode(&AP, &origin_msg(lat0, lon0, 488_000), 8), None);
+        assert_eq!(d.counters().origins, 1);
+        // THEN a fix 5e-5° north, 8e-5° west, 2.5 m above the origin is, in ENU metres:
+        // north 5.566 m, west 8.906·cos(47.398°) = 6.029 m, up 2.5 m; velocity NED
+        // (1.5, -0.5, 0.2) m/s is ENU (-0.5, 1.5, -0.2); stamped at arrival.
+        let Some(Decoded::CarrierTelemetry(t)) = d.decode(&CARRIER, &fix, 9_000) else {
+            panic!("no telemetry: {:?}", d.counters());
+        };
+        let north: f64 = 500.0 * 0.011_131_884_502_145_034;
+        let west: f64 = 800.0 * 0.011_131_884_502_145_034 * 47.397_742f64.to_radians().cos();
+        assert!((north - 5.566).abs() < 1e-3 && (west - 6.029).abs() < 1e-3);
+        assert!(
+            (t.position_enu - Vec3::new(-west, north, 2.5)).norm() < 1e-6,
+            "{}",
+            t.position_enu
+        );
+        assert!((t.velocity_enu - Vec3::new(-0.5, 1.5, -0.2)).norm() < 1e-9);
+        assert_eq!(
+            (t.received_ns, t.time_boot_ms, t.system_id),
+            (9_000, 1000, 2)
+        );
+        assert_eq!(d.counters().carrier_decoded, 1);
+    }
+
+    #[test]
+    fn carrier_fixes_out_of_range_or_order_and_bad_origins_are_dropped_and_counted() {
+        let mut d = with_carrier();
+        let (lat0, lon0) = (-353_632_620, 1_491_652_370);
+        // a (0, 0) or out-of-range origin is not taken
+        d.decode(&AP, &origin_msg(0, 0, 0), 1);
+        d.decode(&AP, &origin_msg(950_000_000, lon0, 0), 1);
+        assert_eq!((d.counters().origins, d.counters().origin_rejected), (0, 2));
+        assert!(d.origin().is_none());
+        d.decode(&AP, &origin_msg(lat0, lon0, 584_000), 1);
+        assert!(d.origin().is_some());
+        let ok = |ms| global(ms, lat0 + 10, lon0 + 10, 584_000, [0, 0, 0]);
+        for bad in [
+            global(10, 0, 0, 0, [0; 3]),                         // no fix
+            global(10, 910_000_000, lon0, 584_000, [0; 3]),      // latitude beyond 90°
+            global(10, lat0 + 1_000_000, lon0, 584_000, [0; 3]), // 11 km away
+            global(10, lat0, lon0, 20_000_000, [0; 3]),          // 19 km up
+        ] {
+            assert_eq!(d.decode(&CARRIER, &bad, 2), None);
+        }
+        assert_eq!(d.counters().carrier_rejected_range, 4);
+        assert!(d.decode(&CARRIER, &ok(100), 3).is_some());
+        // a repeat or an older fix is dropped; a jump back beyond 5 s is a Carrier reboot
+        assert_eq!(d.decode(&CARRIER, &ok(100), 4), None);
+        assert_eq!(d.decode(&CARRIER, &ok(50), 4), None);
+        assert_eq!(d.counters().carrier_out_of_order, 2);
+        assert!(d.decode(&CARRIER, &ok(200), 5).is_some());
+        assert!(d.decode(&CARRIER, &ok(10_000), 6).is_some());
+        assert!(d.decode(&CARRIER, &ok(1_000), 7).is_some(), "reboot");
+        // other messages of the Carrier are not the Follower's
+        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+        assert_eq!(d.decode(&CARRIER, &hb, 8), None);
+        assert_eq!(d.counters().carrier_ignored, 1);
+        assert!(!d.status().armed && d.status().last_heartbeat_ns.is_none());
+        // with carrier_system_id = 0 (the default) the same fix is a foreign message
+        let mut off = Decoder::new(&MavlinkParams::default());
+        off.decode(&AP, &origin_msg(lat0, lon0, 584_000), 1);
+        assert_eq!(off.decode(&CARRIER, &ok(300), 9), None);
+        assert_eq!(off.counters().ignored_foreign, 1);
+        assert_eq!(off.counters().carrier_decoded, 0);
     }
 }

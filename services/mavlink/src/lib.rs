@@ -5,9 +5,11 @@
 //! |---|---|
 //! | RateThrustCommand ([`RateThrustIn`]), SupervisorCommand ([`SupervisorIn`]), optionally the Carrier estimate ([`CarrierIn`]) | SET_ATTITUDE_TARGET, HEARTBEAT, COMMAND_LONG (DO_SET_MODE, COMPONENT_ARM_DISARM), LANDING_TARGET |
 //! | HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | FollowerState ([`FollowerStateIn`]), AutopilotStatus ([`AutopilotStatusIn`]) |
+//! | GPS_GLOBAL_ORIGIN (the Follower's), GLOBAL_POSITION_INT from `carrier_system_id` | the Carrier's telemetry in the Follower's ENU frame ([`CarrierTelemetryIn`]) |
 //!
 //! - [`params`]: configuration, validated.
 //! - [`encode`] / [`decode`]: ENU/FLU ↔ NED/FRD at the wire and nowhere else; pure.
+//! - [`geo`]: latitude/longitude ↔ local ENU on the common origin's tangent plane; pure.
 //! - [`bridge`]: the state machine ([`Bridge`]): pure, time passed in.
 //! - [`link`]: the thin I/O layer (UDP/serial, MAVLink 2 only, signing); [`datagram`]: one UDP
 //!   datagram split into frames, garbage counted.
@@ -22,15 +24,17 @@ pub mod bridge;
 pub mod datagram;
 pub mod decode;
 pub mod encode;
+pub mod geo;
 pub mod link;
 pub mod params;
 
 pub use bridge::{Bridge, BridgeCounters, CarrierIn, SupervisorIn, SupervisorWish};
 pub use decode::{
-    AutopilotStatusIn, CommandAckIn, DecodeCounters, Decoded, Decoder, FollowerStateIn,
-    LandedState, StateSource,
+    AutopilotStatusIn, CarrierTelemetryIn, CommandAckIn, DecodeCounters, Decoded, Decoder,
+    FollowerStateIn, LandedState, StateSource,
 };
 pub use encode::{EncodeError, FlightMode, RateThrustIn};
+pub use geo::{GeoError, GeoOrigin};
 pub use link::{Link, LinkCounters, LinkError};
 pub use mavlink;
 pub use mavlink::MavHeader;

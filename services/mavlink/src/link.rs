@@ -160,6 +160,8 @@ pub struct Link {
     system_id: u8,
     component_id: u8,
     sequence: AtomicU8,
+    /// Sequence of the messages sent for another system ([`Link::send_as`]).
+    other_sequence: AtomicU8,
     counters: AtomicCounters,
 }
 
@@ -236,6 +238,7 @@ impl Link {
             system_id: params.system_id,
             component_id: params.component_id,
             sequence: AtomicU8::new(0),
+            other_sequence: AtomicU8::new(0),
             counters: AtomicCounters::default(),
         })
     }
@@ -261,6 +264,27 @@ impl Link {
             component_id: self.component_id,
             sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
         };
+        self.send_with(header, msg)
+    }
+
+    /// Sends one message as another system on the same link (a simulator speaking for a
+    /// second vehicle, e.g. the Carrier's autopilot), with its own sequence numbers, signed
+    /// like [`Link::send`].
+    pub fn send_as(
+        &self,
+        system_id: u8,
+        component_id: u8,
+        msg: &MavMessage,
+    ) -> Result<(), LinkError> {
+        let header = MavHeader {
+            system_id: u32::from(system_id),
+            component_id,
+            sequence: self.other_sequence.fetch_add(1, Ordering::Relaxed),
+        };
+        self.send_with(header, msg)
+    }
+
+    fn send_with(&self, header: MavHeader, msg: &MavMessage) -> Result<(), LinkError> {
         let mut raw = MAVLinkV2MessageRaw::new();
         match &self.signing {
             Some(s) => {

@@ -47,6 +47,7 @@ pub struct SigningParams {
 /// | `endpoint` | `"udpin:0.0.0.0:14540"` (PX4 SITL's onboard link) | `udpin:HOST:PORT`, `udpout:HOST:PORT`, `serial:DEVICE:BAUD` |
 /// | `system_id` / `component_id` | 1 / 191 (MAV_COMP_ID_ONBOARD_COMPUTER) | 1..=255 |
 /// | `target_system` / `target_component` | 1 / 1 (MAV_COMP_ID_AUTOPILOT1) | 1..=255 |
+/// | `carrier_system_id` | 0 (none) | 0 or 1..=255, not `system_id` / `target_system`; the Carrier autopilot's GLOBAL_POSITION_INT on this link becomes `carrier_telemetry` |
 /// | `autopilot` | `px4` | `px4` \| `ardupilot` |
 /// | `hover_thrust` | 0.5 | fraction of full thrust that hovers, (0, 1) |
 /// | `max_body_rate_rad_s` | 10.0 | rad/s, > 0; a command beyond it is refused, not clamped |
@@ -74,6 +75,11 @@ pub struct MavlinkParams {
     pub target_system: u8,
     /// The autopilot's component id (1 = MAV_COMP_ID_AUTOPILOT1).
     pub target_component: u8,
+    /// The Carrier autopilot's system id: its GLOBAL_POSITION_INT arriving on this link (the
+    /// same endpoint; e.g. the Carrier's telemetry radio bridged onto it) is converted to the
+    /// Follower's ENU frame and published as `carrier_telemetry` ([`crate::decode`]). 0: no
+    /// Carrier telemetry is decoded.
+    pub carrier_system_id: u8,
     /// Firmware flavour of the autopilot (mode encoding).
     pub autopilot: AutopilotKind,
     /// Fraction of full thrust that holds the Follower in hover, (0, 1). Normalised thrust =
@@ -116,6 +122,7 @@ impl Default for MavlinkParams {
             component_id: 191,
             target_system: 1,
             target_component: 1,
+            carrier_system_id: 0,
             autopilot: AutopilotKind::Px4,
             hover_thrust: 0.5,
             max_body_rate_rad_s: 10.0,
@@ -214,6 +221,18 @@ impl MavlinkParams {
             if v == 0 {
                 c.fail(key, "must be in [1, 255] (got 0, the broadcast id)");
             }
+        }
+        if self.carrier_system_id != 0
+            && (self.carrier_system_id == self.system_id
+                || self.carrier_system_id == self.target_system)
+        {
+            c.fail(
+                "carrier_system_id",
+                format!(
+                    "must be 0 (none) or differ from system_id ({}) and target_system ({}) (got {})",
+                    self.system_id, self.target_system, self.carrier_system_id
+                ),
+            );
         }
         if self.system_id == self.target_system && self.component_id == self.target_component {
             c.fail(
@@ -379,5 +398,25 @@ mod tests {
         ] {
             assert!(text.contains(key), "{key} missing in:\n{text}");
         }
+    }
+
+    #[test]
+    fn the_carrier_system_id_is_none_or_another_vehicles() {
+        let check = |id: u8| {
+            let p = MavlinkParams {
+                carrier_system_id: id,
+                ..MavlinkParams::default()
+            };
+            let mut c = Checker::new();
+            c.section("mavlink", |m| p.validate(m));
+            c.finish().map_err(|e| e.to_string())
+        };
+        assert!(check(0).is_ok() && check(2).is_ok() && check(17).is_ok());
+        // system_id and target_system are both 1 by default
+        let e = check(1).unwrap_err();
+        assert!(
+            e.contains("mavlink.carrier_system_id") && e.contains("got 1"),
+            "{e}"
+        );
     }
 }

@@ -53,8 +53,8 @@ use remora_supervisor::supervisor::{Sample, Supervisor};
 /// Rate of the Follower state stream, Hz (control answers every state).
 pub const CONTROL_RATE_HZ: f64 = 250.0;
 
-/// The MAVLink system id the simulated Carrier's telemetry comes from.
-pub const CARRIER_SYSTEM_ID: u8 = 2;
+/// The MAVLink system id the simulated Carrier's telemetry comes from (the SITL world's).
+pub use remora_sim::autopilot_wire::CARRIER_SYSTEM_ID;
 
 /// Added to every stamp: simulated time t s is stamped `CLOCK_OFFSET_NS + t · 1e9` ns.
 pub const CLOCK_OFFSET_NS: u64 = 1_000_000_000;

@@ -180,6 +180,21 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         None => free_udp_port().map(|p| (p, p))?,
     };
     config.mavlink.endpoint = format!("udpin:127.0.0.1:{bridge_port}");
+    if scenario.carrier.telemetry.is_some() && !opts.ardupilot {
+        let sim_carrier = remora_sim::autopilot_wire::CARRIER_SYSTEM_ID;
+        match config.mavlink.carrier_system_id {
+            0 => {
+                config.mavlink.carrier_system_id = sim_carrier;
+                eprintln!(
+                    "remora sitl: the scenario has [carrier.telemetry]: mavlink.carrier_system_id = {sim_carrier} (the simulated Carrier's)"
+                );
+            }
+            id if id == sim_carrier => {}
+            id => bail!(
+                "mavlink.carrier_system_id = {id}, but the simulated Carrier sends its telemetry from system {sim_carrier}: set it to {sim_carrier} or 0"
+            ),
+        }
+    }
     config.sitl.endpoint = format!("udpout:127.0.0.1:{sim_port}");
     let run_dir = opts
         .run_dir

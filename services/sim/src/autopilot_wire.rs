@@ -9,25 +9,83 @@
 //! | HEARTBEAT (MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, CUSTOM_MODE_ENABLED \| SAFETY_ARMED) | SET_ATTITUDE_TARGET → [`Setpoint`] |
 //! | ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (LOCAL_NED / BODY_FRD) | COMMAND_LONG → [`Command`] |
 //! | EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | |
+//! | GPS_GLOBAL_ORIGIN ([`GEO_ORIGIN`], where the world's ENU origin is) | |
+//! | the Carrier's GLOBAL_POSITION_INT, from [`CARRIER_SYSTEM_ID`] | |
 
 use crate::autopilot::{Answer, Mode, ModeRequest, Setpoint};
 use crate::follower::FollowerState;
 use mavlink::dialects::common::{
     ATTITUDE_QUATERNION_DATA, AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
-    EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd,
-    MavEstimatorType, MavFrame, MavLandedState, MavModeFlag, MavResult, MavState,
-    MavSysStatusSensor, MavType, MavVtolState, ODOMETRY_DATA, SET_ATTITUDE_TARGET_DATA,
-    SYS_STATUS_DATA,
+    EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, GPS_GLOBAL_ORIGIN_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA, MavAutopilot, MavCmd, MavEstimatorType, MavFrame, MavLandedState,
+    MavModeFlag, MavResult, MavState, MavSysStatusSensor, MavType, MavVtolState, ODOMETRY_DATA,
+    SET_ATTITUDE_TARGET_DATA, SYS_STATUS_DATA,
 };
 use remora_core::Vec3;
 use remora_core::frames::{attitude_enu_flu_to_ned_frd, enu_to_ned, flu_to_frd, frd_to_flu};
 use remora_mavlink::encode::{FORCE_DISARM_MAGIC, FlightMode, px4};
+use remora_mavlink::geo::GeoOrigin;
 use remora_mavlink::params::AutopilotKind;
 
 /// The simulated autopilot's MAVLink system id.
 pub const SYSTEM_ID: u8 = 1;
 /// The simulated autopilot's MAVLink component id (MAV_COMP_ID_AUTOPILOT1).
 pub const COMPONENT_ID: u8 = 1;
+
+/// The MAVLink system id the simulated Carrier's autopilot sends its telemetry from (SITL: on
+/// the Follower's link; lockstep: the samples' `source_system_id`).
+pub const CARRIER_SYSTEM_ID: u8 = 2;
+/// The Carrier autopilot's component id (MAV_COMP_ID_AUTOPILOT1).
+pub const CARRIER_COMPONENT_ID: u8 = 1;
+
+/// Where the world's ENU origin is on the earth: latitude, longitude (1e-7 deg), altitude AMSL
+/// (m) — PX4 SITL's default home (Zürich). The simulated Follower autopilot reports it as its
+/// GPS_GLOBAL_ORIGIN; the simulated Carrier's GLOBAL_POSITION_INT is its ENU position about it.
+pub const GEO_ORIGIN: (i32, i32, f64) = (473_977_420, 85_455_940, 488.0);
+
+/// The world origin as a [`GeoOrigin`].
+pub fn geo_origin() -> GeoOrigin {
+    GeoOrigin::new(GEO_ORIGIN.0, GEO_ORIGIN.1, GEO_ORIGIN.2).expect("a valid origin")
+}
+
+/// GPS_GLOBAL_ORIGIN of the simulated Follower autopilot ([`GEO_ORIGIN`]).
+pub fn gps_global_origin(time_usec: u64) -> GPS_GLOBAL_ORIGIN_DATA {
+    let o = geo_origin();
+    GPS_GLOBAL_ORIGIN_DATA {
+        latitude: o.lat_e7,
+        longitude: o.lon_e7,
+        altitude: (o.alt_m * 1e3).round() as i32,
+        time_usec,
+    }
+}
+
+/// GLOBAL_POSITION_INT of the Carrier at an ENU position and velocity (its reported fix), at
+/// `time_boot_ms` of its autopilot's clock. Velocity saturates at the field's ±327 m/s.
+pub fn carrier_global_position(
+    position_m: &Vec3,
+    velocity_m_s: &Vec3,
+    time_boot_ms: u32,
+) -> GLOBAL_POSITION_INT_DATA {
+    let origin = geo_origin();
+    let (lat, lon, alt_m) = origin.location(position_m);
+    let v = enu_to_ned(velocity_m_s);
+    let cm_s = |x: f64| {
+        (x * 100.0)
+            .round()
+            .clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
+    };
+    GLOBAL_POSITION_INT_DATA {
+        time_boot_ms,
+        lat,
+        lon,
+        alt: (alt_m * 1e3).round() as i32,
+        relative_alt: (position_m.z * 1e3).round() as i32,
+        vx: cm_s(v.x),
+        vy: cm_s(v.y),
+        vz: cm_s(v.z),
+        hdg: u16::MAX,
+    }
+}
 
 /// HEARTBEAT.custom_mode of a mode, PX4 encoding (OFFBOARD = main 6; hold = AUTO.LOITER).
 pub fn custom_mode(mode: Mode) -> u32 {

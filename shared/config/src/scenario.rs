@@ -148,7 +148,7 @@ pub enum FaultKind {
     /// The autopilot link drops from `at_s` for `duration_s`.
     LinkLoss,
     /// The Carrier's telemetry (`[carrier.telemetry]`) stops from `at_s` for `duration_s`
-    /// (the lockstep; SITL has no Carrier telemetry yet).
+    /// (lockstep and SITL: fixes valid inside the interval are not sent).
     TelemetryLoss,
 }
 

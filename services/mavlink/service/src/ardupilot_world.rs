@@ -12,58 +12,13 @@
 use remora_core::{Quat, Vec3};
 use std::f64::consts::FRAC_PI_2;
 
-/// Metres per 1e-7 degree of latitude (ArduPilot's LOCATION_SCALING_FACTOR).
-pub const LOCATION_SCALING_FACTOR: f64 = 0.011_131_884_502_145_034;
+/// The SITL home, the origin of the ENU frame, and its conversion (one for the bridge's Carrier
+/// telemetry and this world).
+pub use remora_mavlink::geo::{GeoOrigin as Origin, LOCATION_SCALING_FACTOR};
 
 /// Below this height above the deck plane the Follower is on it, m (the SITL copter's body
 /// origin rests a few centimetres above the ground).
 pub const CONTACT_HEIGHT_M: f64 = 0.15;
-
-/// The SITL home: the origin of the ENU frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Origin {
-    /// Latitude, 1e-7 deg.
-    pub lat_e7: i32,
-    /// Longitude, 1e-7 deg.
-    pub lon_e7: i32,
-    /// Altitude (AMSL), m.
-    pub alt_m: f64,
-}
-
-impl Origin {
-    /// Parses `LAT,LON,ALT` (degrees, degrees, metres), as `arducopter --home` takes it (a
-    /// fourth field, the yaw, is accepted and ignored).
-    pub fn parse(s: &str) -> Result<Self, String> {
-        let f: Vec<f64> = s
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| format!("expected LAT,LON,ALT[,YAW] in degrees and metres (got {s:?})"))?;
-        if !(3..=4).contains(&f.len())
-            || f.iter().any(|v| !v.is_finite())
-            || f[0].abs() > 89.0
-            || f[1].abs() > 180.0
-        {
-            return Err(format!(
-                "expected LAT,LON,ALT[,YAW] with |LAT| <= 89, |LON| <= 180 (got {s:?})"
-            ));
-        }
-        Ok(Self {
-            lat_e7: (f[0] * 1e7).round() as i32,
-            lon_e7: (f[1] * 1e7).round() as i32,
-            alt_m: f[2],
-        })
-    }
-
-    /// ENU position of a location, m.
-    pub fn enu(&self, lat_e7: i32, lon_e7: i32, alt_m: f64) -> Vec3 {
-        let lon_scale = (f64::from(self.lat_e7) * 1e-7).to_radians().cos();
-        let north = f64::from(lat_e7 - self.lat_e7) * LOCATION_SCALING_FACTOR;
-        let east =
-            f64::from(lon_e7.wrapping_sub(self.lon_e7)) * LOCATION_SCALING_FACTOR * lon_scale;
-        Vec3::new(east, north, alt_m - self.alt_m)
-    }
-}
 
 /// The ship's parameters, as set on ArduPilot.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -265,24 +220,6 @@ mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
-
-    #[test]
-    fn origin_parses_and_converts_like_ardupilot() {
-        let o = Origin::parse("-35.363262,149.165237,584,0").unwrap();
-        assert_eq!(
-            (o.lat_e7, o.lon_e7, o.alt_m),
-            (-353_632_620, 1_491_652_370, 584.0)
-        );
-        // 100 units of 1e-7° north = 1.113 m; east scaled by cos(lat).
-        let p = o.enu(o.lat_e7 + 100, o.lon_e7 + 100, 585.5);
-        assert!((p.y - 1.113_188).abs() < 1e-5, "{p}");
-        assert!((p.x - 1.113_188 * (-35.363262f64).to_radians().cos()).abs() < 1e-5);
-        assert!((p.z - 1.5).abs() < 1e-12);
-        for bad in ["", "1,2", "a,b,c", "95,0,0", "1,2,3,4,5", "1,nan,3"] {
-            let e = Origin::parse(bad).unwrap_err();
-            assert!(e.contains("LAT,LON,ALT"), "{bad}: {e}");
-        }
-    }
 
     #[test]
     fn the_ship_is_propagated_clockwise_on_its_circle() {

@@ -9,7 +9,7 @@
 //! | | `setpoint_sent` RateThrustCommand: after each SET_ATTITUDE_TARGET the send of which succeeded, the command as sent (stamp and origin copied) with `publish_ns` = when the bytes were handed to the socket: the end point of latency profiling, published after the send |
 //! | `supervisor_command` SupervisorCommand (the newest) | COMMAND_LONG DO_SET_MODE (offboard / hold; ArduPilot: LAND on land), COMPONENT_ARM_DISARM (PX4: disarm on land); ArduPilot: SET_MESSAGE_INTERVAL for the state streams |
 //! | `carrier_estimate` CarrierEstimate (the newest, polled on every wake-up) | LANDING_TARGET (only if `mavlink.landing_target_hz` > 0) |
-//! | (the Carrier's own telemetry on the link: not decoded yet) | `carrier_telemetry` CarrierTelemetry: the port is open, nothing is published on it yet |
+//! | the link: GPS_GLOBAL_ORIGIN (the Follower autopilot's EKF origin), GLOBAL_POSITION_INT from `mavlink.carrier_system_id` | `carrier_telemetry` CarrierTelemetry: each Carrier fix in the Follower's ENU frame about that origin, stamp = arrival (why: `remora_mavlink::decode`); none before the origin has arrived (counted `carrier_no_origin`, logged once) |
 //! | the link: HEARTBEAT, ODOMETRY or LOCAL_POSITION_NED + ATTITUDE_QUATERNION, EXTENDED_SYS_STATE, SYS_STATUS, COMMAND_ACK | `follower_state` FollowerState (every decoded state, stamp = receipt time, origin 0); `autopilot_status` AutopilotStatus (on change and ≥ 10 Hz; a mode change the autopilot acknowledged, COMMAND_ACK accepted, at once); HEARTBEAT (1 Hz) on the link |
 //!
 //! ```text
@@ -119,8 +119,10 @@ fn spawn_receiver(
                     Ok(Some((header, msg))) => {
                         let now = now_ns();
                         let d = decoder.decode(&header, &msg, now);
-                        *shared.decode.lock().unwrap_or_else(|p| p.into_inner()) =
-                            decoder.counters();
+                        let before = *shared.decode.lock().unwrap_or_else(|p| p.into_inner());
+                        let after = decoder.counters();
+                        log_origin_events(&before, &after, decoder.origin());
+                        *shared.decode.lock().unwrap_or_else(|p| p.into_inner()) = after;
                         if let Some(d) = d {
                             if let Decoded::FollowerState(s) = &d {
                                 match states.publish(follower_state(s)) {
@@ -156,6 +158,32 @@ fn spawn_receiver(
     }
 }
 
+/// The Carrier telemetry's common origin, logged when it first arrives, and the first Carrier
+/// fix dropped for want of it.
+fn log_origin_events(
+    before: &DecodeCounters,
+    after: &DecodeCounters,
+    origin: Option<remora_mavlink::GeoOrigin>,
+) {
+    if before.origins == 0
+        && after.origins == 1
+        && let Some(o) = origin
+    {
+        eprintln!(
+            "{NAME}: GPS_GLOBAL_ORIGIN {:.7}, {:.7}, {:.2} m: the origin of the Carrier's telemetry",
+            f64::from(o.lat_e7) * 1e-7,
+            f64::from(o.lon_e7) * 1e-7,
+            o.alt_m
+        );
+    }
+    if before.carrier_no_origin == 0 && after.carrier_no_origin == 1 {
+        eprintln!(
+            "{NAME}: Carrier GLOBAL_POSITION_INT dropped: no GPS_GLOBAL_ORIGIN from the autopilot yet \
+             (nothing is published on carrier_telemetry until it comes; counted carrier_no_origin)"
+        );
+    }
+}
+
 fn run(config: Config) -> Result<()> {
     let params = config.mavlink.clone();
     let namespace = config.vehicle.namespace.clone();
@@ -170,10 +198,7 @@ fn run(config: Config) -> Result<()> {
     let mut sent_pub = ports.output(topic::SETPOINT_SENT)?;
     // published by the receive thread from its own node
     ports.opened_elsewhere(topic::FOLLOWER_STATE)?;
-    // The graph's producer of the Carrier's telemetry; decoding the Carrier autopilot's
-    // messages from the link is not built yet, so nothing is published on it (the lockstep
-    // simulator delivers telemetry to the estimator directly).
-    let _carrier_telemetry = ports.output(topic::CARRIER_TELEMETRY)?;
+    let mut telemetry_pub = ports.output(topic::CARRIER_TELEMETRY)?;
     ports.finish()?;
 
     let shared = Arc::new(Shared {
@@ -196,6 +221,7 @@ fn run(config: Config) -> Result<()> {
     let mut follower_position: Option<Vec3> = None;
     let mut send_errors_logged = 0u64;
     let mut status_publish_errors = 0u64;
+    let mut telemetry_published = 0u64;
 
     let waitset = WaitSet::new().context("creating the WaitSet")?;
     let mut waiter = waitset.waiter();
@@ -239,7 +265,8 @@ fn run(config: Config) -> Result<()> {
                          command_gate: &InputGate,
                          supervisor_gate: &InputGate,
                          carrier_gate: &InputGate,
-                         status_publish_errors: u64| {
+                         status_publish_errors: u64,
+                         telemetry_published: u64| {
         let g = |gate: &InputGate| {
             let c = gate.counters();
             serde_json::json!({
@@ -257,6 +284,7 @@ fn run(config: Config) -> Result<()> {
                 "carrier_estimate": g(carrier_gate),
             },
             "follower_states_published": shared.published_states.load(Ordering::Relaxed),
+            "carrier_telemetry_published": telemetry_published,
             "publish_errors": shared.publish_errors.load(Ordering::Relaxed) + status_publish_errors,
             "recv_errors": shared.recv_errors.load(Ordering::Relaxed),
         })
@@ -291,6 +319,18 @@ fn run(config: Config) -> Result<()> {
                 Decoded::FollowerState(s) => {
                     follower_position = Some(s.position_enu);
                     bridge.on_state(s.received_ns);
+                }
+                Decoded::CarrierTelemetry(t) => {
+                    let sample = remora_msgs::CarrierTelemetry::new(
+                        remora_msgs::Header::stamped(t.received_ns, 0),
+                        &t.position_enu,
+                        &t.velocity_enu,
+                        t.system_id,
+                    );
+                    match telemetry_pub.publish(sample) {
+                        Ok(_) => telemetry_published += 1,
+                        Err(_) => status_publish_errors += 1,
+                    }
                 }
             }
         }
@@ -352,6 +392,7 @@ fn run(config: Config) -> Result<()> {
                     &supervisor.gate(),
                     &carrier.gate(),
                     status_publish_errors,
+                    telemetry_published,
                 );
                 if line != last_log.1 {
                     eprintln!("{NAME}: counters {line}");
@@ -378,11 +419,19 @@ fn run(config: Config) -> Result<()> {
             &commands.gate(),
             &supervisor.gate(),
             &carrier.gate(),
-            status_publish_errors
+            status_publish_errors,
+            telemetry_published
         )
     );
     drop(waiter);
-    drop((commands, supervisor, carrier, status_pub, sent_pub));
+    drop((
+        commands,
+        supervisor,
+        carrier,
+        status_pub,
+        sent_pub,
+        telemetry_pub,
+    ));
     drop(bus);
     result
 }

@@ -8,8 +8,9 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | MAVLink on `sitl.endpoint`: SET_ATTITUDE_TARGET, COMMAND_LONG (DO_SET_MODE, COMPONENT_ARM_DISARM), HEARTBEAT | HEARTBEAT (`sitl.heartbeat_hz`), ATTITUDE_QUATERNION + LOCAL_POSITION_NED + ODOMETRY (`sitl.state_rate_hz`), EXTENDED_SYS_STATE + SYS_STATUS (2 Hz), COMMAND_ACK (one per COMMAND_LONG for us) |
-//! | the scenario: world, Follower start, `[[faults]] kind = "link_loss"` | GroundTruth on `remora/<ns>/ground_truth` (`sitl.ground_truth_rate_hz`, from the start) |
+//! | MAVLink on `sitl.endpoint`: SET_ATTITUDE_TARGET, COMMAND_LONG (DO_SET_MODE, COMPONENT_ARM_DISARM), HEARTBEAT | HEARTBEAT (`sitl.heartbeat_hz`), ATTITUDE_QUATERNION + LOCAL_POSITION_NED + ODOMETRY (`sitl.state_rate_hz`), EXTENDED_SYS_STATE + SYS_STATUS (2 Hz), GPS_GLOBAL_ORIGIN (1 Hz), COMMAND_ACK (one per COMMAND_LONG for us) |
+//! | the scenario: world, Follower start, `[carrier.telemetry]`, `[[faults]] kind = "link_loss"` / `"telemetry_loss"` | GroundTruth on `remora/<ns>/ground_truth` (`sitl.ground_truth_rate_hz`, from the start) |
+//! | | with `[carrier.telemetry]`: the Carrier autopilot's GLOBAL_POSITION_INT from system id `remora_sim::autopilot_wire::CARRIER_SYSTEM_ID` (2), component 1, on the same link: the lockstep's model (`remora_sim::TelemetryModel`: rate, latency, noise, bias, dropouts, on the world clock), `time_boot_ms` = its validity |
 //!
 //! **Clock.** One loop on CLOCK_MONOTONIC with absolute deadlines at the physics rate (the sim
 //! is the clock of the world, so it sleeps until the next deadline); late ticks are caught up
@@ -22,6 +23,14 @@
 //! (`sim_time_s` = scenario time, 0 = landing start) starts at the first OFFBOARD engagement —
 //! or at a disarm, if that comes first. This makes SITL comparable to the lockstep simulator,
 //! where t = 0 is the start of the landing, and makes fault times (`at_s`) mean the same in both.
+//! The cameras see no marker while `sim_time_s` = 0 (remora-camera-model publishes frames
+//! without a detection, the render camera draws the deck without its markers), and the
+//! Carrier's telemetry starts with the world clock: the estimator's first fix is of the Carrier
+//! as it moves at t = 0, as in lockstep, not of a Carrier at rest that then steps to full speed.
+//!
+//! **Geodetic origin.** The world's ENU origin is at `autopilot_wire::GEO_ORIGIN` (PX4 SITL's
+//! default home); GPS_GLOBAL_ORIGIN reports it, and the Carrier's GLOBAL_POSITION_INT is
+//! converted about it (`remora_mavlink::geo`, the bridge's conversion inverted).
 //!
 //! **Faults.** `link_loss`: while active (world time), every MAVLink message is dropped both
 //! ways; the autopilot's own setpoint-loss failsafe then acts.
@@ -52,6 +61,8 @@ use std::time::Duration;
 const NAME: &str = "remora-sim";
 /// EXTENDED_SYS_STATE and SYS_STATUS rate, Hz.
 const STATUS_HZ: f64 = 2.0;
+/// GPS_GLOBAL_ORIGIN rate, Hz.
+const ORIGIN_HZ: f64 = 1.0;
 /// Incoming messages queued between the receive thread and the loop.
 const RX_QUEUE: usize = 4096;
 /// Refusals logged one by one before logging only every `LOG_EVERY`-th.
@@ -116,6 +127,10 @@ struct Counters {
     setpoints_unsupported_mask: u64,
     commands: u64,
     late_ticks: u64,
+    /// Carrier GLOBAL_POSITION_INT sent.
+    telemetry_sent: u64,
+    /// Carrier fixes not sent: valid inside a `telemetry_loss` fault.
+    telemetry_lost: u64,
 }
 
 struct Out<'a> {
@@ -137,6 +152,28 @@ impl Out<'_> {
                 if self.counters.tx_errors <= LOG_FIRST
                     || self.counters.tx_errors.is_multiple_of(LOG_EVERY)
                 {
+                    eprintln!("{NAME}: {e} (#{})", self.counters.tx_errors);
+                }
+            }
+        }
+    }
+}
+
+impl Out<'_> {
+    /// Sends as the Carrier's autopilot (its own system id, on the same link).
+    fn send_as_carrier(&mut self, msg: &MavMessage) {
+        if self.link_down {
+            self.counters.tx_dropped_link_loss += 1;
+            return;
+        }
+        match self
+            .link
+            .send_as(wire::CARRIER_SYSTEM_ID, wire::CARRIER_COMPONENT_ID, msg)
+        {
+            Ok(()) => self.counters.telemetry_sent += 1,
+            Err(e) => {
+                self.counters.tx_errors += 1;
+                if should_log(self.counters.tx_errors) {
                     eprintln!("{NAME}: {e} (#{})", self.counters.tx_errors);
                 }
             }
@@ -266,6 +303,17 @@ fn run(
     let mut world = World::new(&world_params, start, scenario.seed)
         .map_err(|e| anyhow::anyhow!("world model of scenario {:?}: {e}", scenario.name))?;
     let mut autopilot = Autopilot::new(autopilot_params(config), &world_params.follower, &start);
+    let mut telemetry = scenario
+        .carrier
+        .telemetry
+        .as_ref()
+        .map(|p| remora_sim::TelemetryModel::new(p, scenario.seed));
+    let telemetry_lost = |t_s: f64| {
+        scenario
+            .faults
+            .iter()
+            .any(|f| f.kind == FaultKind::TelemetryLoss && f.active_at(t_s))
+    };
     let link_losses: Vec<_> = scenario
         .faults
         .iter()
@@ -336,6 +384,17 @@ fn run(
         start.position_m.z,
     );
 
+    if let Some(t) = &scenario.carrier.telemetry {
+        eprintln!(
+            "{NAME}: Carrier telemetry: GLOBAL_POSITION_INT from system {} at {} Hz, latency {} s, σ {} m, bias {:?} m, dropouts {}, from the world clock's start",
+            wire::CARRIER_SYSTEM_ID,
+            t.rate_hz,
+            t.latency_s,
+            t.position_std_m,
+            t.bias_m,
+            t.dropout_prob
+        );
+    }
     let period_ns = (1e9 / world_params.physics_rate_hz).round() as u64;
     let period_s = period_ns as f64 * 1e-9;
     let boot_ns = now_ns();
@@ -347,6 +406,7 @@ fn run(
     let mut state_every = Every::new(c.state_rate_hz, boot_ns);
     let mut heartbeat_every = Every::new(c.heartbeat_hz, boot_ns);
     let mut status_every = Every::new(STATUS_HZ, boot_ns);
+    let mut origin_every = Every::new(ORIGIN_HZ, boot_ns);
     let mut truth_every = Every::new(c.ground_truth_rate_hz, boot_ns);
     let mut tick: u64 = 0;
     // world clock: host time of world t = 0, and physics steps taken since
@@ -385,6 +445,18 @@ fn run(
                         ),
                     }
                     log_event(world.time_s(), &autopilot.on_contact(&contact));
+                }
+                // the Carrier's autopilot: its fixes on the world clock, sent when delivered
+                while let Some(f) = telemetry.as_mut().and_then(|m| m.sample(&world.truth())) {
+                    if telemetry_lost(f.valid_t_s) {
+                        out.counters.telemetry_lost += 1;
+                        continue;
+                    }
+                    let valid_ns = t0 + (f.valid_t_s * 1e9).round() as u64;
+                    let boot_ms = (valid_ns.saturating_sub(boot_ns) / 1_000_000) as u32;
+                    out.send_as_carrier(&MavMessage::GLOBAL_POSITION_INT(
+                        wire::carrier_global_position(&f.position_m, &f.velocity_m_s, boot_ms),
+                    ));
                 }
             }
         }
@@ -503,6 +575,11 @@ fn run(
             out.send(&MavMessage::HEARTBEAT(wire::heartbeat(
                 autopilot.mode(),
                 autopilot.armed(),
+            )));
+        }
+        if origin_every.due(now) {
+            out.send(&MavMessage::GPS_GLOBAL_ORIGIN(wire::gps_global_origin(
+                (now - boot_ns) / 1_000,
             )));
         }
         if status_every.due(now) {

@@ -228,7 +228,7 @@ fn run(
                 }
                 let attitude =
                     remora_core::frames::attitude_ned_frd_to_enu_flu(&Quat::from_quaternion(q));
-                let position = home.enu(lat, lon, f64::from(s.alt));
+                let position = home.enu_unchecked(lat, lon, f64::from(s.alt));
                 let velocity = remora_core::frames::ned_to_enu(&remora_core::Vec3::new(
                     f64::from(s.vn),
                     f64::from(s.ve),
@@ -330,7 +330,7 @@ fn ship_reader(listener: TcpListener, home: Origin, track: Arc<Mutex<ShipTrack>>
                 Ok((h, MavMessage::GLOBAL_POSITION_INT(g)))
                     if h.system_id == u32::from(SHIP_SYSID) =>
                 {
-                    let p = home.enu(g.lat, g.lon, f64::from(g.alt) * 1e-3);
+                    let p = home.enu_unchecked(g.lat, g.lon, f64::from(g.alt) * 1e-3);
                     track.lock().unwrap_or_else(|p| p.into_inner()).report(
                         now_ns(),
                         p,

@@ -4,7 +4,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | `follower_state`, `autopilot_status` (with `--watch`) | `rate_thrust` (scripted), `supervisor_command` (20 Hz, unless `--supervisor none`); stdout: one JSON line per watched sample, `{"topic": ..., "sample": {...}}`, and a last line `{"done": true, ...}` |
+//! | `follower_state`, `autopilot_status`, `carrier_telemetry` (with `--watch`) | `rate_thrust` (scripted), `supervisor_command` (20 Hz, unless `--supervisor none`); stdout: one JSON line per watched sample, `{"topic": ..., "sample": {...}}`, and a last line `{"done": true, ...}` |
 //!
 //! ```text
 //! remora-mavlink-feed --namespace t1 --duration-s 3 --rate-hz 200 --rate-flu 0,0,0.5 \
@@ -23,8 +23,8 @@ use anyhow::{Result, bail};
 use remora_bus::{Bus, SubscriberOptions, WaitSet, now_ns};
 use remora_core::Vec3;
 use remora_msgs::{
-    AutopilotStatus, FollowerState, GuidanceMode, Header, RateThrustCommand, SupervisorCommand,
-    SupervisorState,
+    AutopilotStatus, CarrierTelemetry, FollowerState, GuidanceMode, Header, RateThrustCommand,
+    SupervisorCommand, SupervisorState,
 };
 use std::time::Duration;
 
@@ -36,7 +36,8 @@ usage: remora-mavlink-feed --namespace NS [--duration-s S] [--rate-hz HZ]
          [--supervisor none|standby|offboard|hold|abort|hand_back] [--supervisor-stop-s S]
          [--watch] [--version] [--help]
   publishes a scripted rate_thrust stream (body rate FLU, rad/s; specific thrust, m/s^2) and
-  supervisor_command at 20 Hz; --watch prints follower_state / autopilot_status as JSON lines";
+  supervisor_command at 20 Hz; --watch prints follower_state / autopilot_status /
+  carrier_telemetry as JSON lines";
 
 struct Script {
     namespace: String,
@@ -143,12 +144,14 @@ fn main() -> Result<()> {
     let mut supervisor = bus.publisher::<SupervisorCommand>()?;
     let states = bus.subscriber::<FollowerState>(SubscriberOptions::lossless(64))?;
     let statuses = bus.subscriber::<AutopilotStatus>(SubscriberOptions::lossless(64))?;
+    let telemetry = bus.subscriber::<CarrierTelemetry>(SubscriberOptions::lossless(64))?;
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
     let on_command = waiter.every(Duration::from_secs_f64(1.0 / s.rate_hz))?;
     let on_supervisor = waiter.every(Duration::from_millis(50))?;
     let on_state = waiter.attach(&states)?;
     let on_status = waiter.attach(&statuses)?;
+    let on_telemetry = waiter.attach(&telemetry)?;
     eprintln!("remora-mavlink-feed: ready: namespace {:?}", s.namespace);
 
     let start = now_ns();
@@ -207,9 +210,15 @@ fn main() -> Result<()> {
                     print("autopilot_status", serde_json::to_value(rx.sample)?);
                 }
             }
+            if wake.fired(on_telemetry) {
+                while let Some(rx) = telemetry.receive()? {
+                    print("carrier_telemetry", serde_json::to_value(rx.sample)?);
+                }
+            }
         } else {
             while states.receive()?.is_some() {}
             while statuses.receive()?.is_some() {}
+            while telemetry.receive()?.is_some() {}
         }
     }
     println!(
@@ -217,7 +226,7 @@ fn main() -> Result<()> {
         serde_json::json!({"done": true, "commands_published": n_commands, "supervisor_published": n_supervisor})
     );
     drop(waiter);
-    drop((commands, supervisor, states, statuses));
+    drop((commands, supervisor, states, statuses, telemetry));
     drop(bus);
     Ok(())
 }
