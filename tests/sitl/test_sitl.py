@@ -165,3 +165,32 @@ def test_a_carrier_never_in_view_ends_not_acquired_without_descent(tmp_path):
     assert report["sitl"]["max_descent_while_held_m"] < 0.05, report["sitl"]
     # the setpoints never stopped while holding (the autopilot stayed in offboard under remora)
     assert report["setpoint_gap_max_s"] < 0.5
+
+
+def last_counters(log: Path) -> dict:
+    """The last `remora-mavlink: counters {json}` line of the bridge's log."""
+    lines = [ln for ln in log.read_text().splitlines() if ln.startswith("remora-mavlink: counters ")]
+    assert lines, log.read_text()[-2000:]
+    return json.loads(lines[-1].split("counters ", 1)[1])
+
+
+def test_a_rendezvous_on_the_carriers_mavlink_telemetry_lands(tmp_path):
+    # GIVEN the Follower 6 m north of a Carrier on a line, out of view; the Carrier's autopilot
+    # (remora-sim, system 2) sends GLOBAL_POSITION_INT at 5 Hz, 0.2 s late, 1 m sigma, biased
+    proc, report = sitl(SCENARIOS / "rendezvous" / "line-south-6m.toml", tmp_path)
+    assert report is not None, proc.stderr
+    events = report["sitl"]["events"]
+    # THEN it flew there on the telemetry, acquired the marker and landed
+    assert report["outcome"] == "landed", (proc.stderr, events)
+    assert report["outcome_reasons"] == {"landed": 1}
+    acquired = phase_change_time(events, "Acquiring -> InControl")
+    assert acquired is not None and acquired > 1.0, events
+    # the telemetry came over MAVLink: decoded by the bridge about the Follower's
+    # GPS_GLOBAL_ORIGIN, published on carrier_telemetry, fused by the estimator
+    counters = last_counters(tmp_path / "run" / "mavlink.log")
+    assert counters["decode"]["origins"] > 0, counters["decode"]
+    assert counters["carrier_telemetry_published"] >= 10, counters
+    assert counters["decode"]["carrier_rejected_range"] == 0
+    estimator = (tmp_path / "run" / "estimator.log").read_text()
+    fused = [int(n) for n in re.findall(r"telemetry TelemetryCounts \{ accepted: (\d+)", estimator)]
+    assert fused and fused[-1] >= 10, estimator[-2000:]
