@@ -1,6 +1,7 @@
 //! The real remora-camera-model process, fed GroundTruth over iceoryx2 by this test: one
 //! MarkerMeasurement per camera frame, stamped at the capture's host time, detected while the
-//! marker is in view, `detected = 0` during the scenario's marker_loss fault; SIGTERM → exit 0.
+//! marker is in view, `detected = 0` during the scenario's marker_loss fault and while the
+//! world is frozen (sim time 0); SIGTERM → exit 0.
 //! Without `--scenario` it refuses to start (exit 2).
 
 use remora_bus::{Bus, SubscriberOptions, now_ns};
@@ -70,12 +71,13 @@ fn one_marker_sample_per_frame_and_none_detected_during_a_marker_loss() {
     );
     service.wait_for_line(": ready");
 
-    // GIVEN 2 s of 200 Hz ground truth, the Follower 1.5 m above the deck
+    // GIVEN 2 s of 200 Hz ground truth, the Follower 1.5 m above the deck, the world frozen
+    // (sim time 0) for the first 0.3 s, as remora-sim's is until offboard engages
     let mut sent: Vec<(u64, f64)> = Vec::new();
     let mut got = Vec::new();
     for k in 0..400u64 {
         assert!(!service.expired());
-        let t = k as f64 * 0.005;
+        let t = (k as f64 * 0.005 - 0.3).max(0.0);
         let stamp = now_ns();
         truths.publish(truth(stamp, t)).unwrap();
         sent.push((stamp, t));
@@ -111,14 +113,22 @@ fn one_marker_sample_per_frame_and_none_detected_during_a_marker_loss() {
         assert_eq!(m.header.stamp_ns, m.header.origin_ns);
         assert!(m.header.stamp_ns <= m.header.publish_ns);
         let t = sim_time(m.header.stamp_ns);
-        if (0.55..0.95).contains(&t) {
+        if t <= 0.0 {
+            assert!(!m.is_detected(), "detected in the frozen world");
+        } else if (0.55..0.95).contains(&t) {
             assert!(!m.is_detected(), "detected during the marker loss at {t} s");
-        } else if !(0.45..1.05).contains(&t) {
+        } else if !(0.45..1.05).contains(&t) && t > 0.05 {
             assert!(m.is_detected(), "not detected at {t} s");
             let y = m.position_camera().unwrap();
             assert!((y.z - 1.5).abs() < 0.5, "{y:?}");
         }
     }
+    // frames flow in the frozen world (liveness), without a detection
+    let frozen = got
+        .iter()
+        .filter(|m| sim_time(m.header.stamp_ns) <= 0.0)
+        .count();
+    assert!(frozen >= 5, "{frozen} frames before the world clock started");
     for w in got.windows(2) {
         assert!(w[1].header.stamp_ns > w[0].header.stamp_ns);
     }
