@@ -29,42 +29,84 @@ def _radial(c, truth):
     return np.sum((c - truth) * u, axis=1)
 
 
+def _renders(r, rng, heights_m, per_height):
+    """`per_height` random poses (tilt up to 30 deg) at each height, m, with their renders."""
+    for hm in heights_m:
+        for _ in range(per_height):
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose)
+            yield pose, img
+
+
+def _detections(r, det, rng, per_height):
+    """The detection of each render at 1, 1.5 and 2 m (each must be found) and its pose."""
+    for pose, img in _renders(r, rng, (1.0, 1.5, 2.0), per_height):
+        det.reset()
+        d = det.detect(img)
+        assert d is not None
+        yield pose, d
+
+
 def test_edge_corners_remove_the_inward_bias_of_subpixel_corners():
     # GIVEN renders at 0.5-2 m, tilts up to 30 deg, QVGA
     r, det, rng = _setup()
     k, dist = r.k, r.dist
     aruco, edges = [], []
-    for hm in (0.5, 1.0, 1.5, 2.0):
-        for _ in range(6):
-            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
-            img, _ = r.render(pose)
-            corners, ids, _ = det._find(img, None)
-            assert ids is not None and len(ids) == 1
-            c = corners[0].reshape(4, 2).astype(np.float64)
-            truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
-            # WHEN ArUco's sub-pixel corners and the edge-line corners are compared with the truth
-            aruco.extend(_radial(cv2.undistortPoints(c.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2), truth))
-            found = edge_corners(img, c, 6, k, dist)
-            assert found is not None
-            edges.extend(_radial(found[0], truth))
+    for pose, img in _renders(r, rng, (0.5, 1.0, 1.5, 2.0), 6):
+        corners, ids, _ = det._find(img, None)
+        assert ids is not None and len(ids) == 1
+        c = corners[0].reshape(4, 2).astype(np.float64)
+        truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
+        # WHEN ArUco's sub-pixel corners and the edge-line corners are compared with the truth
+        aruco.extend(_radial(cv2.undistortPoints(c.reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2), truth))
+        found = edge_corners(img, c, 6, k, dist)
+        assert found is not None
+        edges.extend(_radial(found[0], truth))
     # THEN ArUco's lie inside (the bias the issue measured), the edge corners do not
     assert np.mean(aruco) < -0.12, np.mean(aruco)
     assert abs(np.mean(edges)) < 0.03, np.mean(edges)
     assert np.std(edges) < np.std(aruco)
 
 
+def test_edge_corners_stay_unbiased_when_the_white_clips():
+    # GIVEN renders at 1.75-2 m QVGA with an exposure gain of 1.3: the quiet zone (paper 240)
+    # clips at 255, the half-way level between ink and the clipped paper is too low; optics
+    # blur σ 0.3-1.1 px (the fit's Gaussian point spread is only approximate: with a fixed
+    # 0.5 px blur the corners come out ≈ 0.09 px outward, with 1.1 px within 0.01)
+    r, det, rng = _setup(seed=24)
+    k, dist = r.k, r.dist
+    fitted, half_way, clipped = [], [], []
+    for hm in (1.75, 2.0):
+        for _ in range(12):
+            r.p.blur_sigma_px = rng.uniform(0.3, 1.1)
+            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
+            img, _ = r.render(pose, gain=1.3)
+            corners, ids, _ = det._find(img, None)
+            if ids is None or len(corners) != 1:
+                continue  # ArUco cannot read it (far, blurred): the far-marker path's case
+            c = corners[0].reshape(4, 2).astype(np.float64)
+            truth = cv2.undistortPoints(r.marker_corners_px(pose)[0].reshape(-1, 1, 2), k, dist, P=k).reshape(-1, 2)
+            x0, y0 = np.floor(c.min(axis=0)).astype(int) - 2
+            x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 3
+            clipped.append(np.mean(img[y0:y1, x0:x1] >= 255))  # the marker and its quiet zone
+            # WHEN the edge corners are located with the clipped-step fit and without it
+            found = edge_corners(img, c, 6, k, dist)
+            assert found is not None
+            fitted.extend(_radial(found[0], truth))
+            plain = edge_corners(img, c, 6, k, dist, fit_clipped=False)
+            half_way.extend(_radial(plain[0], truth))
+    assert len(clipped) >= 16 and np.mean(clipped) > 0.3, (len(clipped), np.mean(clipped))  # the paper is saturated
+    # THEN the plain half-way corners lie inside (range long, ≈ 0.23 px), the fitted ones within
+    # a third of that (measured here: ≈ 0.05 px outward; 0.02 px over gains 1.2-1.35 on the
+    # tuning grid)
+    assert np.mean(half_way) < -0.15, np.mean(half_way)
+    assert abs(np.mean(fitted)) < min(0.08, abs(np.mean(half_way)) / 3), (np.mean(fitted), np.mean(half_way))
+
+
 def test_range_is_unbiased_within_a_centimetre():
     # GIVEN 1-2 m QVGA renders WHEN detected THEN the mean range error is within 1 cm
     r, det, rng = _setup(seed=22)
-    err = []
-    for hm in (1.0, 1.5, 2.0):
-        for _ in range(10):
-            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
-            img, _ = r.render(pose)
-            det.reset()
-            d = det.detect(img)
-            assert d is not None
-            err.append(d.position_camera_m - pose.deck_centre_camera_m)
+    err = [d.position_camera_m - pose.deck_centre_camera_m for pose, d in _detections(r, det, rng, 10)]
     mu = np.mean(err, axis=0)
     assert np.all(np.abs(mu) < 0.01), mu
 
@@ -120,15 +162,9 @@ def test_covariance_is_consistent_with_the_errors():
     # conservative on clean frames (≈ 0.3), consistent on harsh ones (README, held-out grid)
     r, det, rng = _setup(seed=25, noise_std=3.0)
     nees = []
-    for hm in (1.0, 1.5, 2.0):
-        for _ in range(12):
-            pose = evaluate.random_pose(r, rng, hm, rng.uniform(0, 30))
-            img, _ = r.render(pose)
-            det.reset()
-            d = det.detect(img)
-            assert d is not None
-            e = d.position_camera_m - pose.deck_centre_camera_m
-            nees.append(e @ np.linalg.solve(d.covariance_camera_m2, e))
+    for pose, d in _detections(r, det, rng, 12):
+        e = d.position_camera_m - pose.deck_centre_camera_m
+        nees.append(e @ np.linalg.solve(d.covariance_camera_m2, e))
     assert 0.1 < np.mean(nees) < 7.0, np.mean(nees)
 
 
@@ -146,3 +182,12 @@ def test_the_attitude_prior_picks_the_solution_and_refuses_a_contradicted_one():
     det.reset()
     wrong = geometry.axis_angle(np.cross(normal, [1.0, 0.0, 0.0]), math.radians(60.0)) @ normal
     assert det.detect(img, wrong) is None
+
+
+def test_evaluate_by_gain_refuses_a_malformed_height_list(capsys):
+    # GIVEN a height list that is not numbers WHEN evaluate --by-gain parses it THEN it exits 2
+    # naming both options, before rendering anything
+    with pytest.raises(SystemExit) as e:
+        evaluate.main(["--by-gain", "--heights", "1,abc"])
+    assert e.value.code == 2
+    assert "--heights" in capsys.readouterr().err
