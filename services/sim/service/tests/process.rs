@@ -1,5 +1,6 @@
 //! The `remora-sim` process against a peer written with the raw `mavlink` crate (not remora's
-//! bridge): streams, offboard rules, setpoint-loss failsafe, GroundTruth over iceoryx2, SIGTERM.
+//! bridge): streams, offboard rules, setpoint-loss failsafe, GroundTruth over iceoryx2, the
+//! Carrier's telemetry (GPS_GLOBAL_ORIGIN, GLOBAL_POSITION_INT from system 2), SIGTERM.
 //! A unique UDP port and iceoryx2 namespace per test; a watchdog per test, no wall-clock bound
 //! asserted.
 
@@ -55,6 +56,15 @@ fn start_sim(test: &'static str, port: u16) -> Sim {
 }
 
 fn start_sim_with(test: &'static str, port: u16, extra_config: &str) -> Sim {
+    start_sim_on(
+        test,
+        port,
+        extra_config,
+        "scenarios/paper-circle-025-vision.toml",
+    )
+}
+
+fn start_sim_on(test: &'static str, port: u16, extra_config: &str, scenario: &str) -> Sim {
     let dir = std::env::temp_dir().join(format!("remora-sim-test-{}-{test}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let config = dir.join("config.toml");
@@ -70,7 +80,7 @@ fn start_sim_with(test: &'static str, port: u16, extra_config: &str) -> Sim {
         .arg("--config")
         .arg(&config)
         .arg("--scenario")
-        .arg(workspace().join("scenarios/paper-circle-025-vision.toml"))
+        .arg(workspace().join(scenario))
         .arg("--namespace")
         .arg(&namespace)
         .stdout(Stdio::inherit())
@@ -387,5 +397,104 @@ fn a_required_signing_key_signs_what_goes_out_and_accepts_signed_commands() {
     peer.send(&set_mode(6, 0));
     let result = peer.wait_for(ack_of(MavCmd::MAV_CMD_DO_SET_MODE));
     assert_eq!(result, MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
+    sim.stop();
+}
+
+#[test]
+fn the_carriers_telemetry_starts_with_the_world_clock_from_its_own_system_id() {
+    use remora_sim::autopilot_wire::{CARRIER_SYSTEM_ID, geo_origin};
+    // GIVEN a scenario with [carrier.telemetry]: 5 Hz, 0.2 s late, 1 m σ, bias [0.8, 1.0, 0.2],
+    // velocity σ 0.1 m/s; the Carrier on a line at 0.4 m/s east from (0, 0, 1)
+    let port = free_port();
+    let peer = Peer::listen(port);
+    let sim = start_sim_on(
+        "telemetry",
+        port,
+        "",
+        "scenarios/rendezvous/line-south-6m.toml",
+    );
+    peer.wait_for(heartbeat);
+    // THEN before offboard: the Follower's GPS_GLOBAL_ORIGIN, and no Carrier fix
+    std::thread::sleep(Duration::from_millis(1500));
+    let frozen = peer.drain();
+    let origin = geo_origin();
+    let origins: Vec<_> = frozen
+        .iter()
+        .filter_map(|(_, h, m)| match m {
+            MavMessage::GPS_GLOBAL_ORIGIN(o) => Some((h.system_id, o.clone())),
+            _ => None,
+        })
+        .collect();
+    assert!(!origins.is_empty(), "no GPS_GLOBAL_ORIGIN before offboard");
+    for (sys, o) in &origins {
+        assert_eq!(*sys, 1);
+        assert_eq!((o.latitude, o.longitude), (origin.lat_e7, origin.lon_e7));
+        assert_eq!(f64::from(o.altitude), origin.alt_m * 1e3);
+    }
+    assert!(
+        !frozen
+            .iter()
+            .any(|(_, h, _)| h.system_id == u32::from(CARRIER_SYSTEM_ID)),
+        "the Carrier spoke before the world clock started"
+    );
+
+    // WHEN offboard engages and the world runs for 3 s
+    stream(&peer, Duration::from_millis(1200));
+    peer.send(&set_mode(6, 0));
+    peer.send(&hover_setpoint());
+    assert_eq!(
+        peer.wait_for(ack_of(MavCmd::MAV_CMD_DO_SET_MODE)),
+        MavResult::MAV_RESULT_ACCEPTED
+    );
+    let _ = peer.drain();
+    stream(&peer, Duration::from_secs(3));
+    let fixes: Vec<_> = peer
+        .drain()
+        .into_iter()
+        .filter_map(|(_, h, m)| match m {
+            MavMessage::GLOBAL_POSITION_INT(g) => Some((h, g)),
+            _ => None,
+        })
+        .collect();
+    // THEN GLOBAL_POSITION_INT from the Carrier's system id at ≈ 5 Hz, in order
+    assert!(
+        (8..=18).contains(&fixes.len()),
+        "{} fixes in 3 s",
+        fixes.len()
+    );
+    for (h, _) in &fixes {
+        assert_eq!(
+            (h.system_id, h.component_id),
+            (u32::from(CARRIER_SYSTEM_ID), 1)
+        );
+    }
+    for w in fixes.windows(2) {
+        assert!(w[1].1.time_boot_ms > w[0].1.time_boot_ms);
+    }
+    // AND about the origin: the mean fix is the Carrier's line plus the bias (within 4σ of the
+    // mean of the 1 m noise), its mean velocity NED (0, 0.4, 0) m/s (σ 0.1 m/s)
+    let n = fixes.len() as f64;
+    let t0 = fixes[0].1.time_boot_ms;
+    let mut mean = remora_core::Vec3::zeros();
+    let mut line = remora_core::Vec3::zeros();
+    let mut v_ned = [0.0; 3];
+    for (_, g) in &fixes {
+        mean += origin.enu(g.lat, g.lon, f64::from(g.alt) * 1e-3).unwrap() / n;
+        // world time of the fix ≈ its delay after the first (which is valid at ≈ 0.0–0.2 s)
+        let t = f64::from(g.time_boot_ms - t0) * 1e-3 + 0.1;
+        line += remora_core::Vec3::new(0.4 * t, 0.0, 1.0) / n;
+        for (k, v) in [g.vx, g.vy, g.vz].iter().enumerate() {
+            v_ned[k] += f64::from(*v) * 0.01 / n;
+        }
+    }
+    let expected = line + remora_core::Vec3::new(0.8, 1.0, 0.2);
+    assert!(
+        (mean - expected).norm() < 4.0 / n.sqrt() + 0.1,
+        "mean fix {mean} vs {expected}"
+    );
+    assert!(
+        (v_ned[0]).abs() < 0.15 && (v_ned[1] - 0.4).abs() < 0.15 && v_ned[2].abs() < 0.15,
+        "{v_ned:?}"
+    );
     sim.stop();
 }
