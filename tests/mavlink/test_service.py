@@ -488,11 +488,15 @@ def test_carrier_global_position_is_published_in_the_followers_enu_frame(graph, 
                 m.mav.gps_global_origin_send(lat, lon, alt, 0)
         return (ARMED, PX4_OFFBOARD)
 
-    collect(m, 2.0, heartbeat=hb)
+    received = collect(m, 2.0, heartbeat=hb)
     lines = feed.finish()
     stats = svc.stop()
     got = telemetry(lines)
     assert sent["before_origin"] > 0 and got, (sent, stats["decode"])
+    # while it had no origin, the bridge asked for one (MAV_CMD_REQUEST_MESSAGE 512, id 49)
+    asked = [t for t, c in commands(received, 512) if c.param1 == 49]
+    assert asked and min(asked) < 0.8 + 0.1, asked
+    assert stats["bridge"]["origin_requests"] >= len(asked) >= 1
     assert stats["decode"]["carrier_no_origin"] >= sent["before_origin"]
     assert stats["decode"]["origins"] > 0
     north = 400 * M_PER_E7

@@ -128,7 +128,10 @@ fn one_marker_sample_per_frame_and_none_detected_during_a_marker_loss() {
         .iter()
         .filter(|m| sim_time(m.header.stamp_ns) <= 0.0)
         .count();
-    assert!(frozen >= 5, "{frozen} frames before the world clock started");
+    assert!(
+        frozen >= 5,
+        "{frozen} frames before the world clock started"
+    );
     for w in got.windows(2) {
         assert!(w[1].header.stamp_ns > w[0].header.stamp_ns);
     }

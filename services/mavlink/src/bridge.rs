@@ -115,6 +115,9 @@ pub struct BridgeCounters {
     pub land_requests: u64,
     /// ArduPilot: rounds of SET_MESSAGE_INTERVAL requests for the state streams.
     pub stream_requests: u64,
+    /// MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) sent (Carrier telemetry configured, no origin
+    /// yet).
+    pub origin_requests: u64,
     /// COMMAND_ACKs with a result other than ACCEPTED / IN_PROGRESS.
     pub commands_rejected: u64,
 }
@@ -148,11 +151,17 @@ pub struct Bridge {
     next_landing_target_ns: u64,
     last_state_ns: Option<u64>,
     next_stream_request_ns: u64,
+    origin_known: bool,
+    next_origin_request_ns: u64,
     counters: BridgeCounters,
 }
 
 /// ArduPilot: the state streams are asked for again when no state came for this long, ns.
 const STREAM_REQUEST_PERIOD_NS: u64 = 1_000_000_000;
+/// MAVLink message id of GPS_GLOBAL_ORIGIN.
+const GPS_GLOBAL_ORIGIN_ID: f32 = 49.0;
+/// GPS_GLOBAL_ORIGIN is asked for this often until one arrives, ns.
+const ORIGIN_REQUEST_PERIOD_NS: u64 = 1_000_000_000;
 /// ArduCopter streams ATTITUDE_QUATERNION at most this fast, Hz.
 const ARDUPILOT_MAX_ATTITUDE_HZ: f64 = 100.0;
 /// EXTENDED_SYS_STATE rate asked of ArduPilot, Hz (landed state for the supervisor).
@@ -184,6 +193,8 @@ impl Bridge {
             next_landing_target_ns: now_ns,
             last_state_ns: None,
             next_stream_request_ns: now_ns,
+            origin_known: false,
+            next_origin_request_ns: now_ns,
             counters: BridgeCounters::default(),
         }
     }
@@ -342,6 +353,12 @@ impl Bridge {
         })
     }
 
+    /// The Follower autopilot's GPS_GLOBAL_ORIGIN arrived (the origin of the Carrier's
+    /// telemetry): it is no longer asked for.
+    pub fn on_origin(&mut self) {
+        self.origin_known = true;
+    }
+
     /// Periodic work at `now_ns`: heartbeat, mode requests, disarm, landing target. Call it at
     /// least at 50 Hz (the service loop does so on every wake-up).
     pub fn tick(&mut self, now_ns: u64) -> Vec<MavMessage> {
@@ -471,6 +488,23 @@ impl Bridge {
             }
             self.counters.stream_requests += 1;
             self.next_stream_request_ns = now_ns + STREAM_REQUEST_PERIOD_NS;
+        }
+
+        // The Carrier's telemetry needs the Follower's GPS_GLOBAL_ORIGIN: asked for (1 Hz) until
+        // it arrives, for an autopilot that does not stream it.
+        if self.params.carrier_system_id != 0
+            && !self.origin_known
+            && live
+            && now_ns >= self.next_origin_request_ns
+        {
+            out.push(MavMessage::COMMAND_LONG(encode::command_long(
+                MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                [GPS_GLOBAL_ORIGIN_ID, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                &self.params,
+                0,
+            )));
+            self.counters.origin_requests += 1;
+            self.next_origin_request_ns = now_ns + ORIGIN_REQUEST_PERIOD_NS;
         }
 
         // Landing target.
@@ -955,5 +989,46 @@ mod tests {
                 .iter()
                 .all(|m| !matches!(m, MavMessage::COMMAND_LONG(_)))
         );
+    }
+
+    #[test]
+    fn the_origin_is_requested_while_carrier_telemetry_waits_for_it() {
+        let origin_requests = |msgs: &[MavMessage]| {
+            msgs.iter()
+                .filter(|m| {
+                    matches!(m, MavMessage::COMMAND_LONG(c)
+                    if c.command == MavCmd::MAV_CMD_REQUEST_MESSAGE && c.param1 == 49.0)
+                })
+                .count()
+        };
+        let params = MavlinkParams {
+            carrier_system_id: 2,
+            ..MavlinkParams::default()
+        };
+        let mut b = Bridge::new(params, 0);
+        // no link yet: nothing asked
+        assert_eq!(origin_requests(&b.tick(10 * MS)), 0);
+        b.on_status(&live_status(20 * MS, true, false));
+        let mut asked = 0;
+        for t in (20..2_600).step_by(10) {
+            if t % 500 == 0 {
+                b.on_status(&live_status(t * MS, true, false));
+            }
+            asked += origin_requests(&b.tick(t * MS));
+        }
+        assert_eq!(asked, 3, "once a second while live");
+        b.on_origin();
+        for t in (2_600..5_000).step_by(10) {
+            if t % 500 == 0 {
+                b.on_status(&live_status(t * MS, true, false));
+            }
+            assert_eq!(origin_requests(&b.tick(t * MS)), 0);
+        }
+        // without Carrier telemetry it is never asked
+        let mut plain = Bridge::new(MavlinkParams::default(), 0);
+        for t in (0..3_000).step_by(10) {
+            plain.on_status(&live_status(t * MS, true, false));
+            assert_eq!(origin_requests(&plain.tick(t * MS)), 0);
+        }
     }
 }

@@ -141,6 +141,8 @@ pub struct CarrierTelemetryIn {
 pub enum Decoded {
     FollowerState(FollowerStateIn),
     CarrierTelemetry(CarrierTelemetryIn),
+    /// The Follower autopilot's GPS_GLOBAL_ORIGIN (taken as the Carrier telemetry's origin).
+    Origin(GeoOrigin),
     /// The updated aggregated status (after HEARTBEAT, EXTENDED_SYS_STATE or SYS_STATUS).
     Status(AutopilotStatusIn),
     CommandAck(CommandAckIn),
@@ -344,10 +346,13 @@ impl Decoder {
                     Ok(origin) => {
                         self.origin = Some(origin);
                         self.counters.origins += 1;
+                        Some(Decoded::Origin(origin))
                     }
-                    Err(_) => self.counters.origin_rejected += 1,
+                    Err(_) => {
+                        self.counters.origin_rejected += 1;
+                        return None;
+                    }
                 }
-                return None;
             }
             MavMessage::ODOMETRY(o) => self.odometry(o, now_ns).map(Decoded::FollowerState),
             MavMessage::LOCAL_POSITION_NED(p) => {
@@ -764,7 +769,10 @@ mod tests {
         assert_eq!(d.decode(&CARRIER, &fix, 7), None);
         assert_eq!(d.counters().carrier_no_origin, 1);
         // WHEN the Follower's autopilot reports its EKF origin (488 m AMSL)
-        assert_eq!(d.decode(&AP, &origin_msg(lat0, lon0, 488_000), 8), None);
+        assert!(matches!(
+            d.decode(&AP, &origin_msg(lat0, lon0, 488_000), 8),
+            Some(Decoded::Origin(_))
+        ));
         assert_eq!(d.counters().origins, 1);
         // THEN a fix 5e-5° north, 8e-5° west, 2.5 m above the origin is, in ENU metres:
         // north 5.566 m, west 8.906·cos(47.398°) = 6.029 m, up 2.5 m; velocity NED

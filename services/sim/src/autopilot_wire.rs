@@ -300,6 +300,9 @@ pub enum Command {
         arm: bool,
         force: bool,
     },
+    /// MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN (id 49): answered ACCEPTED and with the
+    /// message.
+    RequestOrigin,
     /// Anything else: answered UNSUPPORTED.
     Other,
 }
@@ -334,6 +337,7 @@ pub fn command(m: &COMMAND_LONG_DATA) -> Option<Command> {
             arm: m.param1 != 0.0,
             force: m.param2 == FORCE_DISARM_MAGIC,
         },
+        MavCmd::MAV_CMD_REQUEST_MESSAGE if m.param1 == 49.0 => Command::RequestOrigin,
         _ => Command::Other,
     })
 }

@@ -320,6 +320,7 @@ fn run(config: Config) -> Result<()> {
                     follower_position = Some(s.position_enu);
                     bridge.on_state(s.received_ns);
                 }
+                Decoded::Origin(_) => bridge.on_origin(),
                 Decoded::CarrierTelemetry(t) => {
                     let sample = remora_msgs::CarrierTelemetry::new(
                         remora_msgs::Header::stamped(t.received_ns, 0),

@@ -204,7 +204,7 @@ fn main() -> Result<()> {
                     bridge.on_ack(&a);
                 }
                 Decoded::FollowerState(s) => last_state = Some(s),
-                Decoded::CarrierTelemetry(_) => {}
+                Decoded::CarrierTelemetry(_) | Decoded::Origin(_) => {}
             }
         }
         if now >= next_cmd_ns && now < cmd_stop {

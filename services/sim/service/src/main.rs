@@ -8,7 +8,7 @@
 //!
 //! | reads | writes |
 //! |---|---|
-//! | MAVLink on `sitl.endpoint`: SET_ATTITUDE_TARGET, COMMAND_LONG (DO_SET_MODE, COMPONENT_ARM_DISARM), HEARTBEAT | HEARTBEAT (`sitl.heartbeat_hz`), ATTITUDE_QUATERNION + LOCAL_POSITION_NED + ODOMETRY (`sitl.state_rate_hz`), EXTENDED_SYS_STATE + SYS_STATUS (2 Hz), GPS_GLOBAL_ORIGIN (1 Hz), COMMAND_ACK (one per COMMAND_LONG for us) |
+//! | MAVLink on `sitl.endpoint`: SET_ATTITUDE_TARGET, COMMAND_LONG (DO_SET_MODE, COMPONENT_ARM_DISARM, REQUEST_MESSAGE GPS_GLOBAL_ORIGIN), HEARTBEAT | HEARTBEAT (`sitl.heartbeat_hz`), ATTITUDE_QUATERNION + LOCAL_POSITION_NED + ODOMETRY (`sitl.state_rate_hz`), EXTENDED_SYS_STATE + SYS_STATUS (2 Hz), GPS_GLOBAL_ORIGIN (1 Hz and on request), COMMAND_ACK (one per COMMAND_LONG for us) |
 //! | the scenario: world, Follower start, `[carrier.telemetry]`, `[[faults]] kind = "link_loss"` / `"telemetry_loss"` | GroundTruth on `remora/<ns>/ground_truth` (`sitl.ground_truth_rate_hz`, from the start) |
 //! | | with `[carrier.telemetry]`: the Carrier autopilot's GLOBAL_POSITION_INT from system id `remora_sim::autopilot_wire::CARRIER_SYSTEM_ID` (2), component 1, on the same link: the lockstep's model (`remora_sim::TelemetryModel`: rate, latency, noise, bias, dropouts, on the world clock), `time_boot_ms` = its validity |
 //!
@@ -515,6 +515,12 @@ fn run(
                             autopilot.on_mode_request(request, &state, received_ns)
                         }
                         Command::ArmDisarm { arm, force } => autopilot.on_arm_disarm(arm, force),
+                        Command::RequestOrigin => {
+                            out.send(&MavMessage::GPS_GLOBAL_ORIGIN(wire::gps_global_origin(
+                                (received_ns.saturating_sub(boot_ns)) / 1_000,
+                            )));
+                            (Answer::Accepted, None)
+                        }
                         Command::Other => (Answer::Unsupported, None),
                     };
                     if answer != Answer::Accepted {
