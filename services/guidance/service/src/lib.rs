@@ -228,6 +228,13 @@ pub struct GuidanceService {
     aborting: bool,
     /// Capture (`origin_ns`) of the newest estimate a step has used, 0 before any.
     last_origin_ns: u64,
+    /// Deck height (ENU z, m) of the last estimate with a marker fix (`Tracking`).
+    last_fix_deck_z: Option<f64>,
+    /// During a go-around (the supervisor's `Hold` in control): the deck height the climb is
+    /// referred to, ENU z, m — the highest of the predicted deck and the last fixed deck seen
+    /// since the go-around began. It only rises, so a deck climbing under the Follower lifts the
+    /// reference and a prediction that sinks cannot lower it. `None` outside a go-around.
+    go_around_deck_z: Option<f64>,
 }
 
 impl GuidanceService {
@@ -237,7 +244,25 @@ impl GuidanceService {
             last_deck: None,
             aborting: false,
             last_origin_ns: 0,
+            last_fix_deck_z: None,
+            go_around_deck_z: None,
         }
+    }
+
+    /// The deck height a go-around climbs over (see the field), `None` outside a go-around.
+    pub fn go_around_deck_z(&self) -> Option<f64> {
+        self.go_around_deck_z
+    }
+
+    /// Raises the go-around's deck reference to at least `deck_z` and the last fixed deck.
+    fn raise_go_around_deck(&mut self, deck_z: f64) {
+        let mut z = self.go_around_deck_z.unwrap_or(f64::NEG_INFINITY);
+        for c in [Some(deck_z), self.last_fix_deck_z].into_iter().flatten() {
+            if c.is_finite() {
+                z = z.max(c);
+            }
+        }
+        self.go_around_deck_z = z.is_finite().then_some(z);
     }
 
     /// Whether `estimate` carries a capture no step has used yet: guidance then steps at once,
@@ -260,6 +285,11 @@ impl GuidanceService {
     pub fn note_estimate(&mut self, estimate: &CarrierEstimate) {
         if usable(estimate) {
             self.last_deck = Some((estimate.position_enu_m[2], estimate.header.origin_ns));
+        }
+        if estimate.status() == Some(CarrierStatus::Tracking)
+            && estimate.position_enu_m[2].is_finite()
+        {
+            self.last_fix_deck_z = Some(estimate.position_enu_m[2]);
         }
     }
 
@@ -290,11 +320,24 @@ impl GuidanceService {
                     self.guidance.release();
                 }
                 self.aborting = false;
-                let x_t = carrier_position_at(e, f.header.stamp_ns);
+                let mut x_t = carrier_position_at(e, f.header.stamp_ns);
+                let mut v_t = e.velocity();
+                if hold && c.state() == Some(SupervisorState::Hold) {
+                    // A go-around: refer the climb to a deck that never sinks (the highest of
+                    // the prediction and the last fix so far) and never follow the predicted
+                    // deck down, so a deck climbing under the Follower cannot meet it.
+                    self.raise_go_around_deck(x_t.z);
+                    if let Some(z) = self.go_around_deck_z {
+                        x_t.z = z;
+                    }
+                    v_t.z = v_t.z.max(0.0);
+                } else {
+                    self.go_around_deck_z = None;
+                }
                 let std = e.position_std_m[0].max(e.position_std_m[1]);
-                let out =
-                    self.guidance
-                        .update_with_uncertainty(f.position(), x_t, e.velocity(), std);
+                let out = self
+                    .guidance
+                    .update_with_uncertainty(f.position(), x_t, v_t, std);
                 // A non-finite input gives the law's neutral output: publish nothing then.
                 out.valid
                     .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
@@ -307,12 +350,14 @@ impl GuidanceService {
                 self.aborting = false;
                 let out = match self.last_deck {
                     // A hold (go-around) after the estimate went unusable: climb straight up
-                    // to the hold's height above the last known deck, as the abort climb does.
+                    // to the hold's height above the highest deck known (the last usable
+                    // estimate, the last fix, the go-around's reference), as the abort climb does.
                     Some((deck_z, _)) if c.state() == Some(SupervisorState::Hold) => {
+                        self.raise_go_around_deck(deck_z);
                         abort_reference(
                             self.guidance.params(),
                             f.position_enu_m[2],
-                            Some(deck_z),
+                            self.go_around_deck_z.or(Some(deck_z)),
                             c.safe_height_m,
                         )
                     }
@@ -337,10 +382,15 @@ impl GuidanceService {
                     self.guidance.hold();
                 }
                 self.aborting = true;
+                // over the highest deck known: a go-around's reference may be above the last one
+                let deck_z = match (self.last_deck.map(|(z, _)| z), self.go_around_deck_z) {
+                    (Some(a), Some(b)) => Some(a.max(b)),
+                    (a, b) => a.or(b),
+                };
                 let out = abort_reference(
                     self.guidance.params(),
                     f.position_enu_m[2],
-                    self.last_deck.map(|(z, _)| z),
+                    deck_z,
                     c.safe_height_m,
                 );
                 let origin = self.last_deck.map_or(0, |(_, o)| o);
@@ -676,6 +726,81 @@ mod tests {
             Some(&e),
         );
         assert!((s.guidance().sync_height_m() - 0.8).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_deck_climbing_under_a_go_around_lifts_the_commanded_height() {
+        let mut s = GuidanceService::new(GuidanceParams::default());
+        let go_around = command(SupervisorState::Hold, true, false);
+        let vz = |msg: Option<VelocityReference>| msg.expect("a reference").velocity_ref().z;
+        // GIVEN landing 0.2 m above a deck fixed at z = 1.0 m
+        let fix = estimate(100 * MS, CarrierStatus::Tracking, Vec3::z(), Vec3::zeros());
+        let f = follower(100 * MS, Vec3::new(0.0, 0.0, 1.2));
+        s.step(
+            Some(&command(SupervisorState::Offboard, false, false)),
+            Some(&f),
+            Some(&fix),
+        );
+        // WHEN the marker is lost and the go-around begins on a prediction that sinks
+        let sinking = Vec3::new(0.0, 0.0, -0.5);
+        let e = estimate(
+            120 * MS,
+            CarrierStatus::Coasting,
+            Vec3::new(0.0, 0.0, 0.9),
+            sinking,
+        );
+        let f = follower(120 * MS, Vec3::new(0.0, 0.0, 1.2));
+        let (d, msg) = s.step(Some(&go_around), Some(&f), Some(&e));
+        assert_eq!(d, Decision::Track { hold: true });
+        // THEN it climbs over the last fixed deck, not the sinking prediction
+        assert_eq!(s.go_around_deck_z(), Some(1.0));
+        let climb_over_fix = vz(msg);
+        assert!(climb_over_fix > 0.0, "{climb_over_fix}");
+        // WHEN a fix shows the deck has climbed to 1.15 m (under the Follower)
+        let e = estimate(
+            140 * MS,
+            CarrierStatus::Tracking,
+            Vec3::new(0.0, 0.0, 1.15),
+            Vec3::new(0.0, 0.0, 0.3),
+        );
+        let (_, msg) = s.step(Some(&go_around), Some(&f), Some(&e));
+        // THEN the reference rises with it and the climb is faster
+        assert_eq!(s.go_around_deck_z(), Some(1.15));
+        let climb_over_climbing_deck = vz(msg);
+        assert!(
+            climb_over_climbing_deck > climb_over_fix,
+            "{climb_over_climbing_deck} vs {climb_over_fix}"
+        );
+        // WHEN the prediction sinks again, THEN the reference stays and it never descends
+        for k in 0..5u64 {
+            let t = (160 + 20 * k) * MS;
+            let e = estimate(
+                t,
+                CarrierStatus::Coasting,
+                Vec3::new(0.0, 0.0, 0.8),
+                sinking,
+            );
+            let f = follower(t, Vec3::new(0.0, 0.0, 1.2 + 0.1 * k as f64));
+            let (d, msg) = s.step(Some(&go_around), Some(&f), Some(&e));
+            assert_eq!(s.go_around_deck_z(), Some(1.15), "{d:?}");
+            assert!(vz(msg) > 0.0, "k = {k}: {d:?}");
+        }
+        // AND an estimate lost: the straight climb refers to that same deck
+        let lost = estimate(300 * MS, CarrierStatus::Lost, Vec3::zeros(), Vec3::zeros());
+        let f = follower(300 * MS, Vec3::new(0.0, 0.0, 1.2 + 1.0));
+        let (_, msg) = s.step(Some(&go_around), Some(&f), Some(&lost));
+        let msg = msg.expect("a reference");
+        assert!(
+            msg.velocity_ref().z > 0.0,
+            "1.05 m above 1.15 m, below 1.5 m"
+        );
+        // AND released, the landing refers to the estimate again
+        let (_, _) = s.step(
+            Some(&command(SupervisorState::Offboard, false, false)),
+            Some(&f),
+            Some(&fix),
+        );
+        assert_eq!(s.go_around_deck_z(), None);
     }
 
     #[test]
