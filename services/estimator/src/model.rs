@@ -108,6 +108,19 @@ fn position_fix_with_acceleration(
     (x, p)
 }
 
+/// [`position_fix`] on the 7-state [x_t, v_t, ω], the turn rate zero with variance
+/// `turn_rate_var_rad2_s2` (rad²/s²): the initial state of both 7-state models.
+fn position_fix_with_turn_rate(
+    position_enu_m: &Vec3,
+    position_var_m2: f64,
+    velocity_var_m2_s2: f64,
+    turn_rate_var_rad2_s2: f64,
+) -> (SVector<f64, 7>, SMatrix<f64, 7, 7>) {
+    let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
+    p[(TURN_RATE, TURN_RATE)] = turn_rate_var_rad2_s2;
+    (x, p)
+}
+
 /// Per-axis blocks of the exactly discretised continuous white-noise models: for a chain of
 /// `order` integrators driven by white noise of spectral density `q`, entry (i, j) of Q over
 /// `dt` (state order position, velocity[, acceleration]).
@@ -257,9 +270,12 @@ impl MotionModel<7> for CoordinatedTurn {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 7>, SMatrix<f64, 7, 7>) {
-        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
-        p[(TURN_RATE, TURN_RATE)] = self.initial_turn_rate_var;
-        (x, p)
+        position_fix_with_turn_rate(
+            position_enu_m,
+            position_var_m2,
+            velocity_var_m2_s2,
+            self.initial_turn_rate_var,
+        )
     }
 }
 
@@ -299,9 +315,12 @@ impl MotionModel<7> for StraightWithTurnRate {
         position_var_m2: f64,
         velocity_var_m2_s2: f64,
     ) -> (SVector<f64, 7>, SMatrix<f64, 7, 7>) {
-        let (x, mut p) = position_fix(position_enu_m, position_var_m2, velocity_var_m2_s2);
-        p[(TURN_RATE, TURN_RATE)] = self.initial_turn_rate_var;
-        (x, p)
+        position_fix_with_turn_rate(
+            position_enu_m,
+            position_var_m2,
+            velocity_var_m2_s2,
+            self.initial_turn_rate_var,
+        )
     }
 }
 

@@ -76,19 +76,9 @@ fn frame_len(bytes: &[u8]) -> Option<usize> {
 mod tests {
     use super::*;
     use crate::encode;
-    use mavlink::MavHeader;
 
     fn frame(seq: u8) -> Vec<u8> {
-        let mut raw = MAVLinkV2MessageRaw::new();
-        raw.serialize_message(
-            MavHeader {
-                system_id: 1,
-                component_id: 1,
-                sequence: seq,
-            },
-            &MavMessage::HEARTBEAT(encode::heartbeat()),
-        );
-        raw.raw_bytes().to_vec()
+        encode::frame_v2(seq, &MavMessage::HEARTBEAT(encode::heartbeat()))
     }
 
     fn scan(d: &[u8]) -> (Vec<u8>, FrameScanner) {

@@ -8,8 +8,8 @@
 use crate::params::{AutopilotKind, MavlinkParams};
 use mavlink::dialects::common::{
     AttitudeTargetTypemask, COMMAND_LONG_DATA, HEARTBEAT_DATA, LANDING_TARGET_DATA,
-    LandingTargetType, MavAutopilot, MavBool, MavCmd, MavFrame, MavModeFlag, MavState, MavType,
-    SET_ATTITUDE_TARGET_DATA,
+    LandingTargetType, MavAutopilot, MavBool, MavCmd, MavFrame, MavMessage, MavModeFlag, MavState,
+    MavType, SET_ATTITUDE_TARGET_DATA,
 };
 use remora_core::frames::{enu_to_ned, flu_to_frd};
 use remora_core::{GRAVITY_M_S2, Vec3};
@@ -143,6 +143,19 @@ pub fn set_attitude_target(
         type_mask: AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE,
         thrust_body: [0.0; 3],
     })
+}
+
+/// The bytes of one unsigned MAVLink 2 frame of `msg` from system 1, component 1, with
+/// sequence number `sequence` (what an autopilot puts in a datagram; tests and peers).
+pub fn frame_v2(sequence: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    let header = mavlink::MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence,
+    };
+    raw.serialize_message(header, msg);
+    raw.raw_bytes().to_vec()
 }
 
 /// remora's HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID (not a flight

@@ -458,7 +458,6 @@ mod tests {
     use super::*;
     use crate::encode;
     use crate::params::SigningParams;
-    use std::net::UdpSocket;
 
     fn temp_key(name: &str, mode: u32, bytes: &[u8]) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("remora-mavlink-test-{}", std::process::id()));
@@ -490,15 +489,6 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("cannot read"), "{e}");
-    }
-
-    /// A free local UDP port (bound then released).
-    fn free_port() -> u16 {
-        UdpSocket::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
     }
 
     fn params(
@@ -543,7 +533,7 @@ mod tests {
     fn signed_links_accept_the_right_key_and_reject_others() {
         let key = temp_key("a.key", 0o600, &[1; 32]);
         let other = temp_key("b.key", 0o600, &[2; 32]);
-        let port = free_port();
+        let port = remora_testkit::free_udp_port();
         let rx = Link::open(&params(
             format!("udpin:127.0.0.1:{port}"),
             Some(key.clone()),

@@ -2,22 +2,12 @@
 //! frames after it still arrive, and a stranger's garbage never redirects a `udpin` link's
 //! replies (only a sender of a valid frame becomes the peer).
 
-use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 use remora_mavlink::{Link, MavMessage, MavlinkParams, encode};
 use std::net::UdpSocket;
 use std::time::Duration;
 
 fn heartbeat_frame(seq: u8) -> Vec<u8> {
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(
-        MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: seq,
-        },
-        &MavMessage::HEARTBEAT(encode::heartbeat()),
-    );
-    raw.raw_bytes().to_vec()
+    encode::frame_v2(seq, &MavMessage::HEARTBEAT(encode::heartbeat()))
 }
 
 #[test]

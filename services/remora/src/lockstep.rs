@@ -202,6 +202,12 @@ impl Graph<'_> {
         remora_config::InputLimits::ns(s)
     }
 
+    /// Control's view of the autopilot: its newest status is fresh and shows OFFBOARD.
+    fn control_sees_offboard(&self, now: u64) -> bool {
+        let max_age = Self::ns_limit(self.setup.config.inputs.autopilot_status_max_age_s);
+        fresh(self.c_status.as_ref(), now, max_age).is_some_and(|s| s.is_offboard())
+    }
+
     /// The bridge publishes the Follower state (and the autopilot status) at `now`.
     fn publish_state(&mut self, now: u64) {
         let t = &self.truth;
@@ -235,12 +241,7 @@ impl Graph<'_> {
         self.g_state.set(s, now);
         // control answers every state at once
         let limits = &self.setup.config.inputs;
-        let offboard = fresh(
-            self.c_status.as_ref(),
-            now,
-            Self::ns_limit(limits.autopilot_status_max_age_s),
-        )
-        .is_some_and(|s| s.is_offboard());
+        let offboard = self.control_sees_offboard(now);
         let reference = fresh(
             self.c_reference.as_ref(),
             now,
@@ -338,12 +339,7 @@ impl Graph<'_> {
         }
         self.c_reference = Some(r);
         let limits = &self.setup.config.inputs;
-        let offboard = fresh(
-            self.c_status.as_ref(),
-            now,
-            Self::ns_limit(limits.autopilot_status_max_age_s),
-        )
-        .is_some_and(|s| s.is_offboard());
+        let offboard = self.control_sees_offboard(now);
         if let Some(c) = self.control.on_new_capture(
             &r,
             offboard,

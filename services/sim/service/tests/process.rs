@@ -11,7 +11,6 @@ use mavlink::dialects::common::{
 use mavlink::{MavConnection, MavHeader};
 use remora_bus::{Bus, SubscriberOptions};
 use remora_msgs::GroundTruth;
-use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
@@ -26,14 +25,6 @@ const ME: MavHeader = MavHeader {
 
 fn workspace() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../..")
-}
-
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 /// Kills the child (by its id) and fails the test if it is still running after `WATCHDOG`.
@@ -215,7 +206,7 @@ const HOLD: u32 = (4 << 16) | (3 << 24);
 
 #[test]
 fn streams_offboard_rules_failsafe_and_ground_truth() {
-    let port = free_port();
+    let port = remora_testkit::free_udp_port();
     let peer = Peer::listen(port);
     let sim = start_sim("main", port);
 
@@ -379,7 +370,7 @@ fn a_required_signing_key_signs_what_goes_out_and_accepts_signed_commands() {
     let key_file = dir.join("link.key");
     std::fs::write(&key_file, key).unwrap();
     std::fs::set_permissions(&key_file, std::fs::Permissions::from_mode(0o600)).unwrap();
-    let port = free_port();
+    let port = remora_testkit::free_udp_port();
     // GIVEN a peer that accepts only frames signed with the key
     let peer = Peer::listen_signed(port, Some(key));
     let sim = start_sim_with(
@@ -405,7 +396,7 @@ fn the_carriers_telemetry_starts_with_the_world_clock_from_its_own_system_id() {
     use remora_sim::autopilot_wire::{CARRIER_SYSTEM_ID, geo_origin};
     // GIVEN a scenario with [carrier.telemetry]: 5 Hz, 0.2 s late, 1 m σ, bias [0.8, 1.0, 0.2],
     // velocity σ 0.1 m/s; the Carrier on a line at 0.4 m/s east from (0, 0, 1)
-    let port = free_port();
+    let port = remora_testkit::free_udp_port();
     let peer = Peer::listen(port);
     let sim = start_sim_on(
         "telemetry",
