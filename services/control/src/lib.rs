@@ -102,6 +102,7 @@ enum VelocityLaw {
 pub struct Controller {
     params: ControlParams,
     k_r: Vec3,
+    max_accel: Vec3,
     law: VelocityLaw,
     last: StepDetail,
 }
@@ -115,6 +116,7 @@ impl Controller {
         };
         Self {
             k_r: Vec3::from(params.k_r),
+            max_accel: Vec3::from(params.max_angular_accel_rad_s2),
             params,
             law,
             last: StepDetail::default(),
@@ -188,7 +190,11 @@ impl Controller {
         let Some(plan) = attitude::plan(&out.accel_cmd_enu, &out.accel_cmd_rate_enu, &h_d) else {
             return self.neutral(Some(&r_f), inputs.heading_enu_rad);
         };
-        let w_raw = attitude::body_rate_command(&self.k_r, &plan, &r_f);
+        let plan = attitude::Plan {
+            rate: clamp_norm(plan.rate, self.params.max_planned_rate_rad_s),
+            ..plan
+        };
+        let w_raw = attitude::body_rate_command(&self.k_r, &self.max_accel, &plan, &r_f);
         let w = clamp_norm(w_raw, self.params.max_body_rate_rad_s);
         let rate_limited = w != w_raw;
         let thrust = velocity::safe_norm(&out.accel_cmd_enu);
@@ -232,7 +238,7 @@ impl Controller {
             };
             let level = Vec3::new(0.0, 0.0, GRAVITY_M_S2);
             if let Some(p) = attitude::plan(&level, &Vec3::zeros(), &h) {
-                let c = attitude::body_rate_command(&self.k_r, &p, r_f);
+                let c = attitude::body_rate_command(&self.k_r, &self.max_accel, &p, r_f);
                 if c.iter().all(|v| v.is_finite()) {
                     w = clamp_norm(c, self.params.max_body_rate_rad_s);
                 }

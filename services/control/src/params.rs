@@ -55,6 +55,22 @@ pub struct ControlParams {
     /// Follower mass, kg, > 0: t_c = m‖u_a‖ (N). Not in the paper; 1.0 for a small multirotor
     /// (the scenario or the airframe config overrides it).
     pub mass_kg: f64,
+    /// α: the angular acceleration the autopilot grants per body axis (FLU roll, pitch, yaw),
+    /// rad/s², > 0. The attitude feedback asks for at most the rate it can stop within the
+    /// remaining error at this deceleration (docs/control.md, "shaped attitude feedback"). Not in
+    /// the paper. Chosen [10, 10, 4]: about half of ArduCopter's default rate input shaping
+    /// (`ATC_ACCEL_R_MAX`/`P_MAX` 19.2, `Y_MAX` 4.71 rad/s²), leaving room for its ≈ 25 ms
+    /// response delay; with the paper's gains the feedback is unchanged below 0.1 rad of error.
+    pub max_angular_accel_rad_s2: [f64; 3],
+    /// Bound of the norm of the planned rate ω_p in the feed-forward term R_eᵀ ω_p, rad/s, > 0
+    /// (direction kept). Not in the paper. ω_p comes from du_a, which follows every step of the
+    /// reference (a new marker fix, a mode switch); unbounded, those steps reach the autopilot
+    /// as rate spikes it cannot follow, and ArduCopter SITL rolled ±45° and lost the deck
+    /// (docs/control.md). Chosen 0.5: a landing's planned attitude turns slowly (≤ 0.3 rad within
+    /// about a second) and the feedback closes the rest; over the envelope scenarios (100 runs
+    /// each) 0.5 lands the lemniscate 0.98, against 0.92 with 1.0, 0.74 with 2.0 and 0.92 (the
+    /// hover in wind) with 0.1.
+    pub max_planned_rate_rad_s: f64,
     /// Bound of the norm of the commanded body rate, rad/s, > 0 (direction kept). Chosen 6
     /// (≈ 340°/s): above what the nominal loop asks (10 rad/s/rad × the ≤ 0.3 rad attitude
     /// errors of a landing) and far below the 14–107 rad/s spikes docs/simulation.md calls faults.
@@ -101,6 +117,8 @@ impl Default for ControlParams {
             proj_eps: 0.25,
             shift_observer_on_mode_switch: true,
             k_r: [2.8, 2.8, 17.2],
+            max_angular_accel_rad_s2: [10.0, 10.0, 4.0],
+            max_planned_rate_rad_s: 0.5,
             mass_kg: 1.0,
             max_body_rate_rad_s: 6.0,
             max_tilt_rad: 0.6,
@@ -137,7 +155,9 @@ impl ControlParams {
         c.positive("proj_eps", self.proj_eps);
         // Positive diagonal K_R: tr(K_R) I − K_R is then positive definite (Proposition 2).
         c.all_positive("k_r", &self.k_r);
+        c.all_positive("max_angular_accel_rad_s2", &self.max_angular_accel_rad_s2);
         c.positive("mass_kg", self.mass_kg);
+        c.positive("max_planned_rate_rad_s", self.max_planned_rate_rad_s);
         c.positive("max_body_rate_rad_s", self.max_body_rate_rad_s);
         if !(self.max_tilt_rad.is_finite() && self.max_tilt_rad > 0.0 && self.max_tilt_rad <= 1.4) {
             c.fail(
@@ -204,6 +224,8 @@ mod tests {
             max_tilt_rad: 2.0,
             thrust_max_m_s2: 5.0,
             pid_ki: [f64::NAN, 0.0, 0.0],
+            max_angular_accel_rad_s2: [10.0, 0.0, 4.0],
+            max_planned_rate_rad_s: f64::NAN,
             ..ControlParams::default()
         };
         let mut c = Checker::new();
@@ -217,6 +239,8 @@ mod tests {
             "control.max_tilt_rad",
             "control.thrust_max_m_s2",
             "control.pid_ki",
+            "control.max_angular_accel_rad_s2",
+            "control.max_planned_rate_rad_s",
         ] {
             assert!(keys.contains(&k), "{k} missing from {keys:?}");
         }

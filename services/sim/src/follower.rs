@@ -9,7 +9,9 @@
 //!
 //! The autopilot's inner loops are modelled as first-order lags: ω̇ = (ω_cmd − ω)/τ_ω and
 //! ṫ = (t_cmd − t)/τ_t with t_cmd clamped to [0, max_thrust]. Both lags are discretised exactly
-//! (factor 1 − e^(−h/τ)), so a step response reaches 63.2 % at t = τ for any step h.
+//! (factor 1 − e^(−h/τ)), so a step response reaches 63.2 % at t = τ for any step h. The body
+//! rate's change is also bounded per axis, |ω̇_i| ≤ α_i, as an autopilot's rate input shaping
+//! bounds it (ArduCopter: `ATC_ACCEL_R_MAX`, `ATC_ACCEL_P_MAX`, `ATC_ACCEL_Y_MAX`).
 //!
 //! Integration, one step h: actuators first (lags), then semi-implicit Euler
 //! v ← v + h a(x, v, R, t), x ← x + h v (new v), and the attitude by the exponential map
@@ -59,6 +61,11 @@ pub struct FollowerParams {
     /// Time constant of the autopilot's body-rate loop, s, ≥ 0 (0 = perfect tracking).
     /// Default 0.03.
     pub rate_time_constant_s: f64,
+    /// Bound of the body rate's change per axis (FLU roll, pitch, yaw), rad/s², > 0. Default
+    /// ArduCopter's defaults: `ATC_ACCEL_R_MAX` = `ATC_ACCEL_P_MAX` = 110000 cdeg/s² (19.2) and
+    /// `ATC_ACCEL_Y_MAX` = 27000 cdeg/s² (4.71); ArduCopter SITL's roll rate ramps at 19.1 rad/s²
+    /// when asked for a step (`remora sitl --autopilot ardupilot`, docs/simulation.md).
+    pub max_angular_accel_rad_s2: [f64; 3],
     /// Time constant of the thrust (motor) response, s, ≥ 0. Default 0.02.
     pub thrust_time_constant_s: f64,
     /// Linear drag coefficient k_d, 1/s, ≥ 0: drag force −k_d m v (v inertial, still air).
@@ -72,6 +79,7 @@ impl Default for FollowerParams {
             mass_kg: 1.0,
             max_thrust_n: 2.0 * 1.0 * GRAVITY_M_S2,
             rate_time_constant_s: 0.03,
+            max_angular_accel_rad_s2: [19.2, 19.2, 4.71],
             thrust_time_constant_s: 0.02,
             linear_drag_per_s: 0.1,
         }
@@ -84,6 +92,9 @@ impl FollowerParams {
         c.positive("mass_kg", self.mass_kg);
         c.positive("max_thrust_n", self.max_thrust_n);
         c.non_negative("rate_time_constant_s", self.rate_time_constant_s);
+        for (i, a) in self.max_angular_accel_rad_s2.iter().enumerate() {
+            c.positive(&format!("max_angular_accel_rad_s2[{i}]"), *a);
+        }
         c.non_negative("thrust_time_constant_s", self.thrust_time_constant_s);
         c.non_negative("linear_drag_per_s", self.linear_drag_per_s);
     }
@@ -178,8 +189,12 @@ impl Follower {
         let thrust_cmd = finite_or_zero(command.thrust_n).clamp(0.0, self.params.max_thrust_n);
         s.thrust_n += lag_factor(h, self.params.thrust_time_constant_s) * (thrust_cmd - s.thrust_n);
         let w_cmd = command.body_rate_flu_rad_s.map(finite_or_zero);
-        s.body_rate_flu_rad_s +=
+        let change =
             lag_factor(h, self.params.rate_time_constant_s) * (w_cmd - s.body_rate_flu_rad_s);
+        for (i, d) in change.iter().enumerate() {
+            let bound = self.params.max_angular_accel_rad_s2[i] * h;
+            s.body_rate_flu_rad_s[i] += d.clamp(-bound, bound);
+        }
     }
 
     /// Translational acceleration, m/s², ENU, of the current state under the disturbance
@@ -221,6 +236,32 @@ mod tests {
         for _ in 0..n {
             f.step(H, cmd, armed, &dist);
         }
+    }
+
+    #[test]
+    fn the_body_rate_changes_at_most_at_the_angular_acceleration_bound() {
+        // GIVEN a step command of 3 rad/s on every axis WHEN the lag alone would reach 63 % in
+        // τ = 30 ms THEN the rate ramps at the bound instead (19.2 roll/pitch, 4.71 yaw rad/s²).
+        let p = FollowerParams::default();
+        let mut f = Follower::new(p, FollowerState::hovering(Vec3::zeros(), &p));
+        let cmd = RateThrustCommand {
+            body_rate_flu_rad_s: Vec3::new(3.0, -3.0, 3.0),
+            thrust_n: p.hover_thrust_n(),
+        };
+        run(&mut f, 0.05, &cmd, true, Vec3::zeros());
+        let w = f.state().body_rate_flu_rad_s;
+        assert!((w.x - 19.2 * 0.05).abs() < 1e-9, "{w:?}");
+        assert!((w.y + 19.2 * 0.05).abs() < 1e-9, "{w:?}");
+        assert!((w.z - 4.71 * 0.05).abs() < 1e-9, "{w:?}");
+        // AND a small step is the lag's (the bound not active).
+        let mut f = Follower::new(p, FollowerState::hovering(Vec3::zeros(), &p));
+        let small = RateThrustCommand {
+            body_rate_flu_rad_s: Vec3::new(0.1, 0.0, 0.0),
+            ..cmd
+        };
+        run(&mut f, 0.03, &small, true, Vec3::zeros());
+        let x = f.state().body_rate_flu_rad_s.x;
+        assert!((x - 0.1 * (1.0 - (-1.0_f64).exp())).abs() < 1e-3, "{x}");
     }
 
     fn no_drag() -> FollowerParams {
@@ -281,8 +322,12 @@ mod tests {
 
     #[test]
     fn yaw_rate_step_follows_the_first_order_lag() {
-        // GIVEN a level Follower at rest, commanded a yaw rate step of 1 rad/s
-        let p = no_drag();
+        // GIVEN a level Follower at rest, commanded a yaw rate step of 1 rad/s, the angular
+        // acceleration unbounded (the lag alone)
+        let p = FollowerParams {
+            max_angular_accel_rad_s2: [f64::INFINITY; 3],
+            ..no_drag()
+        };
         let mut f = Follower::new(p, FollowerState::hovering(Vec3::new(0.0, 0.0, 10.0), &p));
         let cmd = RateThrustCommand {
             body_rate_flu_rad_s: Vec3::new(0.0, 0.0, 1.0),
