@@ -7,6 +7,7 @@ scripts/bootstrap before pytest); Python modules run with this interpreter (the 
 .venv)."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -101,3 +102,37 @@ def test_the_test_helpers_answer_help_and_version():
         assert r.returncode == 0 and r.stdout.startswith(f"{name} "), (name, r.stdout)
         r = run([binary, "--no-such-option"])
         assert r.returncode != 0 and r.stdout == "", (name, r.stdout)
+
+
+@pytest.mark.parametrize("case", ["namespace", "config", "scenario"])
+def test_sitl_with_ardupilot_checks_the_configuration_before_starting_anything(tmp_path, case):
+    """`remora sitl --autopilot ardupilot` refuses a bad effective configuration before it looks
+    for or starts ArduCopter (its takeoff alone takes about 50 s) and before it creates the run
+    folder. The ArduCopter binary is a tripwire: a script that leaves a file when it runs."""
+    tripwire = tmp_path / "arducopter"
+    tripwire.write_text('#!/bin/sh\ntouch "$0.ran"\n')
+    tripwire.chmod(0o755)
+    scenario = ROOT / "scenarios" / "ardupilot" / "ship-025.toml"
+    run_dir = tmp_path / "run"
+    argv = [release_binary("remora"), "sitl", "--autopilot", "ardupilot", "--run-dir", str(run_dir)]
+    if case == "namespace":
+        argv += ["--scenario", str(scenario), "--namespace", "Bad NS"]
+        key = "vehicle.namespace"
+    elif case == "config":
+        config = tmp_path / "bad.toml"
+        config.write_text("[viewer]\nimage_rate_hz = 99.0\n")
+        argv += ["--scenario", str(scenario), "--config", str(config)]
+        key = "viewer.image_rate_hz"
+    else:
+        text = scenario.read_text()
+        assert "position = [-1.0, 0.0, 1.5]" in text
+        low = tmp_path / "low.toml"
+        low.write_text(text.replace("position = [-1.0, 0.0, 1.5]", "position = [-1.0, 0.0, 0.2]"))
+        argv += ["--scenario", str(low)]
+        key = "follower.position"
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=WATCHDOG_S, cwd=ROOT,
+                       env={**os.environ, "REMORA_ARDUPILOT_SITL": str(tripwire)})
+    assert r.returncode != 0 and r.stdout == "", (r.returncode, r.stdout, r.stderr)
+    assert key in r.stderr, r.stderr
+    assert not (tmp_path / "arducopter.ran").exists(), "ArduCopter was started"
+    assert not run_dir.exists(), "the run folder was created"

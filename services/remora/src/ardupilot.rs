@@ -265,17 +265,9 @@ fn armed_in(m: &MavMessage) -> Option<(bool, u32)> {
     }
 }
 
-/// Starts ArduCopter SITL for `scenario`, flies it to the start and fills `config`'s bridge
-/// keys (endpoint on `bridge_port`, `autopilot = "ardupilot"`, the learned hover thrust).
-/// ArduPilot's SERIAL0 sends to 127.0.0.1:`autopilot_port` (the bridge's port, or a link
-/// proxy's).
-pub fn start(
-    scenario: &Scenario,
-    config: &mut Config,
-    run_dir: &Path,
-    repo_root: &Path,
-    autopilot_port: u16,
-) -> Result<ArdupilotSitl> {
+/// What ArduCopter SITL flies for `scenario`: its ship and the takeoff height above the deck, m.
+/// Pure: the scenario's errors, before anything starts.
+fn plan(scenario: &Scenario) -> Result<(ShipParams, f64)> {
     let ship = ShipParams::of_scenario(scenario).map_err(|e| anyhow!("{e}"))?;
     let deck_z = scenario.carrier.center.map_or(0.0, |c| c[2]);
     let height = scenario.follower.position[2] - deck_z;
@@ -285,6 +277,30 @@ pub fn start(
              [0.5, 20] m for ArduPilot's takeoff (got {height})"
         );
     }
+    Ok((ship, height))
+}
+
+/// Checks that ArduCopter SITL can fly `scenario` and sets what is known before it starts
+/// (`mavlink.autopilot = "ardupilot"`), so that the caller validates the effective
+/// configuration before any process starts; [`start`] adds only the learned hover thrust.
+pub fn configure(scenario: &Scenario, config: &mut Config) -> Result<()> {
+    plan(scenario)?;
+    config.mavlink.autopilot = AutopilotKind::Ardupilot;
+    Ok(())
+}
+
+/// Starts ArduCopter SITL for `scenario`, flies it to the start and sets `config`'s
+/// `mavlink.hover_thrust` to the hover thrust it learned ([`configure`] set the rest).
+/// ArduPilot's SERIAL0 sends to 127.0.0.1:`autopilot_port` (the bridge's port, or a link
+/// proxy's).
+pub fn start(
+    scenario: &Scenario,
+    config: &mut Config,
+    run_dir: &Path,
+    repo_root: &Path,
+    autopilot_port: u16,
+) -> Result<ArdupilotSitl> {
+    let (ship, height) = plan(scenario)?;
     let binary = binary(repo_root)?;
     let scratch = run_dir.join("ardupilot");
     if scratch.exists() {
@@ -450,7 +466,6 @@ pub fn start(
          MOT_THST_HOVER = {hover:.4}",
         started.elapsed().as_secs_f64()
     );
-    config.mavlink.autopilot = AutopilotKind::Ardupilot;
     config.mavlink.hover_thrust = hover;
     sitl.summary = json!({
         "binary": binary,

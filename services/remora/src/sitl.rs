@@ -196,6 +196,19 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         }
     }
     config.sitl.endpoint = format!("udpout:127.0.0.1:{sim_port}");
+    if opts.ardupilot {
+        crate::ardupilot::configure(&scenario, &mut config)?;
+    }
+    if let Some(listen) = &opts.viewer {
+        config.viewer.listen = listen.clone();
+    }
+    // Checked before anything is created or started (ArduPilot's takeoff alone takes ≈ 50 s);
+    // again below with what ArduPilot learned.
+    let effective = |c: &Config| {
+        c.validate()
+            .map_err(|e| anyhow::anyhow!("effective configuration: {e}"))
+    };
+    effective(&config)?;
     let run_dir = opts
         .run_dir
         .clone()
@@ -215,12 +228,7 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     } else {
         None
     };
-    if let Some(listen) = &opts.viewer {
-        config.viewer.listen = listen.clone();
-    }
-    config
-        .validate()
-        .map_err(|e| anyhow::anyhow!("effective configuration: {e}"))?;
+    effective(&config)?;
     let config_path = run_dir.join("config.toml");
     std::fs::write(&config_path, config.to_toml_string())?;
     let scenario_path = opts.scenario.canonicalize()?;
