@@ -3,7 +3,8 @@
     python -m remora_vision.render --config FILE [--scenario FILE] [--namespace NS]
                                    [--check-config] [--version]
 
-Reads ``remora/<ns>/ground_truth``; writes GRAY8 frames on ``remora/<ns>/camera_frame`` at the
+Reads ``remora/<ns>/ground_truth`` (the newest sample, rendered while no older than the age limit
+of the graph entry ``CAMERA_RENDER``); writes GRAY8 frames on ``remora/<ns>/camera_frame`` at the
 scenario's ``[camera] rate_hz`` with the capture time in the FrameHeader (``stamp_ns`` =
 ``origin_ns`` = the GroundTruth stamp the frame was rendered from), each frame released
 ``latency_s`` after its capture (readout and transfer of a real camera).
@@ -302,7 +303,7 @@ def main(argv=None) -> int:
         truth_sub = ports.input(_bus.TOPIC_GROUND_TRUTH)
         frames = ports.output(_bus.TOPIC_CAMERA_FRAME, max_frame_bytes=params.width_px * params.height_px)
         ports.finish()
-        return _loop(s, renderer, truth_sub, frames, _bus.now_ns)
+        return _loop(s, renderer, truth_sub, frames, _bus.now_ns, ports.max_age_ns(_bus.TOPIC_GROUND_TRUTH))
     except _Shutdown:
         return 0
     except _bus.BusError as e:
@@ -316,13 +317,15 @@ def main(argv=None) -> int:
                 port.close()
 
 
-def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
+def _loop(s, renderer, truth_sub, frames, now_ns, stale_ns: int | None) -> int:
+    """Renders the newest ground truth at each tick of the camera's clock, unless it is older
+    than `stale_ns` (the graph entry's age limit; None: no limit), and releases each frame
+    `latency_s` after its capture."""
     period_ns = int(1e9 / s.rate_hz)
     latency_ns = int(s.latency_s * 1e9)
     next_tick = now_ns()
     truth = None
     pending: deque = deque()  # (release_ns, frame bytes, capture_ns, exposure_s)
-    stale_ns = 500_000_000
     warned = False
     w, h = renderer.p.width_px, renderer.p.height_px
     while True:
@@ -342,7 +345,7 @@ def _loop(s, renderer, truth_sub, frames, now_ns) -> int:
         next_tick += period_ns
         if next_tick < now:  # fell behind (stall): skip missed frames, keep the phase
             next_tick = now + period_ns - (now - next_tick) % period_ns
-        if truth is None or now - truth["stamp_ns"] > stale_ns:
+        if truth is None or (stale_ns is not None and now - truth["stamp_ns"] > stale_ns):
             if not warned:
                 print("remora_vision.render: waiting for fresh ground_truth", file=sys.stderr)
                 warned = True

@@ -241,6 +241,50 @@ def test_the_render_camera_ports_come_from_the_graph(namespace):
         truth.close()
 
 
+def test_the_render_camera_renders_ground_truth_only_within_its_graph_age_limit(namespace):
+    """GIVEN the render camera's ground_truth age limit from its graph entry (through
+    _bus.Ports) WHEN its loop ticks with a sample 1 ms younger, then one 1 ms older, than that
+    limit THEN the first is rendered and released, the second is not."""
+    from remora_vision import config, render
+
+    s = config.load(None, None, namespace)
+    with _bus.Bus(namespace, "pytest") as bus:
+        limit_ns = _bus.Ports(bus, "remora_vision.render", s.config_json).max_age_ns(_bus.TOPIC_GROUND_TRUTH)
+    assert limit_ns is not None and limit_ns > 0
+    renderer = render.Renderer(render.RenderParams.from_settings(s), render.layout_from_settings(s))
+
+    class Done(Exception):
+        pass
+
+    class Truths:  # the newest sample once, then nothing
+        def __init__(self, truth):
+            self.queue = [truth]
+
+        def receive(self):
+            return self.queue.pop() if self.queue else None
+
+    class Frames:
+        def __init__(self):
+            self.captures = []
+
+        def publish(self, pixels, *, capture_ns, **_):
+            self.captures.append(capture_ns)
+
+    now = 10**12
+    for age_ns, rendered in ((limit_ns - 1_000_000, True), (limit_ns + 1_000_000, False)):
+        calls = iter(range(20))  # a fixed clock, read 20 times: a few ticks of the loop
+
+        def clock():
+            if next(calls, None) is None:
+                raise Done
+            return now
+
+        frames = Frames()
+        with pytest.raises(Done):
+            render._loop(s, renderer, Truths(ground_truth(1.0, now - age_ns)), frames, clock, limit_ns)
+        assert frames.captures == ([now - age_ns] if rendered else []), (age_ns, limit_ns)
+
+
 def test_render_camera_to_vision_over_shared_memory(namespace, tmp_path):
     """GroundTruth (this test) -> python -m remora_vision.render -> frames -> python -m
     remora_vision -> MarkerMeasurement (this test): the SITL chain with real pixels."""

@@ -296,7 +296,8 @@ impl Ports {
                 Py::new(py, FollowerStateSubscriber::new(sub, gate))?.into_any()
             }
             remora_msgs::TOPIC_GROUND_TRUTH => {
-                // ungated: the render loop judges the newest sample's age itself
+                // ungated: the render loop judges the newest sample's age itself, against
+                // the entry's limit (`max_age_ns`)
                 let (sub, _) = book
                     .input(bus, topic::GROUND_TRUTH)
                     .map_err(port_err)?
@@ -349,6 +350,12 @@ impl Ports {
             }
             other => return Err(no_port(other, "output")),
         })
+    }
+
+    /// The age limit of the input `topic`, ns, as the entry declares it (`None`: unlimited, or
+    /// not an input): the render camera judges its newest ground truth against it.
+    fn max_age_ns(&self, topic: &str) -> Option<u64> {
+        self.book.max_age_ns(topic)
     }
 
     /// Raises ValueError naming the ports of the entry not opened yet.
