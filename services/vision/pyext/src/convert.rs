@@ -4,62 +4,20 @@
 use remora_msgs::{GroundTruth, Header, MarkerMeasurement, SampleError};
 use serde_json::{Value, json};
 
-/// The producer's fields of a [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`):
-/// `stamp_ns`/`origin_ns` of its header, whether a marker was `detected`, and the measurement
-/// fields with the names, units and frames of [`MarkerMeasurement`]'s.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MarkerFields {
-    pub stamp_ns: u64,
-    pub origin_ns: u64,
-    pub detected: bool,
-    pub position_camera_m: [f64; 3],
-    pub covariance_camera_m2: [f64; 9],
-    pub corners_px: [f64; 8],
-    pub roi_px: [f64; 4],
-    pub reprojection_error_px: f64,
-    pub quality: f64,
-    pub marker_id: u32,
-    pub flags: u32,
-}
-
-impl MarkerFields {
-    /// The sample, validated ([`MarkerMeasurement::validate`]: finite, ranges, flags, z > 0 when
-    /// detected, a symmetric positive semi-definite covariance). A non-detection must carry
-    /// zero measurement fields.
-    pub fn to_sample(&self) -> Result<MarkerMeasurement, SampleError> {
-        let header = Header::stamped(self.stamp_ns, self.origin_ns);
-        let given = MarkerMeasurement {
-            header,
-            position_camera_m: self.position_camera_m,
-            covariance_camera_m2: self.covariance_camera_m2,
-            corners_px: self.corners_px,
-            roi_px: self.roi_px,
-            reprojection_error_px: self.reprojection_error_px,
-            quality: self.quality,
-            marker_id: self.marker_id,
-            flags: self.flags,
-            detected: u8::from(self.detected),
-            reserved: [0; 7],
-        };
-        let m = if self.detected {
-            given
-        } else {
-            let m = MarkerMeasurement::no_detection(header);
-            // the measurement fields of a non-detection are defined as zero: refuse others
-            // rather than silently dropping what the caller meant to send
-            given.validate()?;
-            if given != m {
-                return Err(SampleError::OutOfRange {
-                    field: "detected",
-                    value: 0.0,
-                    expected: "1 when measurement fields are given (a non-detection carries zeros)",
-                });
-            }
-            m
-        };
-        m.validate()?;
-        Ok(m)
+/// The producer's [`MarkerMeasurement`] (the publisher stamps `seq`/`publish_ns`), validated
+/// ([`MarkerMeasurement::validate`]: finite, ranges, flags, z > 0 when detected, a symmetric
+/// positive semi-definite covariance). A non-detection must carry zero measurement fields:
+/// others are refused rather than silently dropped.
+pub fn checked_marker(given: MarkerMeasurement) -> Result<MarkerMeasurement, SampleError> {
+    given.validate()?;
+    if given.detected == 0 && given != MarkerMeasurement::no_detection(given.header) {
+        return Err(SampleError::OutOfRange {
+            field: "detected",
+            value: 0.0,
+            expected: "1 when measurement fields are given (a non-detection carries zeros)",
+        });
     }
+    Ok(given)
 }
 
 fn header_json(h: &Header) -> Value {
@@ -108,42 +66,38 @@ pub fn ground_truth_json(g: &GroundTruth) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use remora_core::{Mat3, Vec3};
 
-    fn detection() -> MarkerFields {
-        MarkerFields {
-            stamp_ns: 10,
-            origin_ns: 10,
-            detected: true,
-            position_camera_m: [0.1, -0.2, 1.5],
-            covariance_camera_m2: [4e-6, 1e-6, 0.0, 1e-6, 4e-6, 0.0, 0.0, 0.0, 1e-4],
-            corners_px: [150.0, 110.0, 170.0, 110.0, 170.0, 130.0, 150.0, 130.0],
-            roi_px: [120.0, 80.0, 200.0, 160.0],
-            reprojection_error_px: 0.3,
-            quality: 0.9,
-            marker_id: 7,
-            flags: remora_msgs::MARKER_FLAG_SUBPIXEL,
-        }
+    fn detection() -> MarkerMeasurement {
+        let covariance = Mat3::new(4e-6, 1e-6, 0.0, 1e-6, 4e-6, 0.0, 0.0, 0.0, 1e-4);
+        MarkerMeasurement::detection(
+            Header::stamped(10, 10),
+            7,
+            &Vec3::new(0.1, -0.2, 1.5),
+            &covariance,
+            0.3,
+            0.9,
+            remora_msgs::MARKER_FLAG_SUBPIXEL,
+        )
+        .with_image(
+            [
+                [150.0, 110.0],
+                [170.0, 110.0],
+                [170.0, 130.0],
+                [150.0, 130.0],
+            ],
+            [120.0, 80.0, 200.0, 160.0],
+        )
     }
 
     /// `detection()`'s stamps with every measurement field zero: a valid non-detection.
-    fn non_detection() -> MarkerFields {
-        MarkerFields {
-            detected: false,
-            position_camera_m: [0.0; 3],
-            covariance_camera_m2: [0.0; 9],
-            corners_px: [0.0; 8],
-            roi_px: [0.0; 4],
-            reprojection_error_px: 0.0,
-            quality: 0.0,
-            marker_id: 0,
-            flags: 0,
-            ..detection()
-        }
+    fn non_detection() -> MarkerMeasurement {
+        MarkerMeasurement::no_detection(detection().header)
     }
 
     #[test]
     fn a_detection_converts_field_for_field() {
-        let m = detection().to_sample().unwrap();
+        let m = checked_marker(detection()).unwrap();
         assert_eq!(m.position_camera_m, [0.1, -0.2, 1.5]);
         assert_eq!(m.covariance_camera_m2, detection().covariance_camera_m2);
         assert_eq!((m.marker_id, m.flags, m.detected), (7, 1, 1));
@@ -158,23 +112,26 @@ mod tests {
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let mut f = detection();
             f.position_camera_m[0] = bad;
-            assert!(matches!(f.to_sample(), Err(SampleError::NonFinite { .. })));
+            assert!(matches!(
+                checked_marker(f),
+                Err(SampleError::NonFinite { .. })
+            ));
             let mut f = detection();
             f.reprojection_error_px = bad;
-            assert!(f.to_sample().is_err());
+            assert!(checked_marker(f).is_err());
             let mut f = non_detection();
             f.position_camera_m = [0.0, 0.0, bad];
-            assert!(f.to_sample().is_err(), "non-detection with {bad}");
+            assert!(checked_marker(f).is_err(), "non-detection with {bad}");
         }
     }
 
     #[test]
     fn a_non_detection_must_carry_zeros() {
         let mut f = detection();
-        f.detected = false;
-        assert!(f.to_sample().is_err());
+        f.detected = 0;
+        assert!(checked_marker(f).is_err());
         let f = non_detection();
-        assert_eq!(f.to_sample().unwrap().detected, 0);
+        assert_eq!(checked_marker(f).unwrap().detected, 0);
     }
 
     #[test]
@@ -182,7 +139,7 @@ mod tests {
         let mut f = detection();
         f.covariance_camera_m2[1] = 2e-6; // a_01 != a_10
         assert!(matches!(
-            f.to_sample(),
+            checked_marker(f),
             Err(SampleError::OutOfRange {
                 field: "covariance_camera_m2",
                 ..
@@ -190,37 +147,40 @@ mod tests {
         ));
         let mut f = detection();
         f.covariance_camera_m2[8] = -1e-4;
-        assert!(f.to_sample().is_err());
+        assert!(checked_marker(f).is_err());
         let mut f = detection();
         f.covariance_camera_m2[4] = f64::NAN;
-        assert!(f.to_sample().is_err());
+        assert!(checked_marker(f).is_err());
     }
 
     #[test]
     fn corners_and_roi_convert_and_bad_ones_are_refused() {
-        let m = detection().to_sample().unwrap();
+        let m = checked_marker(detection()).unwrap();
         assert_eq!(m.corners_px, detection().corners_px);
         assert_eq!(m.roi_px, detection().roi_px);
         let mut f = detection();
         f.corners_px[3] = f64::NAN;
-        assert!(matches!(f.to_sample(), Err(SampleError::NonFinite { .. })));
+        assert!(matches!(
+            checked_marker(f),
+            Err(SampleError::NonFinite { .. })
+        ));
         let mut f = detection();
         f.roi_px = [200.0, 80.0, 120.0, 160.0]; // x0 > x1
-        assert!(f.to_sample().is_err());
+        assert!(checked_marker(f).is_err());
     }
 
     #[test]
     fn behind_the_camera_is_refused() {
         let mut f = detection();
         f.position_camera_m[2] = -1.0;
-        assert!(f.to_sample().is_err());
+        assert!(checked_marker(f).is_err());
     }
 
     #[test]
     fn json_keeps_every_float_exactly() {
         let mut f = detection();
         f.position_camera_m = [0.1 + 0.2, 1.0 / 3.0, 2.0_f64.sqrt()];
-        let j = marker_json(&f.to_sample().unwrap());
+        let j = marker_json(&checked_marker(f).unwrap());
         let back: Vec<f64> = serde_json::from_value(j["position_camera_m"].clone()).unwrap();
         assert_eq!(back, f.position_camera_m.to_vec());
     }

@@ -6,7 +6,7 @@
 //! Waiting holds the GIL (iceoryx2 ports are not `Send`), in slices of ≤ 50 ms between which
 //! pending Python signals are handled, so Ctrl-C and SIGTERM handlers still run promptly.
 
-use crate::convert::MarkerFields;
+use crate::convert::checked_marker;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -417,10 +417,8 @@ impl MarkerPublisher {
         )?;
         let corners: [f64; 8] = fixed(corners_px, "corners_px", "u0, v0, ..., u3, v3, px")?;
         let roi: [f64; 4] = fixed(roi_px, "roi_px", "x0, y0, x1, y1, px")?;
-        let sample = MarkerFields {
-            stamp_ns,
-            origin_ns: origin_ns.unwrap_or(stamp_ns),
-            detected,
+        let header = Header::stamped(stamp_ns, origin_ns.unwrap_or(stamp_ns));
+        let sample = checked_marker(MarkerMeasurement {
             position_camera_m: [x, y, z],
             covariance_camera_m2: covariance,
             corners_px: corners,
@@ -429,8 +427,9 @@ impl MarkerPublisher {
             quality,
             marker_id,
             flags,
-        }
-        .to_sample()
+            detected: u8::from(detected),
+            ..MarkerMeasurement::no_detection(header)
+        })
         .map_err(|e| PyValueError::new_err(format!("MarkerMeasurement not published: {e}")))?;
         publisher.publish(sample).map_err(bus_err)
     }
