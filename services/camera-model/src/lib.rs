@@ -224,26 +224,16 @@ impl FrameTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use remora_core::{Quat, Vec3};
+    use remora_core::Vec3;
     use remora_msgs::BodyTruth;
     use remora_sim::CameraModel;
 
+    /// The Follower at rest at `follower` over the deck at rest at 1 m.
     fn gt(sim_time_s: f64, stamp_ns: u64, follower: Vec3) -> GroundTruth {
-        let body = |p: Vec3| BodyTruth {
-            position: p,
-            velocity: Vec3::zeros(),
-            attitude: Quat::identity(),
-            rate_or_acceleration: Vec3::zeros(),
-        };
-        GroundTruth::new(
-            Header::stamped(stamp_ns, 0),
-            sim_time_s,
-            &body(follower),
-            &body(Vec3::new(0.0, 0.0, 1.0)),
-            0.25,
-            true,
-            Contact::None,
-        )
+        let follower = BodyTruth::at_rest(follower);
+        let deck = BodyTruth::at_rest(Vec3::new(0.0, 0.0, 1.0));
+        let h = Header::stamped(stamp_ns, 0);
+        GroundTruth::new(h, sim_time_s, &follower, &deck, 0.25, true, Contact::None)
     }
 
     /// Runs `seconds` of 200 Hz truth through the model and the tracker.

@@ -5,7 +5,7 @@
 //! Without `--scenario` it refuses to start (exit 2).
 
 use remora_bus::{Bus, SubscriberOptions, now_ns};
-use remora_core::{Quat, Vec3};
+use remora_core::Vec3;
 use remora_msgs::{BodyTruth, Contact, GroundTruth, Header, MarkerMeasurement};
 use remora_testkit::{Service, namespace};
 use std::time::Duration;
@@ -36,22 +36,12 @@ at_s = 0.5
 duration_s = 0.5
 "#;
 
+/// The Follower at rest 1.5 m above the deck at rest at 1 m, 5 cm off its centre.
 fn truth(stamp_ns: u64, sim_time_s: f64) -> GroundTruth {
-    let body = |p: Vec3| BodyTruth {
-        position: p,
-        velocity: Vec3::zeros(),
-        attitude: Quat::identity(),
-        rate_or_acceleration: Vec3::zeros(),
-    };
-    GroundTruth::new(
-        Header::stamped(stamp_ns, 0),
-        sim_time_s,
-        &body(Vec3::new(0.05, 0.0, 2.5)),
-        &body(Vec3::new(0.0, 0.0, 1.0)),
-        0.25,
-        true,
-        Contact::None,
-    )
+    let follower = BodyTruth::at_rest(Vec3::new(0.05, 0.0, 2.5));
+    let deck = BodyTruth::at_rest(Vec3::new(0.0, 0.0, 1.0));
+    let h = Header::stamped(stamp_ns, 0);
+    GroundTruth::new(h, sim_time_s, &follower, &deck, 0.25, true, Contact::None)
 }
 
 #[test]

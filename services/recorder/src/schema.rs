@@ -115,12 +115,7 @@ const H: Header = Header {
 const O: Vec3 = Vec3::new(0.0, 0.0, 0.0);
 
 fn at_rest() -> BodyTruth {
-    BodyTruth {
-        position: O,
-        velocity: O,
-        attitude: Quat::identity(),
-        rate_or_acceleration: O,
-    }
+    BodyTruth::at_rest(O)
 }
 
 recordable_message!(

@@ -873,6 +873,18 @@ pub struct BodyTruth {
     pub rate_or_acceleration: Vec3,
 }
 
+impl BodyTruth {
+    /// A body at rest at `position` (ENU, m), level (attitude identity).
+    pub fn at_rest(position: Vec3) -> Self {
+        Self {
+            position,
+            velocity: Vec3::zeros(),
+            attitude: Quat::identity(),
+            rate_or_acceleration: Vec3::zeros(),
+        }
+    }
+}
+
 impl GroundTruth {
     /// Builds a ground-truth sample; `carrier.rate_or_acceleration` is the deck acceleration.
     pub fn new(
