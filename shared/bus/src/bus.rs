@@ -1,7 +1,7 @@
 //! The node of one process, and the factory of its ports.
 
 use crate::frames::{FramePublisher, FramePublisherOptions, FrameSubscriber};
-use crate::pubsub::{Publisher, Subscriber};
+use crate::pubsub::{Publisher, Subscriber, SubscriberPorts};
 use crate::qos::{FRAME_QOS, SAMPLE_QOS, ServiceQos, SubscriberOptions};
 use crate::{BusError, Ipc, names};
 use iceoryx2::config::Config;
@@ -135,7 +135,8 @@ impl Bus {
         options.check(&service, &SAMPLE_QOS)?;
         let pubsub = self.open_pubsub::<T>(&service)?;
         let events = self.open_event(&service)?;
-        Subscriber::new(service, &pubsub, &events, options)
+        let ports = SubscriberPorts::create(service, &pubsub, &events, options)?;
+        Ok(Subscriber::new(ports))
     }
 
     /// The camera-frame publisher on [`TOPIC_CAMERA_FRAME`].
@@ -158,7 +159,8 @@ impl Bus {
         options.check(&service, &FRAME_QOS)?;
         let pubsub = self.open_frames(&service)?;
         let events = self.open_event(&service)?;
-        FrameSubscriber::new(service, &pubsub, &events, options)
+        let ports = SubscriberPorts::create(service, &pubsub, &events, options)?;
+        Ok(FrameSubscriber::new(ports))
     }
 
     /// Removes the resources of every dead node (any namespace) now; see [`remove_dead_nodes`].

@@ -2,14 +2,11 @@
 //! side.
 
 use crate::pubsub::{
-    PublisherId, create_subscriber, notify, publisher_ports, subscriber_wait_methods,
+    PublisherId, SubscriberPorts, notify, publisher_ports, subscriber_wait_methods,
 };
-use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
-use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::AllocationStrategy;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
@@ -184,36 +181,18 @@ impl Frame {
 /// Receives camera frames; its listener wakes a [`crate::Waiter`].
 #[derive(Debug)]
 pub struct FrameSubscriber {
-    service: String,
-    subscriber: IoxSubscriber<Ipc, [u8], FrameHeader>,
-    /// `None` for a polled subscriber.
-    listener: Option<Listener<Ipc>>,
+    ports: SubscriberPorts<[u8], FrameHeader>,
 }
 
 impl FrameSubscriber {
-    pub(crate) fn new(
-        service: String,
-        pubsub: &publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>,
-        events: &event::PortFactory<Ipc>,
-        options: SubscriberOptions,
-    ) -> Result<Self, BusError> {
-        let (subscriber, listener) = create_subscriber(&service, pubsub, events, options)?;
-        Ok(Self {
-            service,
-            subscriber,
-            listener,
-        })
+    pub(crate) fn new(ports: SubscriberPorts<[u8], FrameHeader>) -> Self {
+        Self { ports }
     }
 
     /// The oldest buffered frame, or `None`. Does not block.
     pub fn receive(&self) -> Result<Option<Frame>, BusError> {
-        let sample = self
-            .subscriber
-            .receive()
-            .map_err(|source| BusError::Receive {
-                service: self.service.clone(),
-                source,
-            })?;
+        let sample = self.ports.subscriber.receive();
+        let sample = sample.map_err(|e| self.ports.receive_error(e))?;
         Ok(sample.map(|sample| Frame {
             sample,
             received_ns: now_ns(),

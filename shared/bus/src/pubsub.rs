@@ -2,6 +2,7 @@
 
 use crate::qos::SubscriberOptions;
 use crate::{BusError, Ipc, now_ns};
+use iceoryx2::port::ReceiveError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher as IoxPublisher, PublisherCreateError};
@@ -115,36 +116,18 @@ pub struct Received<T> {
 /// Receives `T` on one topic; its listener wakes a [`crate::Waiter`] when samples arrive.
 #[derive(Debug)]
 pub struct Subscriber<T: Message> {
-    service: String,
-    subscriber: IoxSubscriber<Ipc, T, ()>,
-    /// `None` for a polled subscriber ([`SubscriberOptions::polled`]).
-    listener: Option<Listener<Ipc>>,
+    ports: SubscriberPorts<T, ()>,
 }
 
 impl<T: Message> Subscriber<T> {
-    pub(crate) fn new(
-        service: String,
-        pubsub: &publish_subscribe::PortFactory<Ipc, T, ()>,
-        events: &event::PortFactory<Ipc>,
-        options: SubscriberOptions,
-    ) -> Result<Self, BusError> {
-        let (subscriber, listener) = create_subscriber(&service, pubsub, events, options)?;
-        Ok(Self {
-            service,
-            subscriber,
-            listener,
-        })
+    pub(crate) fn new(ports: SubscriberPorts<T, ()>) -> Self {
+        Self { ports }
     }
 
     /// The oldest buffered sample, or `None` if the buffer is empty. Does not block.
     pub fn receive(&self) -> Result<Option<Received<T>>, BusError> {
-        let sample = self
-            .subscriber
-            .receive()
-            .map_err(|source| BusError::Receive {
-                service: self.service.clone(),
-                source,
-            })?;
+        let sample = self.ports.subscriber.receive();
+        let sample = sample.map_err(|e| self.ports.receive_error(e))?;
         Ok(sample.map(|s| Received {
             sample: *s.payload(),
             publisher: PublisherId(s.origin().value()),
@@ -172,9 +155,9 @@ impl<T: Message> Subscriber<T> {
     subscriber_wait_methods!("<topic>");
 }
 
-/// `wait`, `service_name` and `listener` of a subscriber type with the fields `service`
-/// (`String`) and `listener` (`Option<Listener<Ipc>>`): [`Subscriber`] and
-/// [`crate::FrameSubscriber`] alike. `$topic`: the topic in the docs.
+/// `wait`, `service_name` and `listener` of a subscriber type with the field `ports`
+/// ([`SubscriberPorts`]): [`Subscriber`] and [`crate::FrameSubscriber`] alike. `$topic`: the
+/// topic in the docs.
 macro_rules! subscriber_wait_methods {
     ($topic:literal) => {
         /// Blocks until a publisher notifies or `timeout` passes (for a service with a single
@@ -182,18 +165,20 @@ macro_rules! subscriber_wait_methods {
         /// returns whether there were any. Drain with `receive` afterwards.
         /// [`BusError::NotWakeable`] for a polled subscriber.
         pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-            crate::pubsub::wait(&self.service, self.listener()?, timeout)
+            crate::pubsub::wait(&self.ports.service, self.listener()?, timeout)
         }
 
         #[doc = concat!("`remora/<namespace>/", $topic, "`.")]
         pub fn service_name(&self) -> &str {
-            &self.service
+            &self.ports.service
         }
 
         /// The listener of the topic's event service; [`BusError::NotWakeable`] for a polled
         /// subscriber.
-        pub fn listener(&self) -> Result<&Listener<Ipc>, BusError> {
-            crate::pubsub::listener_of(&self.service, &self.listener)
+        pub fn listener(
+            &self,
+        ) -> Result<&iceoryx2::port::listener::Listener<crate::Ipc>, BusError> {
+            crate::pubsub::listener_of(&self.ports.service, &self.ports.listener)
         }
     };
 }
@@ -209,46 +194,69 @@ pub(crate) fn listener_of<'a>(
     })
 }
 
-/// A subscriber and the listener that wakes on its topic (none if polled).
-pub(crate) type SubscriberPorts<P, H> = (IoxSubscriber<Ipc, P, H>, Option<Listener<Ipc>>);
-
-/// The subscriber side of a topic (fixed-size samples or frames): its listener (unless
-/// `options.wake` is false), then its subscriber. The listener comes first, so a notification
-/// sent between the two creations is not lost.
-pub(crate) fn create_subscriber<P, H>(
-    service: &str,
-    pubsub: &publish_subscribe::PortFactory<Ipc, P, H>,
-    events: &event::PortFactory<Ipc>,
-    options: SubscriberOptions,
-) -> Result<SubscriberPorts<P, H>, BusError>
+/// A subscriber of `service` and the listener that wakes on its topic: the ports behind
+/// [`Subscriber`] and [`crate::FrameSubscriber`] (fixed-size samples or frames).
+#[derive(Debug)]
+pub(crate) struct SubscriberPorts<P, H>
 where
     P: Debug + IceoryxSend + ?Sized + 'static,
     H: Debug + ZeroCopySend,
 {
-    let listener = if options.wake {
-        Some(
-            events
-                .listener_builder()
-                .create()
-                .map_err(|source| BusError::CreateListener {
-                    service: service.to_owned(),
-                    source,
-                })?,
-        )
-    } else {
-        None
-    };
-    // history_request must be explicit: iceoryx2's default is the service's history size
-    let subscriber = pubsub
-        .subscriber_builder()
-        .buffer_size(options.buffer_size)
-        .history_request(options.history)
-        .create()
-        .map_err(|source| BusError::CreateSubscriber {
-            service: service.to_owned(),
+    /// `remora/<namespace>/<topic>`.
+    pub(crate) service: String,
+    pub(crate) subscriber: IoxSubscriber<Ipc, P, H>,
+    /// `None` for a polled subscriber ([`SubscriberOptions::polled`]).
+    pub(crate) listener: Option<Listener<Ipc>>,
+}
+
+impl<P, H> SubscriberPorts<P, H>
+where
+    P: Debug + IceoryxSend + ?Sized + 'static,
+    H: Debug + ZeroCopySend,
+{
+    /// Its listener (unless `options.wake` is false), then its subscriber. The listener comes
+    /// first, so a notification sent between the two creations is not lost.
+    pub(crate) fn create(
+        service: String,
+        pubsub: &publish_subscribe::PortFactory<Ipc, P, H>,
+        events: &event::PortFactory<Ipc>,
+        options: SubscriberOptions,
+    ) -> Result<Self, BusError> {
+        let listener =
+            if options.wake {
+                Some(events.listener_builder().create().map_err(|source| {
+                    BusError::CreateListener {
+                        service: service.clone(),
+                        source,
+                    }
+                })?)
+            } else {
+                None
+            };
+        // history_request must be explicit: iceoryx2's default is the service's history size
+        let subscriber = pubsub
+            .subscriber_builder()
+            .buffer_size(options.buffer_size)
+            .history_request(options.history)
+            .create()
+            .map_err(|source| BusError::CreateSubscriber {
+                service: service.clone(),
+                source,
+            })?;
+        Ok(Self {
+            service,
+            subscriber,
+            listener,
+        })
+    }
+
+    /// The error of a failed receive on this service.
+    pub(crate) fn receive_error(&self, source: ReceiveError) -> BusError {
+        BusError::Receive {
+            service: self.service.clone(),
             source,
-        })?;
-    Ok((subscriber, listener))
+        }
+    }
 }
 
 /// A publisher and the notifier that wakes its topic's listeners.
