@@ -16,35 +16,28 @@ forwards every datagram both ways unchanged and checks what remora sends:
 """
 
 import json
-import math
 import os
 import select
-import socket
 import subprocess
-import threading
+import sys
 import time
-import uuid
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import proxylib  # noqa: E402
+from proxylib import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE  # noqa: E402
+from proxylib import ROOT as ROOT  # noqa: E402  (the suite's)
+from proxylib import release_binary as release_binary  # noqa: E402  (the suite's)
+
 SCENARIOS = ROOT / "scenarios" / "ardupilot"
-MAX_BODY_RATE_RAD_S = 10.0  # mavlink.max_body_rate_rad_s (default)
 GUIDED, LAND, BRAKE = 4, 9, 17
 MODE_NAMES = {0: "STABILIZE", 4: "GUIDED", 5: "LOITER", 9: "LAND", 17: "BRAKE"}
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
 # ≈ 40 s EKF wait + ≈ 10 s takeoff + graph start + flight; this only bounds a hung run.
 FLIGHT_TIMEOUT_S = 240
-
-
-def release_binary(name):
-    path = ROOT / "target" / "release" / name
-    assert path.exists(), f"{path} missing: run `cargo build --release --workspace --bins`"
-    return str(path)
 
 
 def sitl_binary():
@@ -54,68 +47,27 @@ def sitl_binary():
     return p.stdout.strip()
 
 
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _floats(msg):
-    for name in msg.get_fieldnames():
-        v = getattr(msg, name)
-        if isinstance(v, float):
-            yield name, v
-        elif isinstance(v, (list, tuple)):
-            for i, x in enumerate(v):
-                if isinstance(x, float):
-                    yield f"{name}[{i}]", x
-
-
 def _parser():
-    mav = mavlink2.MAVLink(None, srcSystem=0, srcComponent=0)
-    mav.robust_parsing = True
-    return mav
+    return proxylib.parser(mavlink2)
 
 
-class ArduPilotProxy:
+class ArduPilotProxy(proxylib.CheckingProxy):
     """Forwards ArduPilot <-> bridge and checks the traffic with pymavlink (module doc)."""
 
     def __init__(self, ap_port, bridge_port):
+        self.from_ap = proxylib.udp_socket(ap_port)
+        self.to_bridge = proxylib.udp_socket()
+        super().__init__(bad_data_sides=("remora",), sockets=(self.from_ap, self.to_bridge))
         self.bridge_addr = ("127.0.0.1", bridge_port)
         self.ap_addr = None
-        self.from_ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.from_ap.bind(("127.0.0.1", ap_port))
-        self.to_bridge = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.to_bridge.bind(("127.0.0.1", 0))
         self.rx_remora = _parser()
         self.rx_ap = _parser()
-        self.violations = []
-        self.counts = {}
-        self.setpoints = 0
-        self.setpoints_in_control = 0
-        self.gap_max_s = 0.0
-        self.in_control_s = 0.0
         self.mode_requests = []
         self.disarms_sent = 0
         self.ap_modes = []  # (armed, mode name) as the heartbeats changed
-        self._in_control = False
-        self._since = 0.0
-        self._last_sp = None
         self._guided = False
         self._armed = False
         self._asked_other = False
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join(timeout=10)
-        self.from_ap.close()
-        self.to_bridge.close()
 
     def summary(self):
         return {
@@ -131,43 +83,24 @@ class ArduPilotProxy:
             "n_violations": len(self.violations),
         }
 
-    def _check_remora(self, msg, t):
-        name = msg.get_type()
-        self.counts["remora." + name] = self.counts.get("remora." + name, 0) + 1
-        for field, v in _floats(msg):
-            if not math.isfinite(v):
-                self.violations.append(f"{name}.{field} = {v}")
-        if name == "SET_ATTITUDE_TARGET":
-            self.setpoints += 1
-            if msg.type_mask != 128:
-                self.violations.append(f"SET_ATTITUDE_TARGET.type_mask = {msg.type_mask}")
-            for f in ("body_roll_rate", "body_pitch_rate", "body_yaw_rate"):
-                if not abs(getattr(msg, f)) <= MAX_BODY_RATE_RAD_S:
-                    self.violations.append(f"SET_ATTITUDE_TARGET.{f} = {getattr(msg, f)}")
-            if not 0.0 <= msg.thrust <= 1.0:
-                self.violations.append(f"SET_ATTITUDE_TARGET.thrust = {msg.thrust}")
-            if self._in_control:
-                self.setpoints_in_control += 1
-                if self._last_sp is not None:
-                    self.gap_max_s = max(self.gap_max_s, t - self._last_sp)
-            self._last_sp = t
-        elif name == "COMMAND_LONG":
-            if msg.command == MAV_CMD_DO_SET_MODE:
-                mode = int(msg.param2)
-                label = MODE_NAMES.get(mode, str(mode))
-                if not self.mode_requests or self.mode_requests[-1] != label:
-                    self.mode_requests.append(label)
-                if mode != GUIDED:
-                    self._asked_other = True
-            if msg.command == MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 0.0:
-                self.disarms_sent += 1
+    def _controlling(self):
+        return self._guided and self._armed and not self._asked_other
+
+    def _command(self, msg):
+        if msg.command == MAV_CMD_DO_SET_MODE:
+            mode = int(msg.param2)
+            label = MODE_NAMES.get(mode, str(mode))
+            if not self.mode_requests or self.mode_requests[-1] != label:
+                self.mode_requests.append(label)
+            if mode != GUIDED:
                 self._asked_other = True
-        self._update_control(t)
+        if msg.command == MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 0.0:
+            self.disarms_sent += 1
+            self._asked_other = True
 
     def _check_ap(self, msg, t):
-        name = msg.get_type()
-        self.counts["ardupilot." + name] = self.counts.get("ardupilot." + name, 0) + 1
-        if name == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.get_srcComponent() == 1:
+        self._count("ardupilot", msg)
+        if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == 1 and msg.get_srcComponent() == 1:
             self._guided = msg.custom_mode == GUIDED
             self._armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             state = ("armed" if self._armed else "disarmed",
@@ -175,30 +108,6 @@ class ArduPilotProxy:
             if not self.ap_modes or self.ap_modes[-1] != list(state):
                 self.ap_modes.append(list(state))
             self._update_control(t)
-
-    def _update_control(self, t):
-        now = self._guided and self._armed and not self._asked_other
-        if now and not self._in_control:
-            self._since = t
-            self._last_sp = None
-        if self._in_control and not now:
-            self.in_control_s += t - self._since
-        self._in_control = now
-
-    def _parse(self, mav, data, side):
-        try:
-            msgs = mav.parse_buffer(data) or []
-        except Exception as e:  # a pymavlink parse error is a bad frame
-            self.violations.append(f"{side}: unparsable datagram ({e})")
-            return []
-        good = []
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                if side == "remora":
-                    self.violations.append(f"remora: bad frame ({getattr(m, 'reason', '')})")
-            else:
-                good.append(m)
-        return good
 
     def _run(self):
         socks = [self.from_ap, self.to_bridge]
@@ -217,28 +126,15 @@ class ArduPilotProxy:
                         self._check_remora(m, t)
                     if self.ap_addr is not None:
                         self.from_ap.sendto(data, self.ap_addr)
-        if self._in_control:
-            self.in_control_s += time.monotonic() - self._since
+        self._end_control()
 
 
-class Flight:
-    """One flight's report, proxy summary and logs."""
+class Flight(proxylib.Flight):
+    """One ArduPilot flight (proxylib.Flight) and its wall time, s."""
 
     def __init__(self, report, link, stderr, run_dir, returncode, wall_s):
-        self.report = report
-        self.link = link
-        self.stderr = stderr
-        self.run_dir = Path(run_dir)
-        self.returncode = returncode
+        super().__init__(report, link, stderr, run_dir, returncode)
         self.wall_s = wall_s
-
-    @property
-    def outcome(self):
-        return self.report["outcome"]
-
-    def log(self, process):
-        path = self.run_dir / f"{process}.log"
-        return path.read_text() if path.exists() else ""
 
     def describe(self):
         ap = self.report.get("ardupilot", {})
@@ -267,22 +163,8 @@ def fly(tmp_path, scenario, *args):
     """Flies `scenario` with ArduCopter SITL and the proxy in place; returns a Flight."""
     sitl_binary()
     run_dir = tmp_path / "run"
-    ap_port, bridge_port = free_udp_port(), free_udp_port()
-    while bridge_port == ap_port:
-        bridge_port = free_udp_port()
-    proxy = ArduPilotProxy(ap_port, bridge_port).start()
-    namespace = "ap-" + uuid.uuid4().hex[:12]
-    t0 = time.monotonic()
-    try:
-        p = subprocess.run(
-            [release_binary("remora"), "sitl", "--autopilot", "ardupilot", "--scenario",
-             str(scenario), "--json", "--namespace", namespace, "--run-dir", str(run_dir),
-             "--link-proxy", f"{ap_port}:{bridge_port}", *args],
-            capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S, cwd=ROOT,
-        )
-    finally:
-        proxy.stop()
-    wall_s = time.monotonic() - t0
-    assert p.returncode in (0, 1), f"remora sitl failed ({p.returncode}):\n{p.stderr[-4000:]}"
-    report = json.loads(p.stdout.strip().splitlines()[-1])
+    ports = proxylib.proxy_ports()
+    proxy = ArduPilotProxy(*ports)
+    p, report, wall_s = proxylib.fly(proxy, ports, ["--autopilot", "ardupilot", "--scenario", str(scenario), *args],
+                                     run_dir, "ap-", FLIGHT_TIMEOUT_S)
     return Flight(report, proxy.summary(), p.stderr, run_dir, p.returncode, wall_s)

@@ -4,7 +4,7 @@ A flight is `target/release/remora sitl --scenario FILE --json --link-proxy SIM:
 simulated autopilot (remora-sim) sends to 127.0.0.1:SIM, the bridge (remora-mavlink) listens on
 127.0.0.1:BRIDGE, and `LinkProxy` (pymavlink, not our crate) sits in between: it forwards every
 datagram both ways unchanged and parses it with pymavlink, checking what remora sends to the
-autopilot:
+autopilot (`proxylib.SetpointChecks`, shared with the ArduPilot suite):
 
 - every float field of every message is finite;
 - SET_ATTITUDE_TARGET: type_mask 128 (body rates + thrust), |body rate| <= max_body_rate_rad_s,
@@ -19,28 +19,26 @@ wrongly signed commands, and re-signing with pymavlink's own signer (the right k
 """
 
 import json
-import math
 import os
 import random
 import select
-import socket
-import subprocess
-import threading
+import sys
 import time
-import uuid
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import proxylib  # noqa: E402
+from proxylib import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE  # noqa: E402
+from proxylib import ROOT as ROOT  # noqa: E402  (the suite's)
+from proxylib import release_binary as release_binary  # noqa: E402  (the suite's)
+
 # The autopilot's setpoint-loss failsafe (sitl.setpoint_loss_timeout_s, PX4's COM_OF_LOSS_T).
 FAILSAFE_S = 1.0
-MAX_BODY_RATE_RAD_S = 10.0  # mavlink.max_body_rate_rad_s (default)
 PX4_MAIN_OFFBOARD = 6
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
 # A flight is ~10-20 s of real time; this only bounds a hung run.
 FLIGHT_TIMEOUT_S = 150
 
@@ -78,15 +76,6 @@ r_t = 0.08
 """
 
 
-def release_binary(name):
-    binary = ROOT / "target" / "release" / name
-    if not binary.exists():
-        raise FileNotFoundError(
-            f"{binary} is missing: build it with `cargo build --release --workspace --bins`"
-        )
-    return str(binary)
-
-
 def fault_toml(kind, at_s, process=None, duration_s=None):
     lines = ["[[faults]]", f'kind = "{kind}"']
     if process is not None:
@@ -106,37 +95,11 @@ def scenario_text(name, faults=(), seed=1, duration_s=40.0, extra=""):
     return text
 
 
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _floats(msg):
-    """(field, value) of every float field of a pymavlink message (arrays element-wise)."""
-    out = []
-    for name, ftype in zip(msg.fieldnames, msg.fieldtypes):
-        if ftype not in ("float", "double"):
-            continue
-        v = getattr(msg, name)
-        if isinstance(v, (list, tuple)):
-            out.extend((f"{name}[{i}]", x) for i, x in enumerate(v))
-        else:
-            out.append((name, v))
-    return out
-
-
 def _parser(key=None, system=0, component=0):
-    mav = mavlink2.MAVLink(None, srcSystem=system, srcComponent=component)
-    mav.robust_parsing = True
-    if key is not None:
-        mav.signing.secret_key = key
-        mav.signing.link_id = 0
-        mav.signing.timestamp = int((time.time() - 1420070400) * 100_000)
-    return mav
+    return proxylib.parser(mavlink2, key, system, component)
 
 
-class LinkProxy:
+class LinkProxy(proxylib.CheckingProxy):
     """Forwards sim <-> bridge and checks the traffic with pymavlink (see the module doc).
 
     key: the link's signing key; then every frame must carry a valid signature (pymavlink
@@ -149,14 +112,13 @@ class LinkProxy:
 
     def __init__(self, sim_port, bridge_port, key=None, resign=False, nan_odometry_every=0,
                  garbage_hz=0.0, intruder_hz=0.0, seed=7):
+        self.from_sim = proxylib.udp_socket(sim_port)
+        self.to_bridge = proxylib.udp_socket()
+        self.stranger = proxylib.udp_socket()
+        super().__init__(bad_data_sides=("remora", "autopilot"),
+                         sockets=(self.from_sim, self.to_bridge, self.stranger))
         self.bridge_addr = ("127.0.0.1", bridge_port)
         self.sim_addr = None
-        self.from_sim = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.from_sim.bind(("127.0.0.1", sim_port))
-        self.to_bridge = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.to_bridge.bind(("127.0.0.1", 0))
-        self.stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.stranger.bind(("127.0.0.1", 0))
         self.key = key
         self.resign = resign and key is not None
         self.nan_every = nan_odometry_every
@@ -171,32 +133,12 @@ class LinkProxy:
         self.tx_unsigned = _parser(None, 1, 191)
         self.tx_wrong = _parser(bytes(31) + b"\x01", 1, 191)
         self.tx_wrong.signing.sign_outgoing = True
-        self.violations = []
-        self.counts = {}
-        self.bad = {"remora": 0, "autopilot": 0}
         self.injected = {"garbage": 0, "nan_odometry": 0, "unsigned": 0, "wrong_key": 0}
-        self.setpoints = 0
-        self.gap_max_s = 0.0
-        self.in_control_s = 0.0
-        self._in_control = False
-        self._last_sp = None  # receipt time of the last setpoint sent while in control
         self._offboard = False
         self.final_mode = None
         self._armed = False
         self._handed_back = False
         self._n_odometry = 0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def start(self):
-        self._thread.start()
-        return self
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join(timeout=10)
-        for s in (self.from_sim, self.to_bridge, self.stranger):
-            s.close()
 
     def summary(self):
         return {
@@ -213,39 +155,18 @@ class LinkProxy:
 
     # -- checks ---------------------------------------------------------------------------------
 
-    def _violation(self, text):
-        self.violations.append(text)
+    def _controlling(self):
+        return self._offboard and self._armed and not self._handed_back
 
-    def _check_remora(self, msg, t):
-        name = msg.get_type()
-        self.counts["remora." + name] = self.counts.get("remora." + name, 0) + 1
-        for field, v in _floats(msg):
-            if not math.isfinite(v):
-                self._violation(f"{name}.{field} = {v}")
-        if name == "SET_ATTITUDE_TARGET":
-            self.setpoints += 1
-            if msg.type_mask != 128:
-                self._violation(f"SET_ATTITUDE_TARGET.type_mask = {msg.type_mask}")
-            for f in ("body_roll_rate", "body_pitch_rate", "body_yaw_rate"):
-                v = getattr(msg, f)
-                if not abs(v) <= MAX_BODY_RATE_RAD_S:
-                    self._violation(f"SET_ATTITUDE_TARGET.{f} = {v}")
-            if not 0.0 <= msg.thrust <= 1.0:
-                self._violation(f"SET_ATTITUDE_TARGET.thrust = {msg.thrust}")
-            if self._last_sp is not None and self._in_control:
-                self.gap_max_s = max(self.gap_max_s, t - self._last_sp)
-            self._last_sp = t
-        elif name == "COMMAND_LONG":
-            hold = msg.command == MAV_CMD_DO_SET_MODE and int(msg.param2) != PX4_MAIN_OFFBOARD
-            disarm = msg.command == MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 0.0
-            if hold or disarm:
-                self._handed_back = True
-        self._update_control(t)
+    def _command(self, msg):
+        hold = msg.command == MAV_CMD_DO_SET_MODE and int(msg.param2) != PX4_MAIN_OFFBOARD
+        disarm = msg.command == MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 0.0
+        if hold or disarm:
+            self._handed_back = True
 
     def _check_autopilot(self, msg, t):
-        name = msg.get_type()
-        self.counts["autopilot." + name] = self.counts.get("autopilot." + name, 0) + 1
-        if name == "HEARTBEAT" and msg.get_srcComponent() == 1:
+        self._count("autopilot", msg)
+        if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
             main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
             self._offboard = main == PX4_MAIN_OFFBOARD
             self.final_mode = {(6, 0): "offboard", (4, 3): "hold", (3, 0): "position"}.get(
@@ -253,32 +174,7 @@ class LinkProxy:
             self._armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
             self._update_control(t)
 
-    def _update_control(self, t):
-        now = self._offboard and self._armed and not self._handed_back
-        if now and not self._in_control:
-            self._since = t
-            self._last_sp = None  # a gap counts from a setpoint sent in control
-        if self._in_control and not now:
-            self.in_control_s += t - self._since
-        self._in_control = now
-
     # -- forwarding -----------------------------------------------------------------------------
-
-    def _parse(self, mav, data, side):
-        try:
-            msgs = mav.parse_buffer(data) or []
-        except Exception as e:  # a pymavlink parse error is a bad frame, counted
-            self.bad[side] += 1
-            self._violation(f"{side}: unparsable datagram ({e})")
-            return []
-        good = []
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                self.bad[side] += 1
-                self._violation(f"{side}: bad frame ({getattr(m, 'reason', '')})")
-            else:
-                good.append(m)
-        return good
 
     def _repack(self, msg):
         mav = self.tx_autopilot
@@ -353,27 +249,15 @@ class LinkProxy:
             if self.intruder_hz and t >= next_intrusion:
                 self._intrude()
                 next_intrusion = t + 1.0 / self.intruder_hz
-        if self._in_control:
-            self.in_control_s += time.monotonic() - self._since
+        self._end_control()
 
 
-class Flight:
-    """One finished SITL flight: the report, the proxy's findings, the logs."""
+class Flight(proxylib.Flight):
+    """One finished fault flight (proxylib.Flight) of the scenario file `scenario`."""
 
     def __init__(self, report, link, stderr, run_dir, returncode, scenario):
-        self.report = report
-        self.link = link
-        self.stderr = stderr
-        self.run_dir = Path(run_dir)
-        self.returncode = returncode
+        super().__init__(report, link, stderr, run_dir, returncode)
         self.scenario = scenario
-
-    @property
-    def outcome(self):
-        return self.report["outcome"]
-
-    def log(self, process):
-        return (self.run_dir / f"{process}.log").read_text(errors="replace")
 
     def last_counters(self, process, prefix):
         """The last JSON after `prefix` in a process log (e.g. the bridge's counters line)."""
@@ -399,20 +283,7 @@ def fly(tmp_path, name, faults=(), extra="", proxy_kwargs=None, duration_s=40.0,
     scenario = tmp_path / f"{name}.toml"
     scenario.write_text(scenario_text(name, faults, seed=seed, duration_s=duration_s, extra=extra))
     run_dir = tmp_path / f"run-{name}"
-    sim_port, bridge_port = free_udp_port(), free_udp_port()
-    while bridge_port == sim_port:
-        bridge_port = free_udp_port()
-    proxy = LinkProxy(sim_port, bridge_port, **(proxy_kwargs or {})).start()
-    namespace = "f-" + uuid.uuid4().hex[:12]
-    try:
-        p = subprocess.run(
-            [release_binary("remora"), "sitl", "--scenario", str(scenario), "--json",
-             "--namespace", namespace, "--run-dir", str(run_dir),
-             "--link-proxy", f"{sim_port}:{bridge_port}"],
-            capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S, cwd=ROOT,
-        )
-    finally:
-        proxy.stop()
-    assert p.returncode in (0, 1), f"remora sitl failed ({p.returncode}):\n{p.stderr[-4000:]}"
-    report = json.loads(p.stdout.strip().splitlines()[-1])
+    ports = proxylib.proxy_ports()
+    proxy = LinkProxy(*ports, **(proxy_kwargs or {}))
+    p, report, _ = proxylib.fly(proxy, ports, ["--scenario", str(scenario)], run_dir, "f-", FLIGHT_TIMEOUT_S)
     return Flight(report, proxy.summary(), p.stderr, run_dir, p.returncode, scenario.name)
