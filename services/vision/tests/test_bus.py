@@ -271,17 +271,21 @@ def test_the_render_camera_renders_ground_truth_only_within_its_graph_age_limit(
             self.captures.append(capture_ns)
 
     now = 10**12
-    for age_ns, rendered in ((limit_ns - 1_000_000, True), (limit_ns + 1_000_000, False)):
-        calls = iter(range(20))  # a fixed clock, read 20 times: a few ticks of the loop
 
-        def clock():
-            if next(calls, None) is None:
+    class Clock:  # fixed at `now`; read 20 times (a few ticks of the loop), then Done
+        def __init__(self):
+            self.reads = 0
+
+        def __call__(self):
+            self.reads += 1
+            if self.reads > 20:
                 raise Done
             return now
 
+    for age_ns, rendered in ((limit_ns - 1_000_000, True), (limit_ns + 1_000_000, False)):
         frames = Frames()
         with pytest.raises(Done):
-            render._loop(s, renderer, Truths(ground_truth(1.0, now - age_ns)), frames, clock, limit_ns)
+            render._loop(s, renderer, Truths(ground_truth(1.0, now - age_ns)), frames, Clock(), limit_ns)
         assert frames.captures == ([now - age_ns] if rendered else []), (age_ns, limit_ns)
 
 
