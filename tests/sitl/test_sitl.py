@@ -104,24 +104,20 @@ def test_a_killed_process_is_restarted_and_its_topic_flows_again(tmp_path):
 def test_a_one_second_marker_loss_holds_then_resumes_and_lands(tmp_path):
     fault = '[[faults]]\nkind = "marker_loss"\nat_s = 3.0\nduration_s = 1.0\n'
     scenario = scenario_variant("paper-circle-025-vision", tmp_path, fault, measurement=True)
-    proc, report = sitl(scenario, tmp_path)
-    assert report is not None, proc.stderr
-    assert report["outcome"] == "landed", (proc.stderr, report["sitl"]["events"])
-    assert report["sitl"]["holds"] >= 1, report["sitl"]["events"]
+    _, report, events = flown(scenario, tmp_path, "landed")
+    assert report["sitl"]["holds"] >= 1, events
 
 
 def test_a_ten_second_marker_loss_aborts_to_position_hold_without_descending(tmp_path):
     fault = '[[faults]]\nkind = "marker_loss"\nat_s = 3.0\nduration_s = 10.0\n'
     scenario = scenario_variant("paper-circle-025-vision", tmp_path, fault, measurement=True)
-    proc, report = sitl(scenario, tmp_path)
-    assert report is not None, proc.stderr
-    assert report["outcome"] == "aborted", (proc.stderr, report["sitl"]["events"])
+    proc, report, events = flown(scenario, tmp_path, "aborted")
     assert report["sitl"]["policy_reason"] == "MarkerLost"
     assert proc.returncode != 0
     # no descent while the marker was lost: at most the braking from the approach speed (≤ 0.3 m/s)
     # into the hold, measured 0.02–0.06 m
     assert report["sitl"]["max_descent_while_held_m"] < 0.10, report["sitl"]
-    assert any("HandedBack" in e for e in report["sitl"]["events"])
+    assert any("HandedBack" in e for e in events)
 
 
 def phase_change_time(events: list[str], change: str) -> float | None:
@@ -133,15 +129,24 @@ def phase_change_time(events: list[str], change: str) -> float | None:
     return None
 
 
+def flown(scenario: Path, tmp: Path, outcome: str,
+          reasons: dict | None = None) -> tuple[subprocess.CompletedProcess, dict, list]:
+    """Flies `scenario` (`sitl`); asserts that it reported `outcome` (and, given, these
+    `reasons`: reason -> count). Returns the process, the report and the policy events."""
+    proc, report = sitl(scenario, tmp)
+    assert report is not None, proc.stderr
+    events = report["sitl"]["events"]
+    assert report["outcome"] == outcome, (proc.stderr, events)
+    if reasons is not None:
+        assert report["outcome_reasons"] == reasons, report["outcome_reasons"]
+    return proc, report, events
+
+
 def test_a_carrier_arriving_into_view_is_waited_for_then_landed_on(tmp_path):
     # GIVEN the Carrier 2.5 m away when offboard engages, arriving under the Follower at 0.4 m/s:
     # no marker at the start, so every process must be ready without one (the graph starts)
-    proc, report = sitl(SCENARIOS / "acquire-carrier-arriving.toml", tmp_path)
-    assert report is not None, proc.stderr
-    events = report["sitl"]["events"]
     # THEN the supervisor held position until the marker was acquired, then it landed
-    assert report["outcome"] == "landed", (proc.stderr, events)
-    assert report["outcome_reasons"] == {"landed": 1}, report["outcome_reasons"]
+    proc, report, events = flown(SCENARIOS / "acquire-carrier-arriving.toml", tmp_path, "landed", {"landed": 1})
     acquired = phase_change_time(events, "Acquiring -> InControl")
     assert acquired is not None and acquired > 3.0, events
     assert report["ttl_s"]["median"] > acquired
@@ -152,12 +157,9 @@ def test_a_carrier_arriving_into_view_is_waited_for_then_landed_on(tmp_path):
 
 def test_a_carrier_never_in_view_ends_not_acquired_without_descent(tmp_path):
     # GIVEN a Carrier flying away out of view, acquire_timeout_s = 5 s
-    proc, report = sitl(SCENARIOS / "acquire-carrier-never-seen.toml", tmp_path)
-    assert report is not None, proc.stderr
-    events = report["sitl"]["events"]
     # THEN handed back for not acquiring the marker, after the timeout, without descending
-    assert report["outcome"] == "aborted", (proc.stderr, events)
-    assert report["outcome_reasons"] == {"not_acquired": 1}, report["outcome_reasons"]
+    proc, report, events = flown(SCENARIOS / "acquire-carrier-never-seen.toml", tmp_path, "aborted",
+                                 {"not_acquired": 1})
     assert report["sitl"]["policy_reason"] == "NotAcquired"
     assert proc.returncode != 0
     handed_back = phase_change_time(events, "Acquiring -> HandedBack")
@@ -177,12 +179,8 @@ def last_counters(log: Path) -> dict:
 def test_a_rendezvous_on_the_carriers_mavlink_telemetry_lands(tmp_path):
     # GIVEN the Follower 6 m north of a Carrier on a line, out of view; the Carrier's autopilot
     # (remora-sim, system 2) sends GLOBAL_POSITION_INT at 5 Hz, 0.2 s late, 1 m sigma, biased
-    proc, report = sitl(SCENARIOS / "rendezvous" / "line-south-6m.toml", tmp_path)
-    assert report is not None, proc.stderr
-    events = report["sitl"]["events"]
     # THEN it flew there on the telemetry, acquired the marker and landed
-    assert report["outcome"] == "landed", (proc.stderr, events)
-    assert report["outcome_reasons"] == {"landed": 1}
+    proc, report, events = flown(SCENARIOS / "rendezvous" / "line-south-6m.toml", tmp_path, "landed", {"landed": 1})
     acquired = phase_change_time(events, "Acquiring -> InControl")
     assert acquired is not None and acquired > 1.0, events
     # the telemetry came over MAVLink: decoded by the bridge about the Follower's
