@@ -27,6 +27,8 @@ import math
 import cv2
 import numpy as np
 
+from . import _bus
+
 #: Part of each side used (fractions of its length from its first corner): away from the corners,
 #: where the profile across the side also sees the other side.
 SIDE_SPAN = (0.18, 0.82)
@@ -193,6 +195,17 @@ def _fit_steps(bands, start: np.ndarray, iterations: int = FIT_MAX_STEPS) -> np.
     return None
 
 
+def fit_steps(bands, start: np.ndarray, iterations: int = FIT_MAX_STEPS) -> np.ndarray | None:
+    """``_fit_steps`` compiled (``remora_vision._bus.fit_steps``, the extension's ``stepfit``):
+    the same model, steps and stopping rules, the same parameters to rounding
+    (``tests/test_corner_fit.py`` compares the two); ≈ 20× cheaper. What ``_clipped_levels``
+    calls; ``_fit_steps`` is the reference."""
+    t, u, v = (np.concatenate([b[i] for b in bands]).astype(np.float64, copy=False) for i in range(3))
+    par = _bus.fit_steps(t.tobytes(), u.tobytes(), v.tobytes(), [len(b[0]) for b in bands],
+                         np.asarray(start, np.float64).tolist(), iterations, CLIP_LEVEL, FIT_STEP_TOL)
+    return None if par is None else np.asarray(par)
+
+
 def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] | None:
     """Per side, the grey level its profiles cross at the true edge when the quiet zone
     saturates (more than ``CLIPPED_FRACTION`` of the sides' outer samples at ``CLIP_LEVEL`` or
@@ -202,7 +215,7 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
     the tuning renders: corners 0.26 px inside at 2 m QVGA with a 1.2–1.35 exposure gain, range
     +3.6 cm). The unclipped step is recovered from the pixels: those of the band each side's
     profiles cover (its middle, ``SIDE_SPAN``) are fitted together as blurred straight edges
-    (``_fit_steps``; a Gaussian point spread stands for the optics blur and the pixel area, the
+    (``fit_steps``; a Gaussian point spread stands for the optics blur and the pixel area, the
     clipped pixels as lower bounds); the true edge crosses D + A / 2. The profiles are then
     crossed at that level as in the unclipped case."""
     outer = np.concatenate([x[5][:, -(PROFILE_SAMPLES // 4) :].ravel() for x in sides])
@@ -231,7 +244,7 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
         e0.append(float(np.nanmedian(x_half)))
     d0 = min(x[6] for x in sides) if ink is None else ink
     start = np.array([d0, 2.0 * (min(half) - d0)] + sigma0 + e0 + [0.0] * len(sides))
-    par = _fit_steps(bands, start)
+    par = fit_steps(bands, start)
     if par is None:
         return None
     level = par[0] + 0.5 * par[1]

@@ -16,6 +16,7 @@
 //! | `Bus.frame_publisher(max_frame_bytes)` | writes camera frames (`[u8]` + `FrameHeader`) | `camera_frame` |
 //! | `Bus.frame_subscriber()` | reads frames; a `Frame` is a numpy-compatible read-only view on the sample (`__array_interface__`, zero copy) | `camera_frame` |
 //! | `now_ns()` | CLOCK_MONOTONIC ns (= `time.monotonic_ns()`), the clock of every stamp | |
+//! | `fit_steps(t, u, v, counts, start, max_steps, clip_level, step_tol)` | the compiled clipped-step fit of the corner model (`stepfit`; the Python reference is `remora_vision.corners._fit_steps`) | |
 //! | `load_settings(config, scenario, namespace)` | the graph's configuration (and scenario) loaded and validated by `remora_config`, as JSON (`ValueError` naming the key on a bad file) | |
 //!
 //! Without feature `python` this crate is pure Rust (what `cargo test --workspace` builds): the
@@ -24,6 +25,9 @@
 
 pub mod convert;
 pub mod settings;
+pub mod stepfit;
 
 #[cfg(feature = "python")]
 mod python;
+#[cfg(feature = "python")]
+mod python_stepfit;
