@@ -53,13 +53,15 @@ CLIPPED_FRACTION = 0.25
 
 
 def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, passes: int = 2,
-                 fit_clipped: bool = True):
+                 fit_clipped: bool = True, reference: bool = False):
     """(corners (4, 2) in undistorted pixels (camera matrix `k`), same order as `corners_px`;
     their standard deviation per coordinate, px; whether the quiet zone was clipped and the
     crossing level came from ``_clipped_levels``), or None if an edge cannot be located (too
-    small, no contrast, a side leaving the image). `corners_px`: distorted image corners of one
-    marker (ArUco's order); `cells`: marker side in cells (data bits + 2 border bits);
-    `fit_clipped`: False crosses the plain half-way level even where the quiet zone clips. The
+    small, no contrast, a side leaving the image). `gray`: a GRAY8 (uint8) frame;
+    `corners_px`: distorted image corners of one marker (ArUco's order); `cells`: marker side in
+    cells (data bits + 2 border bits); `fit_clipped`: False crosses the plain half-way level
+    even where the quiet zone clips; `reference`: run the Python model (``_edges``) instead of
+    the compiled one (``edges``: the same corners, ``tests/test_corner_fit.py``). The
     profiles of the first pass are centred on ArUco's sides (≈ 0.2–0.4 px inside), those of the
     next passes (when a cell is under 4 px) on the sides found before. The standard deviation comes from the scatter of the
     edge points about their lines (rms r over n points, extrapolated from the middle of a side
@@ -68,13 +70,50 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
     side = min(float(np.hypot(*(c[(i + 1) % 4] - c[i]))) for i in range(4))
     if side / cells >= 4.0:
         passes = 1  # cells of 4 px and more: ArUco's offset is well within the first profiles
+    locate = _edges if reference else edges
     for _ in range(passes):
-        found = _edges(gray, c, cells, k, dist, fit_clipped)
+        found = locate(gray, c, cells, k, dist, fit_clipped)
         if found is None:
             return None
         und, sigma, clipped = found
         c = distort(und, k, dist)
     return und, sigma, clipped
+
+
+def edges(gray: np.ndarray, c: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, fit_clipped: bool = True):
+    """One pass of ``_edges`` compiled (``remora_vision._bus.edges``, the extension's
+    ``edges.rs``): the same profiles, levels, clipped-step fit, lines and corners, to rounding.
+    The extension is given the part of the frame the profiles can reach (the corners' box and
+    ``MAX_HALF_PX`` + 2 px around it)."""
+    if gray.dtype != np.uint8 or gray.ndim != 2:
+        raise ValueError(f"edges: gray must be a 2-D uint8 (GRAY8) frame, got {gray.dtype} {gray.shape}")
+    h, w = gray.shape
+    margin = int(math.ceil(MAX_HALF_PX)) + 2
+    x0, y0 = (max(0, int(math.floor(v)) - margin) for v in c.min(axis=0))
+    x1, y1 = (min(n, int(math.ceil(v)) + margin + 1) for v, n in zip(c.max(axis=0), (w, h)))
+    x1, y1 = max(x1, x0), max(y1, y0)
+    window = np.ascontiguousarray(gray[y0:y1, x0:x1])
+    lengths = [float(np.hypot(*(c[(i + 1) % 4] - c[i]))) for i in range(4)]
+    interior = _interior_ink(gray, c) if min(lengths) / cells < SMALL_CELL_PX else None
+    d = [] if dist is None else [float(x) for x in np.ravel(dist)]
+    found = _bus.edges(window.tobytes(), (x0, y0, x1 - x0, y1 - y0), (w, h), [float(x) for x in c.ravel()], float(cells),
+                       (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])), d, bool(fit_clipped),
+                       interior, EDGE_PARAMS)
+    if found is None:
+        return None
+    und, sigma, clipped = found
+    return np.asarray(und).reshape(4, 2), sigma, clipped
+
+
+def _interior_ink(gray: np.ndarray, c: np.ndarray) -> float | None:
+    """The marker interior's pixels (inside the polygon of `c`) at ``INK_QUANTILE``: its black
+    cells' level; None when the polygon holds no pixel."""
+    x0, y0 = np.floor(c.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillConvexPoly(mask, np.round(c - [x0, y0]).astype(np.int32), 1)
+    inside = gray[y0:y1, x0:x1][mask > 0]
+    return _quantile(inside.astype(np.float64), INK_QUANTILE) if inside.size else None
 
 
 def _quantile(x: np.ndarray, q: float) -> float:
@@ -254,6 +293,7 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
 
 
 def _edges(gray, c, cells, k, dist, fit_clipped: bool = True):
+    """One pass of the model (module doc), in Python: the reference of the compiled ``edges``."""
     h, w = gray.shape[:2]
     centre = c.mean(axis=0)
     sides = []
@@ -292,13 +332,9 @@ def _edges(gray, c, cells, k, dist, fit_clipped: bool = True):
     small = min(x[8] for x in sides) < SMALL_CELL_PX
     clipped = _clipped_levels(gray, sides, ink if small else None) if fit_clipped else None
     if min(x[8] for x in sides) < SMALL_CELL_PX:
-        x0, y0 = np.floor(c.min(axis=0)).astype(int)
-        x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1
-        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.fillConvexPoly(mask, np.round(c - [x0, y0]).astype(np.int32), 1)
-        inside = gray[y0:y1, x0:x1][mask > 0]
-        if inside.size:
-            ink = min(ink, _quantile(inside.astype(np.float64), INK_QUANTILE))
+        inside = _interior_ink(gray, c)
+        if inside is not None:
+            ink = min(ink, inside)
     lines = []
     for j, (a, d, n, s, o, prof, dark, light, cell) in enumerate(sides):
         if cell < SMALL_CELL_PX:
@@ -339,3 +375,12 @@ def _edges(gray, c, cells, k, dist, fit_clipped: bool = True):
             return None
         out[i] = np.linalg.solve(a_mat, [d1, d2])
     return out, sigma, clipped is not None
+
+
+#: The model's constants as the compiled ``edges`` takes them (by name; these are the values).
+EDGE_PARAMS = {
+    "side_span_from": SIDE_SPAN[0], "side_span_to": SIDE_SPAN[1], "half_cell_fraction": HALF_CELL_FRACTION,
+    "max_half_px": MAX_HALF_PX, "min_side_px": MIN_SIDE_PX, "small_cell_px": SMALL_CELL_PX,
+    "profile_samples": PROFILE_SAMPLES, "clipped_fraction": CLIPPED_FRACTION, "fit_max_steps": FIT_MAX_STEPS,
+    "clip_level": CLIP_LEVEL, "fit_step_tol": FIT_STEP_TOL,
+}

@@ -127,6 +127,9 @@ class Detector:
     decode_small: bool = True
     #: where the quiet zone clips, cross the fitted step's middle (``corners._clipped_levels``)
     fit_clipped: bool = True
+    #: locate the edges with the Python model (``corners._edges``) instead of the compiled one
+    #: (the same corners; for the tests and ``bench --reference``)
+    reference_corners: bool = False
     stats: DetectorStats = field(default_factory=DetectorStats)
 
     def __post_init__(self):
@@ -198,7 +201,7 @@ class Detector:
         quads.sort(key=lambda a: -a[0])
         for _, q in quads[:MAX_SMALL_CANDIDATES]:
             self.stats.small_candidates += 1
-            refined = edge_corners(gray, q, self._cells, self._k, self._d, fit_clipped=self.fit_clipped)
+            refined = edge_corners(gray, q, self._cells, self._k, self._d, fit_clipped=self.fit_clipped, reference=self.reference_corners)
             if refined is not None:
                 q = distort(refined[0], self._k, self._d)
             got = smallmarker.decode(gray, q, self._book, self._ids)
@@ -265,7 +268,8 @@ class Detector:
         """(undistorted corners of one marker, their σ per coordinate in px or None, clipped):
         from its edges, else ArUco's undistorted (σ then from the pose's residuals). `clipped`:
         the quiet zone saturated and the edges came from the clipped-step fit."""
-        found = edge_corners(gray, img, self._cells, self._k, self._d, fit_clipped=self.fit_clipped)
+        found = edge_corners(gray, img, self._cells, self._k, self._d, fit_clipped=self.fit_clipped,
+                             reference=self.reference_corners)
         return found if found is not None else (self._undistort(img), None, False)
 
     def _pose(self, gray, found, w: int, h: int, used_roi: bool, expected_normal) -> Detection | None:

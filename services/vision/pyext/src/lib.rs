@@ -16,7 +16,8 @@
 //! | `Bus.frame_publisher(max_frame_bytes)` | writes camera frames (`[u8]` + `FrameHeader`) | `camera_frame` |
 //! | `Bus.frame_subscriber()` | reads frames; a `Frame` is a numpy-compatible read-only view on the sample (`__array_interface__`, zero copy) | `camera_frame` |
 //! | `now_ns()` | CLOCK_MONOTONIC ns (= `time.monotonic_ns()`), the clock of every stamp | |
-//! | `fit_steps(t, u, v, counts, start, max_steps, clip_level, step_tol)` | the compiled clipped-step fit of the corner model (`stepfit`; the Python reference is `remora_vision.corners._fit_steps`) | |
+//! | `edges(gray, window, frame_size, corners, cells, camera, dist, fit_clipped, interior_ink, params)` | the compiled edge-line corner model, one pass (`edges`; the Python reference is `remora_vision.corners._edges`) | |
+//! | `fit_steps(t, u, v, counts, start, max_steps, clip_level, step_tol)` | its clipped-step fit (`stepfit`; reference `corners._fit_steps`) | |
 //! | `load_settings(config, scenario, namespace)` | the graph's configuration (and scenario) loaded and validated by `remora_config`, as JSON (`ValueError` naming the key on a bad file) | |
 //!
 //! Without feature `python` this crate is pure Rust (what `cargo test --workspace` builds): the
@@ -24,10 +25,11 @@
 //! the cross-language test uses as the Rust subscriber.
 
 pub mod convert;
+pub mod edges;
 pub mod settings;
 pub mod stepfit;
 
 #[cfg(feature = "python")]
 mod python;
 #[cfg(feature = "python")]
-mod python_stepfit;
+mod python_corners;

@@ -1038,7 +1038,8 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Frame>()?;
     m.add_function(wrap_pyfunction!(now_ns, m)?)?;
     m.add_function(wrap_pyfunction!(load_settings, m)?)?;
-    m.add_function(wrap_pyfunction!(crate::python_stepfit::fit_steps, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::python_corners::fit_steps, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::python_corners::edges, m)?)?;
     m.add("BusError", m.py().get_type::<BusError>())?;
     m.add("ClosedError", m.py().get_type::<ClosedError>())?;
     m.add("MARKER_FLAG_SUBPIXEL", remora_msgs::MARKER_FLAG_SUBPIXEL)?;
