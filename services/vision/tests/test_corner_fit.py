@@ -1,12 +1,17 @@
 """The clipped-step fit of the corner model (``corners._fit_steps``) on synthetic edge pixels
 whose true step is known: it recovers the unclipped step's middle, and its normal CDF is exact
-to the stated bound."""
+to the stated bound. The compiled model (``corners.edges``, ``corners.fit_steps``: the
+extension's ``edges.rs``, ``stepfit.rs``) against the Python one on the same pixels and on the
+tuning renders: the same parameters, the same corners."""
 
 import math
 
 import numpy as np
+import pytest
 
-from remora_vision import corners
+from remora_vision import _bus, corners, evaluate
+from remora_vision.detector import Detector
+from remora_vision.layout import Layout
 
 
 def test_phi_and_its_density_match_the_normal_distribution():
@@ -47,6 +52,10 @@ def test_the_fit_recovers_the_middle_of_a_clipped_step():
     level = par[0] + 0.5 * par[1]
     assert abs(level - 175.0) < 3.0, level
     assert np.max(np.abs(par[6:10] - edges)) < 0.05, par[6:10]
+    # AND the compiled fit gives the same parameters
+    compiled = corners.fit_steps(bands, start)
+    assert compiled is not None
+    assert np.max(np.abs(compiled - par)) < 1e-6, compiled - par
 
 
 def test_the_fit_stops_once_its_steps_vanish():
@@ -69,3 +78,78 @@ def test_a_fit_that_does_not_converge_is_a_failed_fit():
     # WHEN it is fitted with a cap of one step (it cannot converge in one)
     # THEN it is a failed fit (None), not the parameters where the cap stopped it
     assert corners._fit_steps(bands, start, 1) is None
+    assert corners.fit_steps(bands, start, 1) is None
+    # AND with the default cap both fits agree (both converge or both fail, on the same values)
+    ref, compiled = corners._fit_steps(bands, start), corners.fit_steps(bands, start)
+    assert (ref is None) == (compiled is None)
+    if ref is not None:
+        assert np.max(np.abs(compiled - ref)) < 1e-6
+
+
+def _tuning_frames(seed: int, w: int, h: int):
+    """Frames of the held-out conditions (``evaluate.held_out_cell``: noise, optics and motion
+    blur, exposure gain 0.6–1.35, background) on tuning seed `seed`: heights 0.3–3 m, tilts 0
+    and 20°, 5 frames each; (renderer, frames)."""
+    r = evaluate.Renderer(evaluate.render_params(w, h, seed, exposure_variation=0.0), Layout.single(0.15))
+    rng, p, frames = np.random.default_rng(seed), r.p, []
+    for height in (0.3, 0.75, 1.5, 2.0, 2.5, 3.0):
+        for tilt in (0.0, 20.0):
+            for _ in range(5):
+                pose = evaluate.random_pose(r, rng, height, tilt)
+                if pose is None:
+                    continue
+                p.noise_std, p.blur_sigma_px, p.ground_level = rng.uniform(1, 5), rng.uniform(0.3, 1.1), int(rng.uniform(20, 230))
+                motion = tuple(rng.uniform(-1.0, 1.0, 2) * rng.uniform(0.0, 2.0) / math.sqrt(2))
+                frames.append(r.render(pose, image_motion_px=motion, gain=rng.uniform(0.6, 1.35))[0])
+    return r, frames
+
+
+@pytest.mark.parametrize("seed,w,h", [(3, 320, 240), (21, 320, 240), (22, 640, 480)])
+def test_the_compiled_corners_are_the_python_models(seed, w, h):
+    # GIVEN tuning renders at 0.3–3 m, a share of them with the quiet zone clipped (the step fit)
+    # and the far ones with cells under 4 px (two passes, the interior's ink level)
+    renderer, frames = _tuning_frames(seed, w, h)
+    layout = Layout.single(0.15)
+    reference = Detector(renderer.calibration(), layout, reference_corners=True)
+    compiled = Detector(renderer.calibration(), layout)
+    detected = clipped = 0
+    worst = 0.0
+    for img in frames:
+        reference.reset()
+        compiled.reset()
+        # WHEN each detector locates the marker's corners
+        a, b = reference.detect(img), compiled.detect(img)
+        # THEN both detect it or neither, the same fit outcome, the same corners to 1e-4 px
+        assert (a is None) == (b is None)
+        if a is None:
+            continue
+        detected += 1
+        clipped += a.clipped
+        assert a.clipped == b.clipped
+        worst = max(worst, float(np.max(np.abs(a.marker_corners_px - b.marker_corners_px))))
+        assert np.max(np.abs(a.position_camera_m - b.position_camera_m)) < 1e-6
+    assert worst < 1e-4, worst
+    assert detected >= 50 and clipped >= 5, (detected, clipped)
+
+
+def test_the_compiled_model_refuses_what_it_cannot_read():
+    # GIVEN a frame and a marker's corners
+    gray = np.full((60, 80), 200, np.uint8)
+    c = np.array([[20.0, 20.0], [50.0, 20.0], [50.0, 50.0], [20.0, 50.0]])
+    k = np.array([[100.0, 0.0, 40.0], [0.0, 100.0, 30.0], [0.0, 0.0, 1.0]])
+    # WHEN the frame is not GRAY8 THEN ValueError, naming what it must be
+    with pytest.raises(ValueError, match="uint8"):
+        corners.edges(gray.astype(np.float32), c, 6, k, None)
+    # WHEN the pixels do not fill the window THEN ValueError naming the window
+    with pytest.raises(ValueError, match="window"):
+        _bus.edges(b"\0" * 10, (0, 0, 80, 60), (80, 60), [float(x) for x in c.ravel()], 6.0, (100.0, 0.0, 40.0, 100.0, 30.0),
+                   [], True, None, corners.EDGE_PARAMS)
+    # WHEN a constant is missing THEN ValueError naming it
+    params = dict(corners.EDGE_PARAMS)
+    del params["clip_level"]
+    with pytest.raises(ValueError, match="clip_level"):
+        _bus.edges(gray.tobytes(), (0, 0, 80, 60), (80, 60), [float(x) for x in c.ravel()], 6.0, (100.0, 0.0, 40.0, 100.0, 30.0),
+                   [], True, None, params)
+    # WHEN the frame has no edge THEN both models find none
+    assert corners.edges(gray, c, 6, k, None) is None
+    assert corners._edges(gray, c, 6, k, None) is None
