@@ -18,6 +18,14 @@ exposure gain of 1.2–1.35). When the quiet zone clips, the level crossed is in
 the unclipped step, fitted to the marker's edge pixels with the clipped ones as lower bounds
 (``_clipped_levels``); what that fit leaves (its Gaussian point spread is an approximation) is
 the line-of-sight term of the covariance (``detector.scale_covariance``).
+
+The model runs compiled: ``edges`` (one pass) calls the extension module
+(``remora_vision._bus.edges``, ``pyext/src/edges.rs`` with the fit in ``stepfit.rs``), the same
+arithmetic as the Python functions here (``_edges``, ``_clipped_levels``, ``_fit_steps``), which
+stay as its reference: ``edge_corners(..., reference=True)`` runs them, and
+``tests/test_corner_fit.py`` checks that both give the same corners on the tuning renders
+(≈ 1e-13 px apart). The constants below are the model's; the compiled one is given them
+(``EDGE_PARAMS``).
 """
 
 from __future__ import annotations
@@ -235,10 +243,9 @@ def _fit_steps(bands, start: np.ndarray, iterations: int = FIT_MAX_STEPS) -> np.
 
 
 def fit_steps(bands, start: np.ndarray, iterations: int = FIT_MAX_STEPS) -> np.ndarray | None:
-    """``_fit_steps`` compiled (``remora_vision._bus.fit_steps``, the extension's ``stepfit``):
-    the same model, steps and stopping rules, the same parameters to rounding
-    (``tests/test_corner_fit.py`` compares the two); ≈ 20× cheaper. What ``_clipped_levels``
-    calls; ``_fit_steps`` is the reference."""
+    """``_fit_steps`` compiled (``remora_vision._bus.fit_steps``, the extension's ``stepfit.rs``,
+    which the compiled ``edges`` runs): the same model, steps and stopping rules, the same
+    parameters to rounding (``tests/test_corner_fit.py`` compares the two)."""
     t, u, v = (np.concatenate([b[i] for b in bands]).astype(np.float64, copy=False) for i in range(3))
     par = _bus.fit_steps(t.tobytes(), u.tobytes(), v.tobytes(), [len(b[0]) for b in bands],
                          np.asarray(start, np.float64).tolist(), iterations, CLIP_LEVEL, FIT_STEP_TOL)
@@ -254,7 +261,7 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
     the tuning renders: corners 0.26 px inside at 2 m QVGA with a 1.2–1.35 exposure gain, range
     +3.6 cm). The unclipped step is recovered from the pixels: those of the band each side's
     profiles cover (its middle, ``SIDE_SPAN``) are fitted together as blurred straight edges
-    (``fit_steps``; a Gaussian point spread stands for the optics blur and the pixel area, the
+    (``_fit_steps``; a Gaussian point spread stands for the optics blur and the pixel area, the
     clipped pixels as lower bounds); the true edge crosses D + A / 2. The profiles are then
     crossed at that level as in the unclipped case."""
     outer = np.concatenate([x[5][:, -(PROFILE_SAMPLES // 4) :].ravel() for x in sides])
@@ -283,7 +290,7 @@ def _clipped_levels(gray: np.ndarray, sides, ink: float | None) -> list[float] |
         e0.append(float(np.nanmedian(x_half)))
     d0 = min(x[6] for x in sides) if ink is None else ink
     start = np.array([d0, 2.0 * (min(half) - d0)] + sigma0 + e0 + [0.0] * len(sides))
-    par = fit_steps(bands, start)
+    par = _fit_steps(bands, start)
     if par is None:
         return None
     level = par[0] + 0.5 * par[1]
