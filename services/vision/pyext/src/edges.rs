@@ -27,7 +27,7 @@ pub struct EdgeParams {
     pub min_side_px: f64,
     /// Cells smaller than this (px) take the marker's darkest level as their ink.
     pub small_cell_px: f64,
-    /// Samples along a profile.
+    /// Samples along a profile (at least 4: a quarter of them give each plateau's level).
     pub profile_samples: usize,
     /// The quiet zone is clipped when more than this fraction of its samples are at the clip.
     pub clipped_fraction: f64,

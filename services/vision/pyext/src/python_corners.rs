@@ -64,11 +64,11 @@ fn param(params: &Bound<'_, PyDict>, key: &str) -> PyResult<f64> {
 }
 
 fn edge_params(params: &Bound<'_, PyDict>) -> PyResult<EdgeParams> {
-    let count = |key: &str| -> PyResult<usize> {
+    let count = |key: &str, least: f64| -> PyResult<usize> {
         let x = param(params, key)?;
-        if !((2.0..=1e6).contains(&x) && x.fract() == 0.0) {
+        if !((least..=1e6).contains(&x) && x.fract() == 0.0) {
             return Err(PyValueError::new_err(format!(
-                "edges: params[{key:?}] must be a whole number in [2, 1e6] (got {x})"
+                "edges: params[{key:?}] must be a whole number in [{least}, 1e6] (got {x})"
             )));
         }
         Ok(x as usize)
@@ -82,10 +82,10 @@ fn edge_params(params: &Bound<'_, PyDict>) -> PyResult<EdgeParams> {
         max_half_px: param(params, "max_half_px")?,
         min_side_px: param(params, "min_side_px")?,
         small_cell_px: param(params, "small_cell_px")?,
-        profile_samples: count("profile_samples")?,
+        profile_samples: count("profile_samples", 4.0)?,
         clipped_fraction: param(params, "clipped_fraction")?,
         fit: FitOptions {
-            max_steps: count("fit_max_steps")?,
+            max_steps: count("fit_max_steps", 1.0)?,
             clip_level: param(params, "clip_level")?,
             step_tol: param(params, "fit_step_tol")?,
         },
