@@ -150,6 +150,11 @@ def test_the_compiled_model_refuses_what_it_cannot_read():
     with pytest.raises(ValueError, match="clip_level"):
         _bus.edges(gray.tobytes(), (0, 0, 80, 60), (80, 60), [float(x) for x in c.ravel()], 6.0, (100.0, 0.0, 40.0, 100.0, 30.0),
                    [], True, None, params)
+    # WHEN a profile would be too short to give its plateaus' levels THEN ValueError naming it
+    params = dict(corners.EDGE_PARAMS, profile_samples=3)
+    with pytest.raises(ValueError, match="profile_samples"):
+        _bus.edges(gray.tobytes(), (0, 0, 80, 60), (80, 60), [float(x) for x in c.ravel()], 6.0, (100.0, 0.0, 40.0, 100.0, 30.0),
+                   [], True, None, params)
     # WHEN the frame has no edge THEN both models find none
     assert corners.edges(gray, c, 6, k, None) is None
     assert corners._edges(gray, c, 6, k, None) is None

@@ -434,6 +434,7 @@ mod tests {
 
     #[test]
     fn linspace_ends_exactly_on_its_bounds() {
+        // GIVEN numpy's linspace rule WHEN 7 points span 0.18..0.82 THEN both ends are exact
         let x = linspace(0.18, 0.82, 7);
         assert_eq!((x[0], x[6]), (0.18, 0.82));
         assert!((x[3] - 0.5).abs() < 1e-15);
@@ -441,6 +442,7 @@ mod tests {
 
     #[test]
     fn a_crossing_is_found_only_when_single() {
+        // GIVEN profiles rising once, twice and never WHEN crossed THEN only the first has one
         let o = [0.0, 1.0, 2.0, 3.0];
         assert_eq!(crossing(&[-1.0, -0.5, 0.5, 1.0], &o), Some(1.5));
         assert_eq!(crossing(&[-1.0, 1.0, -1.0, 1.0], &o), None);

@@ -312,6 +312,7 @@ mod tests {
 
     #[test]
     fn mismatched_inputs_are_refused() {
+        // GIVEN pixels and a start WHEN a length does not match THEN an error naming what
         let (t, u, v, counts) = bands(30.0, 170.0, 0.9, &[0.0; 4], 1.0);
         let start = vec![0.0; 14];
         let err = fit_steps(&t[1..], &u, &v, &counts, &start, &OPTS).unwrap_err();
