@@ -140,6 +140,15 @@ pub struct CarrierEstimate {
     pub velocity_std_m_s: Vec3,
     /// Track status.
     pub status: EstimatorStatus,
+    /// The manoeuvre detector's fading average of the measurements' NIS, ε̄ (dimensionless,
+    /// ≥ 0; χ²(3) mean 3 on a quiet Carrier; [`crate::manoeuvre`]). NaN without a track.
+    pub manoeuvre_nis: f64,
+    /// The detector's bias statistic β of the whitened innovations' fading mean
+    /// (dimensionless, ≥ 0; χ²(3) on a quiet Carrier). NaN without a track.
+    pub manoeuvre_bias: f64,
+    /// The detector declares the Carrier manoeuvring (ε̄ above `nis_threshold`, detector
+    /// enabled): its last measurements disagreed with the motion model. False without a track.
+    pub manoeuvring: bool,
     /// `now` − capture time of the last accepted measurement (s, ≥ 0). Infinite if none.
     pub age_s: f64,
     /// Capture time of the last accepted measurement (s): the `origin` of this estimate in the
@@ -428,12 +437,13 @@ impl<F: TrackFilter> Estimator<F> {
         };
         // The manoeuvre detector reads the innovation against the nominal prediction; while it
         // fires, the prediction carries the manoeuvre noise too.
-        let Some(nominal_nis) = self.filter.nis(&predicted, &measurement) else {
+        let Some(u) = self.filter.whitened_innovation(&predicted, &measurement) else {
             return Err(Rejection::NonFinite);
         };
+        let nominal_nis = u.norm_squared();
         let mp = &self.params.manoeuvre;
         let mut manoeuvre = track.manoeuvre;
-        manoeuvre.observe(mp, nominal_nis, dt_s);
+        manoeuvre.observe_innovation(mp, u.into(), dt_s);
         if let Some(t) = self.track.as_mut() {
             t.manoeuvre = manoeuvre;
         }
@@ -481,6 +491,9 @@ impl<F: TrackFilter> Estimator<F> {
             position_std_m: Vec3::repeat(f64::INFINITY),
             velocity_std_m_s: Vec3::repeat(f64::INFINITY),
             status: EstimatorStatus::Initializing,
+            manoeuvre_nis: f64::NAN,
+            manoeuvre_bias: f64::NAN,
+            manoeuvring: false,
             age_s: f64::INFINITY,
             last_capture_s: self.track.as_ref().map(|t| t.t_s),
             accepted: self.accepted,
@@ -499,6 +512,9 @@ impl<F: TrackFilter> Estimator<F> {
         let ahead_s = (now_s - track.t_s).max(0.0);
         let mut predicted = self.filter.predict(&track.state, ahead_s);
         let mp = &self.params.manoeuvre;
+        e.manoeuvre_nis = track.manoeuvre.average();
+        e.manoeuvre_bias = track.manoeuvre.bias_statistic();
+        e.manoeuvring = track.manoeuvre.manoeuvring(mp);
         // The published σ: the manoeuvre noise while the detector fires, else the noise of a
         // manoeuvre that may have started unseen since the last measurement.
         let psd = if track.manoeuvre.manoeuvring(mp) {

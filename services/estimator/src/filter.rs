@@ -64,6 +64,11 @@ pub trait TrackFilter {
     /// the gate; None if S is not positive definite.
     fn nis(&self, s: &Self::State, m: &PositionMeasurement) -> Option<f64>;
 
+    /// The whitened innovation L⁻¹ z of `m` against the (combined) prediction `s`, with
+    /// S = L Lᵀ (Cholesky): N(0, I) for a consistent filter, its squared norm the NIS (the
+    /// manoeuvre detector's bias statistic); None if S is not positive definite.
+    fn whitened_innovation(&self, s: &Self::State, m: &PositionMeasurement) -> Option<Vec3>;
+
     /// The state after fusing `m`; None if the result is not finite.
     fn update(&self, s: &Self::State, m: &PositionMeasurement) -> Option<Self::State>;
 
@@ -133,6 +138,13 @@ fn gaussian_nis<const N: usize>(g: &Gaussian<N>, m: &PositionMeasurement) -> Opt
     nis.is_finite().then_some(nis)
 }
 
+/// L⁻¹ z of one Gaussian (S = L Lᵀ).
+fn gaussian_whitened<const N: usize>(g: &Gaussian<N>, m: &PositionMeasurement) -> Option<Vec3> {
+    let (z, chol) = innovation(g, m)?;
+    let u = chol.l_dirty().solve_lower_triangular(&z)?;
+    u.iter().all(|v| v.is_finite()).then_some(u)
+}
+
 /// Kalman update of one Gaussian (Joseph form, symmetrised); also returns NIS and ln det S.
 fn gaussian_update<const N: usize>(
     g: &Gaussian<N>,
@@ -191,6 +203,10 @@ impl<M: MotionModel<N>, const N: usize> TrackFilter for Kalman<M, N> {
 
     fn nis(&self, s: &Gaussian<N>, m: &PositionMeasurement) -> Option<f64> {
         gaussian_nis(s, m)
+    }
+
+    fn whitened_innovation(&self, s: &Gaussian<N>, m: &PositionMeasurement) -> Option<Vec3> {
+        gaussian_whitened(s, m)
     }
 
     fn update(&self, s: &Gaussian<N>, m: &PositionMeasurement) -> Option<Gaussian<N>> {
@@ -310,6 +326,10 @@ impl<A: MotionModel<N>, B: MotionModel<N>, const N: usize> TrackFilter for Imm<A
 
     fn nis(&self, s: &ImmState<N>, m: &PositionMeasurement) -> Option<f64> {
         gaussian_nis(&s.combined(), m)
+    }
+
+    fn whitened_innovation(&self, s: &ImmState<N>, m: &PositionMeasurement) -> Option<Vec3> {
+        gaussian_whitened(&s.combined(), m)
     }
 
     fn update(&self, s: &ImmState<N>, m: &PositionMeasurement) -> Option<ImmState<N>> {

@@ -14,6 +14,14 @@
 //! manoeuvre; as it does, the nominal innovations shrink and ε̄ decays below the threshold.
 //! (Bar-Shalom, Li, Kirubarajan, *Estimation with Applications to Tracking and Navigation*,
 //! §11.2: manoeuvre detection and noise level switching.)
+//!
+//! A second statistic reads the direction of the innovations: the fading mean ū of the
+//! whitened innovations u = L⁻¹ z (S = L Lᵀ, so u is N(0, I) for a consistent filter), with the
+//! same weights, and its variance v under that hypothesis, v ← (1 − w)² v + w², exact for any
+//! sequence of intervals. β = ‖ū‖² / v is then χ²(3). A corner makes small innovations that
+//! all point the same way: the NIS average hardly moves (the filter's R is pessimistic), but
+//! β rises past `bias_threshold` within a few measurements. The Carrier is declared
+//! manoeuvring while either statistic is above its threshold.
 
 use remora_core::check::Checker;
 use serde::{Deserialize, Serialize};
@@ -47,6 +55,10 @@ pub struct ManoeuvreParams {
     /// envelope", 100 runs: 1.0 ends too many blind descents, hover wind 0.74 landed; 0.1
     /// leaves 9–15 crashes in the climbing corners; 0.3 none).
     pub unseen_accel_psd_m2_s3: f64,
+    /// β (χ²(3)-distributed for a consistent filter) above which the innovations' fading mean
+    /// declares a manoeuvre, dimensionless, ≥ 0 (0: this statistic off). Default 16.3, the
+    /// χ²(3) 0.999 quantile.
+    pub bias_threshold: f64,
 }
 
 impl Default for ManoeuvreParams {
@@ -58,6 +70,7 @@ impl Default for ManoeuvreParams {
             nis_cap: 20.0,
             accel_psd_m2_s3: 1.0,
             unseen_accel_psd_m2_s3: 0.3,
+            bias_threshold: 16.3,
         }
     }
 }
@@ -75,6 +88,7 @@ impl ManoeuvreParams {
             0.0,
             1e3,
         );
+        c.in_range("bias_threshold", self.bias_threshold, 0.0, 1e6);
         if self.nis_cap.is_finite()
             && self.nis_threshold.is_finite()
             && self.nis_cap < self.nis_threshold
@@ -90,11 +104,17 @@ impl ManoeuvreParams {
     }
 }
 
-/// The detector's state: the fading NIS average.
+/// The detector's state: the fading NIS average and the fading mean of the whitened
+/// innovations.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ManoeuvreDetector {
     /// ε̄ (dimensionless); starts at the χ²(3) mean.
     average: f64,
+    /// ū, the fading mean of the whitened innovations (dimensionless).
+    bias: [f64; 3],
+    /// The variance of each component of ū for a consistent filter (dimensionless); 0 before
+    /// the first innovation.
+    bias_var: f64,
 }
 
 /// The mean NIS of a consistent filter with a 3-D measurement.
@@ -104,6 +124,8 @@ impl Default for ManoeuvreDetector {
     fn default() -> Self {
         Self {
             average: CONSISTENT_NIS,
+            bias: [0.0; 3],
+            bias_var: 0.0,
         }
     }
 }
@@ -114,9 +136,43 @@ impl ManoeuvreDetector {
         self.average
     }
 
-    /// Whether the Carrier is declared manoeuvring (always false when disabled).
+    /// β = ‖ū‖² / v (dimensionless, χ²(3) for a consistent filter); 0 before the first
+    /// innovation.
+    pub fn bias_statistic(&self) -> f64 {
+        if self.bias_var > 0.0 {
+            self.bias.iter().map(|b| b * b).sum::<f64>() / self.bias_var
+        } else {
+            0.0
+        }
+    }
+
+    /// Whether the Carrier is declared manoeuvring: ε̄ above `nis_threshold` or β above
+    /// `bias_threshold` (> 0); always false when disabled.
     pub fn manoeuvring(&self, p: &ManoeuvreParams) -> bool {
-        p.enabled && self.average > p.nis_threshold
+        p.enabled
+            && (self.average > p.nis_threshold
+                || p.bias_threshold > 0.0 && self.bias_statistic() > p.bias_threshold)
+    }
+
+    /// Takes one whitened innovation `u` = L⁻¹ z (its squared norm the NIS), taken `dt_s` ≥ 0
+    /// after the previous one: both statistics. A non-finite `u` counts as the NIS cap and
+    /// leaves ū unchanged; `u` is scaled down to the norm √nis_cap (one outlier's weight).
+    pub fn observe_innovation(&mut self, p: &ManoeuvreParams, u: [f64; 3], dt_s: f64) {
+        let nis: f64 = u.iter().map(|c| c * c).sum();
+        self.observe(p, nis, dt_s);
+        if !nis.is_finite() {
+            return;
+        }
+        let scale = if nis > p.nis_cap {
+            (p.nis_cap / nis).sqrt()
+        } else {
+            1.0
+        };
+        let w = 1.0 - (-dt_s.max(0.0) / p.nis_time_constant_s).exp();
+        for (b, c) in self.bias.iter_mut().zip(u) {
+            *b += w * (scale * c - *b);
+        }
+        self.bias_var = (1.0 - w).powi(2) * self.bias_var + w * w;
     }
 
     /// Takes the NIS of one measurement taken `dt_s` ≥ 0 after the previous one. A non-finite

@@ -110,6 +110,11 @@ pub fn gamma(p: &GuidanceParams, mode: Mode, h_s: f64, e_p: &Vec3) -> (Vec3, Mat
     (Vec3::new(planar.x, planar.y, g3), j)
 }
 
+/// Height above the manoeuvre pause height (m) within which a manoeuvring Carrier still keeps
+/// synchronize from entering approach: the synchronize law holds the Follower at the pause
+/// height only to within its noise.
+pub const PAUSE_TOLERANCE_M: f64 = 0.05;
+
 /// The position layer with its hybrid logic. State: q, h_s, the switch count, the hold flag and
 /// the last finite height above the deck.
 #[derive(Debug, Clone)]
@@ -171,19 +176,23 @@ impl Guidance {
             carrier_position_enu,
             carrier_velocity_enu,
             0.0,
+            false,
         )
     }
 
     /// One step: transitions of the automaton on the current e_p (at most one per step), then
     /// the law of the resulting mode. Positions in m, velocity in m/s, all ENU;
     /// `deck_horizontal_std_m`: the larger horizontal standard deviation of the estimated deck
-    /// position, m (the land commit, [`GuidanceParams::commit_radius_m`]; NaN refuses it).
+    /// position, m (the land commit, [`GuidanceParams::commit_radius_m`]; NaN refuses it);
+    /// `carrier_manoeuvring`: the estimator declares the Carrier manoeuvring (the pause,
+    /// [`GuidanceParams::manoeuvre_pause_height_m`]).
     pub fn update_with_uncertainty(
         &mut self,
         follower_position_enu: Vec3,
         carrier_position_enu: Vec3,
         carrier_velocity_enu: Vec3,
         deck_horizontal_std_m: f64,
+        carrier_manoeuvring: bool,
     ) -> GuidanceOutput {
         let e_p = follower_position_enu - carrier_position_enu;
         let finite = e_p
@@ -193,7 +202,7 @@ impl Guidance {
         if !finite {
             return self.neutral_output();
         }
-        self.transition(&e_p, deck_horizontal_std_m);
+        self.transition(&e_p, deck_horizontal_std_m, carrier_manoeuvring);
         self.last_height_m = Some(e_p.z);
         let (g, j) = gamma(&self.params, self.mode, self.sync_height_m, &e_p);
         GuidanceOutput {
@@ -263,20 +272,35 @@ impl Guidance {
         r_m + 3.0 * std_m <= self.params.commit_radius_m
     }
 
-    fn transition(&mut self, e_p: &Vec3, std_m: f64) {
-        let p = &self.params;
+    /// Whether the manoeuvre pause forbids descending further at `height_m` above the deck:
+    /// the Carrier manoeuvring, the pause enabled and the Follower at or below its height
+    /// (within [`PAUSE_TOLERANCE_M`] above it, where synchronize holds it).
+    pub fn paused(&self, height_m: f64, carrier_manoeuvring: bool) -> bool {
+        let h_p = self.params.manoeuvre_pause_height_m;
+        carrier_manoeuvring && h_p > 0.0 && height_m <= h_p + PAUSE_TOLERANCE_M
+    }
+
+    fn transition(&mut self, e_p: &Vec3, std_m: f64, manoeuvring: bool) {
         let r = e_p.x.hypot(e_p.y);
         let height = e_p.z;
+        let paused = self.paused(height, manoeuvring);
+        let p = &self.params;
         match self.mode {
             Mode::Synchronize => {
-                if !self.held && r <= p.r_m && height > 0.0 {
+                if !self.held && r <= p.r_m && height > 0.0 && !paused {
                     self.mode = Mode::Approach;
                     self.mode_switches += 1;
                 }
             }
             Mode::Approach => {
                 let below = height <= p.h_a;
-                if r >= p.r_t || (below && !self.commits(r, std_m)) {
+                if paused && height < p.manoeuvre_pause_height_m {
+                    // The manoeuvre pause: back to synchronize at the pause height (a climb
+                    // when below it), approach again once the Carrier is quiet.
+                    self.sync_height_m = p.manoeuvre_pause_height_m;
+                    self.mode = Mode::Synchronize;
+                    self.mode_switches += 1;
+                } else if r >= p.r_t || (below && !self.commits(r, std_m)) {
                     // Remark 2 (as in the experiments): hold the height reached, within
                     // [floor, h_s0] — never lower than the floor, never higher than the start.
                     self.sync_height_m = height.clamp(p.h_s_floor, p.h_s0);
@@ -462,17 +486,17 @@ mod tests {
         let p = GuidanceParams::default();
         let (xt, vt) = deck();
         let mut g = Guidance::new(p.clone());
-        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03);
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03, false);
         assert_eq!(g.mode(), Mode::Approach);
         // GIVEN below h_a, 2 cm off the axis: r + 3σ = 0.02 + 0.36 > 0.35 m
-        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12);
+        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12, false);
         // THEN no disarm: back to synchronize, climbing to the floor
         assert_eq!(out.mode, Mode::Synchronize);
         assert_eq!(out.sync_height_m, p.h_s_floor);
         assert!(out.velocity_cmd_enu.z > 0.0);
         // WHEN the marker is seen again (σ = 0.03 m: 0.02 + 0.09 ≤ 0.35) THEN it lands
-        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03);
-        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03);
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03, false);
+        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03, false);
         assert_eq!(out.mode, Mode::Land);
         // An unknown uncertainty never commits.
         assert!(!g.commits(0.0, f64::NAN) && !g.commits(0.0, f64::INFINITY));

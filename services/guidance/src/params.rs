@@ -72,6 +72,17 @@ pub struct GuidanceParams {
     /// Bound of the planar speed of the rendezvous correction relative to the Carrier, m/s,
     /// in (0, 10] (the Carrier's own velocity is added). Default 1.5.
     pub rendezvous_speed_m_s: f64,
+    /// Manoeuvre pause height above the deck, m (not in the paper): while the estimator
+    /// declares the Carrier manoeuvring (`CarrierEstimate::manoeuvring`), the landing's final
+    /// low stretch is not started, and is paused: approach below this height falls back to
+    /// synchronize at it (climbing at most v_s) and synchronize does not enter approach at or
+    /// below it until the Carrier is quiet again. The final stretch then starts just after a
+    /// manoeuvre, on an estimate that has caught up with it. 0 disables the pause; otherwise in
+    /// [h_s_floor, h_s0]. Default 0.5 m = the default h_s_floor: the 15 cm marker stays in the
+    /// QVGA image there with the Follower tilted or off the axis (README "Landing envelope":
+    /// the climbing corners land 0.00 without the pause, a leg of 3.1 s being shorter than
+    /// the last metre of the landing). The paper preset: 0.
+    pub manoeuvre_pause_height_m: f64,
 }
 
 impl Default for GuidanceParams {
@@ -81,6 +92,7 @@ impl Default for GuidanceParams {
             r_m: 0.05,
             r_t: 0.08,
             h_s_floor: 0.5,
+            manoeuvre_pause_height_m: 0.5,
             ..Self::paper()
         }
     }
@@ -105,6 +117,7 @@ impl GuidanceParams {
             rate_hz: 50.0,
             rendezvous_height_m: 4.0,
             rendezvous_speed_m_s: 1.5,
+            manoeuvre_pause_height_m: 0.0,
         }
     }
 
@@ -138,6 +151,18 @@ impl GuidanceParams {
             0.0
         };
         c.in_range("rendezvous_height_m", self.rendezvous_height_m, lo, 50.0);
+        let pause = self.manoeuvre_pause_height_m;
+        let pause_ok = pause == 0.0
+            || (pause.is_finite() && pause >= self.h_s_floor && pause <= self.h_s0);
+        if !pause_ok {
+            c.fail(
+                "manoeuvre_pause_height_m",
+                format!(
+                    "must be 0 (off) or in [h_s_floor, h_s0] = [{}, {}] m (got {pause})",
+                    self.h_s_floor, self.h_s0
+                ),
+            );
+        }
         let floor_ok = matches!(
             self.h_s_floor.partial_cmp(&self.h_s0),
             Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
@@ -180,6 +205,7 @@ mod tests {
             heading_enu_rad: f64::NAN,
             rendezvous_height_m: 1.0,
             rendezvous_speed_m_s: 0.0,
+            manoeuvre_pause_height_m: 0.2,
             ..GuidanceParams::default()
         };
         let mut c = Checker::new();
@@ -194,10 +220,21 @@ mod tests {
             "guidance.heading_enu_rad",
             "guidance.rendezvous_height_m",
             "guidance.rendezvous_speed_m_s",
+            "guidance.manoeuvre_pause_height_m",
         ] {
             assert!(keys.contains(&k), "{k} missing from {keys:?}");
         }
         assert!(!keys.contains(&"guidance.k3"));
+        // 0 is off; NaN and a height above h_s0 are refused too
+        for (pause, ok) in [(0.0, true), (0.5, true), (1.5, true), (1.6, false), (f64::NAN, false)] {
+            let p = GuidanceParams {
+                manoeuvre_pause_height_m: pause,
+                ..GuidanceParams::default()
+            };
+            let mut c = Checker::new();
+            p.validate(&mut c);
+            assert_eq!(c.finish().is_ok(), ok, "{pause}");
+        }
     }
 
     #[test]

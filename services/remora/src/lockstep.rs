@@ -142,6 +142,16 @@ pub struct Trace {
     /// The CarrierEstimate status name ("initializing", "tracking", "coasting", "lost",
     /// "telemetry"; "none" before the first).
     pub estimate_status: Vec<&'static str>,
+    /// The estimate's manoeuvre NIS average ε̄ (`CarrierEstimate::manoeuvre_nis`,
+    /// dimensionless; NaN before the first estimate).
+    pub estimate_manoeuvre_nis: Vec<f64>,
+    /// The estimate's manoeuvre bias statistic β (`CarrierEstimate::manoeuvre_bias`).
+    pub estimate_manoeuvre_bias: Vec<f64>,
+    /// The estimate declares the Carrier manoeuvring (`CarrierEstimate::manoeuvring`).
+    pub estimate_manoeuvring: Vec<bool>,
+    /// The guidance mode of the last reference, the paper's q (0 synchronize, 1 approach,
+    /// 2 land; 255 before the first).
+    pub guidance_mode: Vec<u8>,
     /// The supervisor's phase, `Phase`'s name in snake_case.
     pub phase: Vec<String>,
     /// Telemetry fixes: [validity t, x, y, z] as reported.
@@ -554,6 +564,14 @@ fn run_inner(
             tr.estimate_m
                 .push(e.map_or([f64::NAN; 3], |e| e.position_enu_m));
             tr.estimate_status.push(status_name(e.as_ref()));
+            tr.estimate_manoeuvre_nis
+                .push(e.map_or(f64::NAN, |e| e.manoeuvre_nis));
+            tr.estimate_manoeuvre_bias
+                .push(e.map_or(f64::NAN, |e| e.manoeuvre_bias));
+            tr.estimate_manoeuvring
+                .push(e.is_some_and(|e| e.is_manoeuvring()));
+            tr.guidance_mode
+                .push(g.c_reference.map_or(u8::MAX, |r| r.mode));
             tr.phase
                 .push(snake(&format!("{:?}", g.supervisor.policy().phase())));
         }

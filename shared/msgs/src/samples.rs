@@ -332,10 +332,24 @@ pub struct CarrierEstimate {
     pub accepted: u64,
     /// Measurements rejected (gating, invalid, late) since the estimator started.
     pub rejected: u64,
+    /// The manoeuvre detector's fading average of the marker measurements' normalised
+    /// innovations squared, ε̄ (dimensionless, ≥ 0; mean 3 for a Carrier the motion model
+    /// predicts, as χ²(3)); 0 without a marker track (initializing, telemetry).
+    pub manoeuvre_nis: f64,
+    /// The manoeuvre detector's bias statistic β = ‖ū‖² / v of the fading mean ū of the
+    /// whitened innovations (dimensionless, ≥ 0; χ²(3)-distributed for a Carrier the motion
+    /// model predicts); 0 without a marker track.
+    pub manoeuvre_bias: f64,
     /// [`CarrierStatus`] as u8: 0 initializing, 1 tracking, 2 coasting, 3 lost, 4 telemetry.
     pub status: u8,
+    /// 1 while the estimator's manoeuvre detector declares the Carrier manoeuvring
+    /// (`manoeuvre_nis` above `estimator.manoeuvre.nis_threshold`), else 0: its last
+    /// measurements disagreed with the motion model (a corner, a brake, a climb), so the
+    /// prediction is less trustworthy than its σ alone says. Guidance does not start (and
+    /// pauses) the final low stretch of the landing meanwhile.
+    pub manoeuvring: u8,
     /// Explicit padding to the 8-byte alignment; write 0.
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 impl_message!(
     CarrierEstimate,
@@ -366,9 +380,24 @@ impl CarrierEstimate {
             last_measurement_age_s,
             accepted,
             rejected,
+            manoeuvre_nis: 0.0,
+            manoeuvre_bias: 0.0,
             status: status.into(),
-            reserved: [0; 7],
+            manoeuvring: 0,
+            reserved: [0; 6],
         }
+    }
+    /// The same estimate with the manoeuvre detector's state: ε̄ `nis` and β `bias`
+    /// (dimensionless, ≥ 0) and whether it declares a manoeuvre.
+    pub fn with_manoeuvre(mut self, nis: f64, bias: f64, manoeuvring: bool) -> Self {
+        self.manoeuvre_nis = nis;
+        self.manoeuvre_bias = bias;
+        self.manoeuvring = manoeuvring.into();
+        self
+    }
+    /// Whether the estimator declares the Carrier manoeuvring (`manoeuvring != 0`).
+    pub fn is_manoeuvring(&self) -> bool {
+        self.manoeuvring != 0
     }
     /// Deck centre, ENU, m.
     pub fn position(&self) -> Vec3 {
@@ -396,6 +425,9 @@ impl CarrierEstimate {
         all_non_negative("position_std_m", &self.position_std_m)?;
         all_non_negative("velocity_std_m_s", &self.velocity_std_m_s)?;
         non_negative("last_measurement_age_s", self.last_measurement_age_s)?;
+        non_negative("manoeuvre_nis", self.manoeuvre_nis)?;
+        non_negative("manoeuvre_bias", self.manoeuvre_bias)?;
+        boolean("manoeuvring", self.manoeuvring)?;
         CarrierStatus::try_from(self.status).map(|_| ())
     }
 }

@@ -45,7 +45,7 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         detected: u8,
         reserved: [u8; 7],
     });
-    assert_layout!(CarrierEstimate, size = 160, {
+    assert_layout!(CarrierEstimate, size = 176, {
         header: Header,
         position_enu_m: [f64; 3],
         velocity_enu_m_s: [f64; 3],
@@ -54,8 +54,11 @@ fn layouts_are_pinned_and_have_no_implicit_padding() {
         last_measurement_age_s: f64,
         accepted: u64,
         rejected: u64,
+        manoeuvre_nis: f64,
+        manoeuvre_bias: f64,
         status: u8,
-        reserved: [u8; 7],
+        manoeuvring: u8,
+        reserved: [u8; 6],
     });
     assert_layout!(CarrierTelemetry, size = 88, {
         header: Header,
@@ -248,6 +251,7 @@ fn estimate() -> CarrierEstimate {
         100,
         3,
     )
+    .with_manoeuvre(7.5, 20.0, true)
 }
 
 fn jac() -> Mat3 {
@@ -362,7 +366,7 @@ fn validate_rejects_nan_and_inf_in_every_float_group() {
         corners_px[5], roi_px[2]);
     rejects_nonfinite!(estimate() =>
         position_enu_m[0], velocity_enu_m_s[0], position_std_m[0], velocity_std_m_s[2],
-        last_measurement_age_s);
+        last_measurement_age_s, manoeuvre_nis, manoeuvre_bias);
     rejects_nonfinite!(reference() =>
         velocity_ref_enu_m_s[0], gamma_enu_m_s[1], jacobian[8], carrier_velocity_enu_m_s[2],
         position_error_enu_m[0], hold_height_m);
@@ -510,7 +514,8 @@ fn marker_covariance_must_be_symmetric_positive_semi_definite() {
         })
     ));
     out_of_range!(t => source_system_id = 0);
-    out_of_range!(estimate() => position_std_m[1] = -0.01);
+    out_of_range!(estimate() => position_std_m[1] = -0.01, manoeuvre_nis = -1.0, manoeuvre_bias = -1.0,
+        manoeuvring = 2);
     out_of_range!(reference() => mode = 3, hold_height_m = -1.0);
     out_of_range!(command() => mode = 9, thrust_specific_m_s2 = -0.1);
     out_of_range!(supervisor() => state = 6, abort = 2, safe_height_m = 0.0);
@@ -563,6 +568,8 @@ fn accessors_round_trip_constructors() {
     assert_vec_eq(&e.velocity(), &Vec3::new(2.0, 0.5, 0.0));
     assert_vec_eq(&e.position_std(), &Vec3::new(0.05, 0.05, 0.1));
     assert_vec_eq(&e.velocity_std(), &Vec3::new(0.1, 0.1, 0.2));
+    assert!(e.is_manoeuvring() && e.manoeuvre_nis == 7.5);
+    assert!(!e.with_manoeuvre(2.0, 1.0, false).is_manoeuvring());
 
     let r = reference();
     assert_eq!(r.mode(), Some(GuidanceMode::Approach));

@@ -202,7 +202,9 @@ impl EstimatorService {
             .chain(e.position_std_m.iter())
             .chain(e.velocity_std_m_s.iter())
             .all(|v| v.is_finite())
-            && e.age_s.is_finite();
+            && e.age_s.is_finite()
+            && e.manoeuvre_nis.is_finite()
+            && e.manoeuvre_bias.is_finite();
         if !finite {
             return None;
         }
@@ -216,6 +218,11 @@ impl EstimatorService {
             e.age_s.max(0.0),
             e.accepted,
             e.rejected + input_rejections,
+        )
+        .with_manoeuvre(
+            e.manoeuvre_nis.max(0.0),
+            e.manoeuvre_bias.max(0.0),
+            e.manoeuvring,
         );
         msg.validate().ok().map(|()| msg)
     }

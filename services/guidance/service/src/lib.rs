@@ -337,7 +337,7 @@ impl GuidanceService {
                 let std = e.position_std_m[0].max(e.position_std_m[1]);
                 let out = self
                     .guidance
-                    .update_with_uncertainty(f.position(), x_t, v_t, std);
+                    .update_with_uncertainty(f.position(), x_t, v_t, std, e.is_manoeuvring());
                 // A non-finite input gives the law's neutral output: publish nothing then.
                 out.valid
                     .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
