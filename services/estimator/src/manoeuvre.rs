@@ -70,7 +70,7 @@ impl Default for ManoeuvreParams {
             nis_cap: 20.0,
             accel_psd_m2_s3: 1.0,
             unseen_accel_psd_m2_s3: 0.3,
-            bias_threshold: 16.3,
+            bias_threshold: 8.0,
         }
     }
 }

@@ -125,6 +125,8 @@ pub struct Guidance {
     mode_switches: u32,
     held: bool,
     last_height_m: Option<f64>,
+    /// In approach below the manoeuvre pause height, started there when allowed.
+    final_stretch: bool,
 }
 
 impl Guidance {
@@ -139,6 +141,7 @@ impl Guidance {
             mode_switches: 0,
             held: false,
             last_height_m: None,
+            final_stretch: false,
         }
     }
 
@@ -176,7 +179,7 @@ impl Guidance {
             carrier_position_enu,
             carrier_velocity_enu,
             0.0,
-            false,
+            f64::INFINITY,
         )
     }
 
@@ -184,15 +187,15 @@ impl Guidance {
     /// the law of the resulting mode. Positions in m, velocity in m/s, all ENU;
     /// `deck_horizontal_std_m`: the larger horizontal standard deviation of the estimated deck
     /// position, m (the land commit, [`GuidanceParams::commit_radius_m`]; NaN refuses it);
-    /// `carrier_manoeuvring`: the estimator declares the Carrier manoeuvring (the pause,
-    /// [`GuidanceParams::manoeuvre_pause_height_m`]).
+    /// `since_manoeuvre_s`: s since the estimator last declared the Carrier manoeuvring, 0
+    /// while it does, infinite if never (the pause, [`GuidanceParams::manoeuvre_pause_height_m`]).
     pub fn update_with_uncertainty(
         &mut self,
         follower_position_enu: Vec3,
         carrier_position_enu: Vec3,
         carrier_velocity_enu: Vec3,
         deck_horizontal_std_m: f64,
-        carrier_manoeuvring: bool,
+        since_manoeuvre_s: f64,
     ) -> GuidanceOutput {
         let e_p = follower_position_enu - carrier_position_enu;
         let finite = e_p
@@ -202,7 +205,7 @@ impl Guidance {
         if !finite {
             return self.neutral_output();
         }
-        self.transition(&e_p, deck_horizontal_std_m, carrier_manoeuvring);
+        self.transition(&e_p, deck_horizontal_std_m, since_manoeuvre_s);
         self.last_height_m = Some(e_p.z);
         let (g, j) = gamma(&self.params, self.mode, self.sync_height_m, &e_p);
         GuidanceOutput {
@@ -272,35 +275,59 @@ impl Guidance {
         r_m + 3.0 * std_m <= self.params.commit_radius_m
     }
 
-    /// Whether the manoeuvre pause forbids descending further at `height_m` above the deck:
-    /// the Carrier manoeuvring, the pause enabled and the Follower at or below its height
-    /// (within [`PAUSE_TOLERANCE_M`] above it, where synchronize holds it).
-    pub fn paused(&self, height_m: f64, carrier_manoeuvring: bool) -> bool {
-        let h_p = self.params.manoeuvre_pause_height_m;
-        carrier_manoeuvring && h_p > 0.0 && height_m <= h_p + PAUSE_TOLERANCE_M
+    /// Whether the final low stretch (below the pause height) may start, `since_manoeuvre_s`
+    /// after the Carrier was last declared manoeuvring (0: it is; ∞: never): the pause off, or
+    /// the Carrier quiet for at least `manoeuvre_memory_s` (it does not manoeuvre), or just
+    /// quiet again, within `manoeuvre_window_s` of its last manoeuvre (the quiet segment has
+    /// only begun, so the stretch ends before the next manoeuvre of a Carrier that manoeuvres
+    /// every few seconds).
+    pub fn final_stretch_allowed(&self, since_manoeuvre_s: f64) -> bool {
+        let p = &self.params;
+        p.manoeuvre_pause_height_m == 0.0
+            || since_manoeuvre_s >= p.manoeuvre_memory_s
+            || since_manoeuvre_s > 0.0 && since_manoeuvre_s <= p.manoeuvre_window_s
     }
 
-    fn transition(&mut self, e_p: &Vec3, std_m: f64, manoeuvring: bool) {
+    /// Whether the Follower is in the final low stretch: in approach, started below the pause
+    /// height.
+    pub fn in_final_stretch(&self) -> bool {
+        self.final_stretch
+    }
+
+    fn transition(&mut self, e_p: &Vec3, std_m: f64, since_manoeuvre_s: f64) {
         let r = e_p.x.hypot(e_p.y);
         let height = e_p.z;
-        let paused = self.paused(height, manoeuvring);
+        let allowed = self.final_stretch_allowed(since_manoeuvre_s);
+        // NaN (unknown) counts as manoeuvring
+        let manoeuvring = since_manoeuvre_s.is_nan() || since_manoeuvre_s <= 0.0;
         let p = &self.params;
+        let h_p = p.manoeuvre_pause_height_m;
+        let low = h_p > 0.0 && height <= h_p + PAUSE_TOLERANCE_M;
         match self.mode {
             Mode::Synchronize => {
-                if !self.held && r <= p.r_m && height > 0.0 && !paused {
+                if !self.held && r <= p.r_m && height > 0.0 && (!low || allowed) {
                     self.mode = Mode::Approach;
                     self.mode_switches += 1;
+                    self.final_stretch = low;
                 }
             }
             Mode::Approach => {
                 let below = height <= p.h_a;
-                if paused && height < p.manoeuvre_pause_height_m {
+                if h_p > 0.0 && height < h_p && !self.final_stretch && allowed {
+                    self.final_stretch = true;
+                }
+                let pause = h_p > 0.0
+                    && height < h_p
+                    && (manoeuvring || !self.final_stretch);
+                if pause {
                     // The manoeuvre pause: back to synchronize at the pause height (a climb
-                    // when below it), approach again once the Carrier is quiet.
-                    self.sync_height_m = p.manoeuvre_pause_height_m;
+                    // when below it); approach again when the final stretch is allowed.
+                    self.sync_height_m = h_p;
                     self.mode = Mode::Synchronize;
                     self.mode_switches += 1;
+                    self.final_stretch = false;
                 } else if r >= p.r_t || (below && !self.commits(r, std_m)) {
+                    self.final_stretch = false;
                     // Remark 2 (as in the experiments): hold the height reached, within
                     // [floor, h_s0] — never lower than the floor, never higher than the start.
                     self.sync_height_m = height.clamp(p.h_s_floor, p.h_s0);
@@ -342,6 +369,7 @@ impl Guidance {
             self.mode = Mode::Synchronize;
             self.mode_switches += 1;
         }
+        self.final_stretch = false;
         self.held = true;
     }
 

@@ -72,17 +72,26 @@ pub struct GuidanceParams {
     /// Bound of the planar speed of the rendezvous correction relative to the Carrier, m/s,
     /// in (0, 10] (the Carrier's own velocity is added). Default 1.5.
     pub rendezvous_speed_m_s: f64,
-    /// Manoeuvre pause height above the deck, m (not in the paper): while the estimator
-    /// declares the Carrier manoeuvring (`CarrierEstimate::manoeuvring`), the landing's final
-    /// low stretch is not started, and is paused: approach below this height falls back to
-    /// synchronize at it (climbing at most v_s) and synchronize does not enter approach at or
-    /// below it until the Carrier is quiet again. The final stretch then starts just after a
-    /// manoeuvre, on an estimate that has caught up with it. 0 disables the pause; otherwise in
-    /// [h_s_floor, h_s0]. Default 0.5 m = the default h_s_floor: the 15 cm marker stays in the
-    /// QVGA image there with the Follower tilted or off the axis (README "Landing envelope":
-    /// the climbing corners land 0.00 without the pause, a leg of 3.1 s being shorter than
-    /// the last metre of the landing). The paper preset: 0.
+    /// Manoeuvre pause height above the deck, m (not in the paper). The final low stretch of
+    /// the landing (approach below this height) starts only when
+    /// [`crate::Guidance::final_stretch_allowed`]: the Carrier not declared manoeuvring by the
+    /// estimator (`CarrierEstimate::manoeuvring`) for `manoeuvre_memory_s`, or quiet again
+    /// for at most `manoeuvre_window_s`. Otherwise, and whenever a manoeuvre is declared
+    /// during the stretch, approach falls back to synchronize at this height (a climb at most
+    /// v_s when below it) and waits. A Follower low over the deck when the Carrier turns a
+    /// corner tilts to follow it and loses the marker; waiting here for the start of a quiet
+    /// segment lands within one leg. 0 disables the pause; otherwise in [h_s_floor, h_s0].
+    /// Default 0.5 m = the default h_s_floor (the 15 cm marker stays in the QVGA image there
+    /// with the Follower tilted or off the axis). The paper preset: 0.
     pub manoeuvre_pause_height_m: f64,
+    /// s, > 0: a Carrier not declared manoeuvring for this long is taken not to manoeuvre, and
+    /// the final stretch starts whenever the Follower gets there. Default 5 s (longer than a
+    /// leg of the waypoint paths, 3.1 s, so a Carrier that turns every leg is waited for).
+    pub manoeuvre_memory_s: f64,
+    /// s, > 0, < `manoeuvre_memory_s`: a Carrier that manoeuvred within `manoeuvre_memory_s`
+    /// lets the final stretch start only within this time after its last declared manoeuvre.
+    /// Default 1.0 s.
+    pub manoeuvre_window_s: f64,
 }
 
 impl Default for GuidanceParams {
@@ -92,7 +101,7 @@ impl Default for GuidanceParams {
             r_m: 0.05,
             r_t: 0.08,
             h_s_floor: 0.5,
-            manoeuvre_pause_height_m: 0.5,
+            manoeuvre_pause_height_m: 0.6,
             ..Self::paper()
         }
     }
@@ -118,6 +127,8 @@ impl GuidanceParams {
             rendezvous_height_m: 4.0,
             rendezvous_speed_m_s: 1.5,
             manoeuvre_pause_height_m: 0.0,
+            manoeuvre_memory_s: 3.0,
+            manoeuvre_window_s: 1.0,
         }
     }
 
@@ -151,6 +162,14 @@ impl GuidanceParams {
             0.0
         };
         c.in_range("rendezvous_height_m", self.rendezvous_height_m, lo, 50.0);
+        c.positive("manoeuvre_memory_s", self.manoeuvre_memory_s);
+        c.positive("manoeuvre_window_s", self.manoeuvre_window_s);
+        c.less_than(
+            "manoeuvre_window_s",
+            self.manoeuvre_window_s,
+            "manoeuvre_memory_s",
+            self.manoeuvre_memory_s,
+        );
         let pause = self.manoeuvre_pause_height_m;
         let pause_ok = pause == 0.0
             || (pause.is_finite() && pause >= self.h_s_floor && pause <= self.h_s0);

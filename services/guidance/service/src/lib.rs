@@ -235,6 +235,8 @@ pub struct GuidanceService {
     /// since the go-around began. It only rises, so a deck climbing under the Follower lifts the
     /// reference and a prediction that sinks cannot lower it. `None` outside a go-around.
     go_around_deck_z: Option<f64>,
+    /// `header.stamp_ns` of the newest estimate that declared the Carrier manoeuvring.
+    last_manoeuvre_ns: Option<u64>,
 }
 
 impl GuidanceService {
@@ -246,7 +248,18 @@ impl GuidanceService {
             last_origin_ns: 0,
             last_fix_deck_z: None,
             go_around_deck_z: None,
+            last_manoeuvre_ns: None,
         }
+    }
+
+    /// s from the newest manoeuvring estimate to `t_ns`: 0 while the estimator declares the
+    /// Carrier manoeuvring (`estimate` manoeuvring), infinite if it never did.
+    pub fn since_manoeuvre_s(&self, estimate: &CarrierEstimate, t_ns: u64) -> f64 {
+        if estimate.is_manoeuvring() {
+            return 0.0;
+        }
+        self.last_manoeuvre_ns
+            .map_or(f64::INFINITY, |m| t_ns.saturating_sub(m) as f64 * 1e-9)
     }
 
     /// The deck height a go-around climbs over (see the field), `None` outside a go-around.
@@ -290,6 +303,10 @@ impl GuidanceService {
             && estimate.position_enu_m[2].is_finite()
         {
             self.last_fix_deck_z = Some(estimate.position_enu_m[2]);
+        }
+        if usable(estimate) && estimate.is_manoeuvring() {
+            let t = estimate.header.stamp_ns;
+            self.last_manoeuvre_ns = Some(self.last_manoeuvre_ns.map_or(t, |m| m.max(t)));
         }
     }
 
@@ -335,9 +352,10 @@ impl GuidanceService {
                     self.go_around_deck_z = None;
                 }
                 let std = e.position_std_m[0].max(e.position_std_m[1]);
+                let since = self.since_manoeuvre_s(e, f.header.stamp_ns);
                 let out = self
                     .guidance
-                    .update_with_uncertainty(f.position(), x_t, v_t, std, e.is_manoeuvring());
+                    .update_with_uncertainty(f.position(), x_t, v_t, std, since);
                 // A non-finite input gives the law's neutral output: publish nothing then.
                 out.valid
                     .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
