@@ -70,7 +70,7 @@ impl Default for ManoeuvreParams {
             nis_cap: 20.0,
             accel_psd_m2_s3: 1.0,
             unseen_accel_psd_m2_s3: 0.3,
-            bias_threshold: 8.0,
+            bias_threshold: 16.3,
         }
     }
 }
@@ -115,10 +115,20 @@ pub struct ManoeuvreDetector {
     /// The variance of each component of ū for a consistent filter (dimensionless); 0 before
     /// the first innovation.
     bias_var: f64,
+    /// The slow NIS average (time constant [`SCALE_TIME_CONSTANTS`] × `nis_time_constant_s`):
+    /// the filter's innovation scale over the last seconds, which β is normalised by (a
+    /// pessimistic R makes every NIS small). Starts at the χ²(3) mean.
+    scale: f64,
 }
 
 /// The mean NIS of a consistent filter with a 3-D measurement.
 const CONSISTENT_NIS: f64 = 3.0;
+
+/// Smallest innovation scale the bias statistic is normalised by (dimensionless).
+const MIN_NIS_SCALE: f64 = 0.1;
+
+/// The slow NIS average's time constant in units of `nis_time_constant_s`.
+pub const SCALE_TIME_CONSTANTS: f64 = 10.0;
 
 impl Default for ManoeuvreDetector {
     fn default() -> Self {
@@ -126,6 +136,7 @@ impl Default for ManoeuvreDetector {
             average: CONSISTENT_NIS,
             bias: [0.0; 3],
             bias_var: 0.0,
+            scale: CONSISTENT_NIS,
         }
     }
 }
@@ -140,7 +151,8 @@ impl ManoeuvreDetector {
     /// innovation.
     pub fn bias_statistic(&self) -> f64 {
         if self.bias_var > 0.0 {
-            self.bias.iter().map(|b| b * b).sum::<f64>() / self.bias_var
+            let scale = CONSISTENT_NIS / self.scale.max(MIN_NIS_SCALE);
+            scale * self.bias.iter().map(|b| b * b).sum::<f64>() / self.bias_var
         } else {
             0.0
         }
@@ -169,6 +181,8 @@ impl ManoeuvreDetector {
             1.0
         };
         let w = 1.0 - (-dt_s.max(0.0) / p.nis_time_constant_s).exp();
+        let w_scale = 1.0 - (-dt_s.max(0.0) / (SCALE_TIME_CONSTANTS * p.nis_time_constant_s)).exp();
+        self.scale += w_scale * (nis.min(p.nis_cap) - self.scale);
         for (b, c) in self.bias.iter_mut().zip(u) {
             *b += w * (scale * c - *b);
         }
@@ -223,7 +237,58 @@ mod tests {
             enabled: false,
             ..p.clone()
         };
-        assert!(!d.manoeuvring(&off) && !ManoeuvreDetector { average: 1e9 }.manoeuvring(&off));
+        assert!(
+            !d.manoeuvring(&off)
+                && !ManoeuvreDetector {
+                    average: 1e9,
+                    ..Default::default()
+                }
+                .manoeuvring(&off)
+        );
+    }
+
+    #[test]
+    fn small_innovations_that_point_one_way_fire_the_bias_statistic() {
+        let p = ManoeuvreParams::default();
+        let dt = 1.0 / 30.0;
+        // GIVEN white innovations of unit size, signs alternating (a consistent filter)
+        let mut d = ManoeuvreDetector::default();
+        assert_eq!(d.bias_statistic(), 0.0);
+        for k in 0..300 {
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            d.observe_innovation(&p, [s * 0.6, -s * 0.6, s * 0.5], dt);
+            assert!(!d.manoeuvring(&p), "{k}: {}", d.bias_statistic());
+        }
+        // WHEN innovations as small (NIS 0.5, far below nis_threshold) all point one way
+        let fired = (0..60).position(|_| {
+            d.observe_innovation(&p, [0.5, 0.5, 0.0], dt);
+            d.manoeuvring(&p)
+        });
+        // THEN β fires within half a second, while ε̄ stays low
+        assert!(fired.is_some_and(|k| k < 15), "{fired:?}");
+        assert!(d.average() < p.nis_threshold && d.bias_statistic() > p.bias_threshold);
+        // AND one outlier alone (capped at √nis_cap) does not fire it
+        let mut d = ManoeuvreDetector::default();
+        for k in 0..300 {
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            d.observe_innovation(&p, [s, 0.0, 0.0], dt);
+        }
+        d.observe_innovation(&p, [1e6, 0.0, 0.0], dt);
+        assert!(!d.manoeuvring(&p), "{}", d.bias_statistic());
+        // AND a non-finite innovation leaves ū unchanged
+        let before = d.bias_statistic();
+        d.observe_innovation(&p, [f64::NAN, 0.0, 0.0], dt);
+        assert!(d.bias_statistic().is_finite() && d.bias_statistic() <= before);
+        // The bias statistic off (threshold 0): only ε̄ decides.
+        let off = ManoeuvreParams {
+            bias_threshold: 0.0,
+            ..p.clone()
+        };
+        let mut d = ManoeuvreDetector::default();
+        for _ in 0..60 {
+            d.observe_innovation(&off, [0.8, 0.8, 0.0], dt);
+        }
+        assert!(!d.manoeuvring(&off) && d.bias_statistic() > p.bias_threshold);
     }
 
     #[test]
@@ -235,6 +300,7 @@ mod tests {
             accel_psd_m2_s3: f64::NAN,
             unseen_accel_psd_m2_s3: -1.0,
             enabled: true,
+            bias_threshold: -1.0,
         };
         let mut c = Checker::new();
         p.validate(&mut c);
@@ -246,6 +312,7 @@ mod tests {
                 "nis_time_constant_s",
                 "accel_psd_m2_s3",
                 "unseen_accel_psd_m2_s3",
+                "bias_threshold",
                 "nis_cap"
             ]
         );

@@ -302,8 +302,12 @@ fn imm_mode_probabilities_move_to_the_right_model() {
     // THEN the coordinated-turn mode dominates
     assert!(mu[1] > 0.9, "circle {mu:?}");
     assert!((mu[0] + mu[1] - 1.0).abs() < 1e-12);
-    // AND on a straight line with a surging speed the CV mode dominates on average
-    let mut f = CarrierFilter::new(params(ModelKind::Imm)).unwrap();
+    // AND on a straight line with a surging speed the CV mode dominates on average: the IMM's
+    // own mode likelihoods, so without the manoeuvre detector's bias statistic, which fires on
+    // the surges and adds the same manoeuvre noise to both modes (with it μ_CV is 0.65)
+    let mut surging = params(ModelKind::Imm);
+    surging.manoeuvre.bias_threshold = 0.0;
+    let mut f = CarrierFilter::new(surging).unwrap();
     let mut mean_cv = (0.0, 0.0);
     for k in 0..900 {
         let t = 0.01 + k as f64 / 30.0;

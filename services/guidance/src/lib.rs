@@ -316,9 +316,7 @@ impl Guidance {
                 if h_p > 0.0 && height < h_p && !self.final_stretch && allowed {
                     self.final_stretch = true;
                 }
-                let pause = h_p > 0.0
-                    && height < h_p
-                    && (manoeuvring || !self.final_stretch);
+                let pause = h_p > 0.0 && height < h_p && (manoeuvring || !self.final_stretch);
                 if pause {
                     // The manoeuvre pause: back to synchronize at the pause height (a climb
                     // when below it); approach again when the final stretch is allowed.
@@ -514,17 +512,19 @@ mod tests {
         let p = GuidanceParams::default();
         let (xt, vt) = deck();
         let mut g = Guidance::new(p.clone());
-        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03, false);
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03, f64::INFINITY);
         assert_eq!(g.mode(), Mode::Approach);
         // GIVEN below h_a, 2 cm off the axis: r + 3σ = 0.02 + 0.36 > 0.35 m
-        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12, false);
+        let out =
+            g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12, f64::INFINITY);
         // THEN no disarm: back to synchronize, climbing to the floor
         assert_eq!(out.mode, Mode::Synchronize);
         assert_eq!(out.sync_height_m, p.h_s_floor);
         assert!(out.velocity_cmd_enu.z > 0.0);
         // WHEN the marker is seen again (σ = 0.03 m: 0.02 + 0.09 ≤ 0.35) THEN it lands
-        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03, false);
-        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03, false);
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03, f64::INFINITY);
+        let out =
+            g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03, f64::INFINITY);
         assert_eq!(out.mode, Mode::Land);
         // An unknown uncertainty never commits.
         assert!(!g.commits(0.0, f64::NAN) && !g.commits(0.0, f64::INFINITY));
@@ -667,5 +667,93 @@ mod tests {
                 .all(|c| c.is_finite())
         );
         assert!(out.gamma_enu.norm() <= 1.0 + 1.0);
+    }
+
+    /// One step `e_p` above a resting deck with the manoeuvre state `since_s`.
+    fn at_since(g: &mut Guidance, e_p: Vec3, since_s: f64) -> GuidanceOutput {
+        let (xt, vt) = deck();
+        g.update_with_uncertainty(xt + e_p, xt, vt, 0.0, since_s)
+    }
+
+    #[test]
+    fn a_manoeuvre_pauses_the_final_stretch_at_the_pause_height() {
+        let p = GuidanceParams::default();
+        let h_p = p.manoeuvre_pause_height_m;
+        assert!(h_p > p.h_a);
+        let quiet = f64::INFINITY;
+        // GIVEN a Carrier that never manoeuvred: approach, and the final stretch starts
+        let mut g = Guidance::new(p.clone());
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 1.0), quiet).mode,
+            Mode::Approach
+        );
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p - 0.1), quiet);
+        assert_eq!(out.mode, Mode::Approach);
+        assert!(g.in_final_stretch());
+        // WHEN a manoeuvre is declared during the stretch THEN back to synchronize at h_p:
+        // a climb
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p - 0.2), 0.0);
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert_eq!(out.sync_height_m, h_p);
+        assert!(out.velocity_cmd_enu.z > 0.0 && !g.in_final_stretch());
+        // AND no approach while it lasts, over the deck axis at the pause height
+        for _ in 0..3 {
+            let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p), 0.0);
+            assert_eq!(out.mode, Mode::Synchronize);
+        }
+        // WHEN quiet again (within the window) THEN the final stretch starts
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p), 0.5 * p.manoeuvre_window_s);
+        assert_eq!(out.mode, Mode::Approach);
+        assert!(g.in_final_stretch());
+        // AND it goes on past the window while quiet, down to land
+        let late = 0.5 * (p.manoeuvre_window_s + p.manoeuvre_memory_s);
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 0.3), late).mode,
+            Mode::Approach
+        );
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 0.1), late).mode,
+            Mode::Land
+        );
+    }
+
+    #[test]
+    fn after_a_recent_manoeuvre_the_final_stretch_waits_for_the_next_quiet_start() {
+        let p = GuidanceParams::default();
+        let h_p = p.manoeuvre_pause_height_m;
+        let late = 0.5 * (p.manoeuvre_window_s + p.manoeuvre_memory_s);
+        // GIVEN a Carrier quiet again for longer than the window, not yet the memory
+        let mut g = Guidance::new(p.clone());
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 1.0), late).mode,
+            Mode::Approach
+        );
+        // THEN the approach stops at h_p instead of starting the final stretch
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p - 0.01), late);
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert_eq!(out.sync_height_m, h_p);
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, h_p), late).mode,
+            Mode::Synchronize
+        );
+        // but above the pause height approach goes on: the wait is only for the last stretch
+        let mut high = Guidance::new(p.clone());
+        assert_eq!(
+            at_since(&mut high, Vec3::new(0.0, 0.0, 1.0), late).mode,
+            Mode::Approach
+        );
+        // WHEN the Carrier has been quiet for the memory THEN it is taken not to manoeuvre
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p), p.manoeuvre_memory_s);
+        assert_eq!(out.mode, Mode::Approach);
+        // A NaN manoeuvre age counts as manoeuvring.
+        assert!(!g.final_stretch_allowed(f64::NAN) && !g.final_stretch_allowed(0.0));
+        // The pause off (the paper preset): never waits.
+        let mut off = Guidance::new(GuidanceParams::paper());
+        assert_eq!(off.params().manoeuvre_pause_height_m, 0.0);
+        at_since(&mut off, Vec3::new(0.0, 0.0, 1.0), 0.0);
+        assert_eq!(
+            at_since(&mut off, Vec3::new(0.0, 0.0, 0.2), 0.0).mode,
+            Mode::Approach
+        );
     }
 }

@@ -171,8 +171,8 @@ impl GuidanceParams {
             self.manoeuvre_memory_s,
         );
         let pause = self.manoeuvre_pause_height_m;
-        let pause_ok = pause == 0.0
-            || (pause.is_finite() && pause >= self.h_s_floor && pause <= self.h_s0);
+        let pause_ok =
+            pause == 0.0 || (pause.is_finite() && pause >= self.h_s_floor && pause <= self.h_s0);
         if !pause_ok {
             c.fail(
                 "manoeuvre_pause_height_m",
@@ -245,7 +245,13 @@ mod tests {
         }
         assert!(!keys.contains(&"guidance.k3"));
         // 0 is off; NaN and a height above h_s0 are refused too
-        for (pause, ok) in [(0.0, true), (0.5, true), (1.5, true), (1.6, false), (f64::NAN, false)] {
+        for (pause, ok) in [
+            (0.0, true),
+            (0.5, true),
+            (1.5, true),
+            (1.6, false),
+            (f64::NAN, false),
+        ] {
             let p = GuidanceParams {
                 manoeuvre_pause_height_m: pause,
                 ..GuidanceParams::default()
