@@ -1333,8 +1333,11 @@ mod tests {
                     last_measurement_age_s: 0.03,
                     accepted: k,
                     rejected: k / 40,
+                    manoeuvre_nis: 1.0,
+                    manoeuvre_bias: 0.5,
                     status: if k < 20 { 0 } else { 1 },
-                    reserved: [0; 7],
+                    manoeuvring: 0,
+                    reserved: [0; 6],
                 };
                 est.feed("carrier_estimate", &mut view, &mut out);
             }

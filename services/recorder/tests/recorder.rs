@@ -174,8 +174,11 @@ fn estimate(i: usize) -> CarrierEstimate {
         last_measurement_age_s: 0.03,
         accepted: i as u64,
         rejected: 2,
+        manoeuvre_nis: 1.0,
+        manoeuvre_bias: 0.5,
         status: 1,
-        reserved: [0; 7],
+        manoeuvring: 0,
+        reserved: [0; 6],
     }
 }
 

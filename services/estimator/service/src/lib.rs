@@ -317,6 +317,28 @@ mod tests {
         assert!((e.last_measurement_age_s - seconds(now - last_capture)).abs() < 1e-6);
         assert_eq!(e.rejected, 3);
         assert!(e.accepted >= 28);
+        // AND the manoeuvre detector's state of a resting Carrier: quiet, its statistics
+        // published
+        assert!(!e.is_manoeuvring() && e.manoeuvring == 0);
+        assert!(e.manoeuvre_nis >= 0.0 && e.manoeuvre_nis < 6.0, "{e:?}");
+        assert!(e.manoeuvre_bias >= 0.0 && e.manoeuvre_bias < 16.3, "{e:?}");
+        // WHEN the Carrier sets off sideways at 0.5 m/s (a velocity step; measured: β passes
+        // 16.3 at the 5th marker after it, the NIS average peaking at 2.2)
+        let mut declared = 0;
+        for k in 200..300u64 {
+            let t = T0 + k * 5 * MS;
+            assert!(s.on_follower_state(&state(t, follower)));
+            if k % 7 == 6 {
+                let moved = carrier + Vec3::new(0.5 * (k - 200) as f64 * 5e-3, 0.0, 0.0);
+                see_marker(&mut s, &camera, t - 10 * MS, follower, moved);
+                let e = s.estimate(t, 0).unwrap();
+                assert!(e.validate().is_ok());
+                declared += usize::from(e.is_manoeuvring());
+            }
+        }
+        // THEN the published estimates declare a manoeuvre
+        assert!(declared > 0);
+        let now = T0 + 1_500 * MS;
         // AND a state not newer than the previous is refused
         assert!(!s.on_follower_state(&state(T0, follower)));
         // AND a marker captured when no Follower pose is known is rejected

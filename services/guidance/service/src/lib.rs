@@ -864,4 +864,42 @@ mod tests {
         assert_eq!(d, Decision::Silent(Silence::NoCommand));
         assert!(msg.is_none());
     }
+
+    #[test]
+    fn the_service_measures_the_time_since_the_last_manoeuvring_estimate() {
+        let p = GuidanceParams::default();
+        let h_p = p.manoeuvre_pause_height_m;
+        let mut s = GuidanceService::new(p.clone());
+        let deck = Vec3::new(0.0, 0.0, 1.0);
+        let quiet = |t| estimate(t, CarrierStatus::Tracking, deck, Vec3::zeros());
+        let turning = |t| quiet(t).with_manoeuvre(8.0, 30.0, true);
+        let go = command(SupervisorState::Offboard, false, false);
+        // GIVEN never a manoeuvre: infinite
+        assert_eq!(
+            s.since_manoeuvre_s(&quiet(100 * MS), 100 * MS),
+            f64::INFINITY
+        );
+        // WHEN an estimate declares one THEN 0, and then the time since it
+        let f = follower(200 * MS, deck + Vec3::new(0.0, 0.0, h_p + 0.3));
+        s.step(Some(&go), Some(&f), Some(&turning(200 * MS)));
+        assert_eq!(s.since_manoeuvre_s(&turning(200 * MS), 200 * MS), 0.0);
+        assert!((s.since_manoeuvre_s(&quiet(700 * MS), 700 * MS) - 0.5).abs() < 1e-9);
+        // AND in approach over the deck, the Carrier quiet for longer than the window but not
+        // the memory: the final stretch waits at the pause height (a climb from below it)
+        let t = 200 * MS + ((p.manoeuvre_window_s + 0.5) * 1e9) as u64;
+        let f = follower(t, deck + Vec3::new(0.0, 0.0, h_p - 0.05));
+        let (_, msg) = s.step(Some(&go), Some(&f), Some(&quiet(t)));
+        let msg = msg.unwrap();
+        assert_eq!(msg.mode(), Some(GuidanceMode::Synchronize));
+        assert!(msg.velocity_ref().z > 0.0 && msg.hold_height_m == h_p);
+        // AND a new manoeuvre that ends starts the window: approach again from the pause height
+        let t2 = t + 100 * MS;
+        let f = follower(t2, deck + Vec3::new(0.0, 0.0, h_p));
+        s.step(Some(&go), Some(&f), Some(&turning(t2)));
+        let t3 = t2 + 300 * MS;
+        let f = follower(t3, deck + Vec3::new(0.0, 0.0, h_p));
+        let (_, msg) = s.step(Some(&go), Some(&f), Some(&quiet(t3)));
+        assert_eq!(msg.unwrap().mode(), Some(GuidanceMode::Approach));
+        assert!(s.guidance().in_final_stretch());
+    }
 }
