@@ -364,3 +364,21 @@ fn sharp_corners_land_at_the_defaults() {
     assert_eq!(r.outcomes.crashed, 0);
     assert!(r.touchdown_offset_m.unwrap().max < 0.1, "{}", r.to_table());
 }
+
+#[test]
+fn climbing_corners_land_on_the_manoeuvre_pause_and_not_without_it() {
+    // GIVEN 135° corners every 3.1 s with ±0.6 m climbs, the defaults, one 15 cm marker
+    // WHEN 12 runs THEN at least 11 land (100 runs: README "Landing envelope"), none crashes
+    let r = campaign("envelope/waypoints-corners-climb", 12);
+    assert!(r.success_rate >= 11.0 / 12.0, "{}", r.to_table());
+    assert_eq!(r.outcomes.crashed, 0, "{}", r.to_table());
+    assert!(r.touchdown_offset_m.unwrap().p95 <= 0.1, "{}", r.to_table());
+    // AND with the pause off (guidance.manoeuvre_pause_height_m = 0) the marker is lost at a
+    // corner low over the deck: most runs end marker_lost
+    let mut s = setup("envelope/waypoints-corners-climb");
+    s.config.guidance.manoeuvre_pause_height_m = 0.0;
+    let results = lockstep::campaign(&s, s.scenario.seed, 12, 2).unwrap();
+    let off = CampaignReport::new("corners-climb without the pause", s.scenario.seed, &results);
+    assert!(off.success_rate <= 0.25, "{}", off.to_table());
+    assert!(off.outcome_reasons.get("marker_lost").copied().unwrap_or(0) >= 9);
+}
