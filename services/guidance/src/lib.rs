@@ -11,6 +11,10 @@
 //!   this is the reading of docs/control.md, and the footnote's sat_{v_a}^{v_s} uses the opposite index
 //!   convention.)
 //! - hybrid automaton with hysteresis r_m < r_t, h_s reset on fall-back (Remark 2), terminal land.
+//! - not in the paper: the manoeuvre pause. Below `manoeuvre_pause_height_m` the final stretch
+//!   starts only at the start of a quiet segment of a manoeuvring Carrier
+//!   ([`Guidance::final_stretch_allowed`], from the time since the estimator last declared a
+//!   manoeuvre), and a manoeuvre declared during it falls back to synchronize at that height.
 //!
 //! No clock, no I/O, no allocation: [`Guidance::update`] is a static map of its inputs plus a
 //! few scalars of logic state.
