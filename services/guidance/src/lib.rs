@@ -11,6 +11,10 @@
 //!   this is the reading of docs/control.md, and the footnote's sat_{v_a}^{v_s} uses the opposite index
 //!   convention.)
 //! - hybrid automaton with hysteresis r_m < r_t, h_s reset on fall-back (Remark 2), terminal land.
+//! - not in the paper: the manoeuvre pause. Below `manoeuvre_pause_height_m` the final stretch
+//!   starts only at the start of a quiet segment of a manoeuvring Carrier
+//!   ([`Guidance::final_stretch_allowed`], from the time since the estimator last declared a
+//!   manoeuvre), and a manoeuvre declared during it falls back to synchronize at that height.
 //!
 //! No clock, no I/O, no allocation: [`Guidance::update`] is a static map of its inputs plus a
 //! few scalars of logic state.
@@ -110,6 +114,11 @@ pub fn gamma(p: &GuidanceParams, mode: Mode, h_s: f64, e_p: &Vec3) -> (Vec3, Mat
     (Vec3::new(planar.x, planar.y, g3), j)
 }
 
+/// Height above the manoeuvre pause height (m) within which a manoeuvring Carrier still keeps
+/// synchronize from entering approach: the synchronize law holds the Follower at the pause
+/// height only to within its noise.
+pub const PAUSE_TOLERANCE_M: f64 = 0.05;
+
 /// The position layer with its hybrid logic. State: q, h_s, the switch count, the hold flag and
 /// the last finite height above the deck.
 #[derive(Debug, Clone)]
@@ -120,6 +129,8 @@ pub struct Guidance {
     mode_switches: u32,
     held: bool,
     last_height_m: Option<f64>,
+    /// In approach below the manoeuvre pause height, started there when allowed.
+    final_stretch: bool,
 }
 
 impl Guidance {
@@ -134,6 +145,7 @@ impl Guidance {
             mode_switches: 0,
             held: false,
             last_height_m: None,
+            final_stretch: false,
         }
     }
 
@@ -171,19 +183,23 @@ impl Guidance {
             carrier_position_enu,
             carrier_velocity_enu,
             0.0,
+            f64::INFINITY,
         )
     }
 
     /// One step: transitions of the automaton on the current e_p (at most one per step), then
     /// the law of the resulting mode. Positions in m, velocity in m/s, all ENU;
     /// `deck_horizontal_std_m`: the larger horizontal standard deviation of the estimated deck
-    /// position, m (the land commit, [`GuidanceParams::commit_radius_m`]; NaN refuses it).
+    /// position, m (the land commit, [`GuidanceParams::commit_radius_m`]; NaN refuses it);
+    /// `since_manoeuvre_s`: s since the estimator last declared the Carrier manoeuvring, 0
+    /// while it does, infinite if never (the pause, [`GuidanceParams::manoeuvre_pause_height_m`]).
     pub fn update_with_uncertainty(
         &mut self,
         follower_position_enu: Vec3,
         carrier_position_enu: Vec3,
         carrier_velocity_enu: Vec3,
         deck_horizontal_std_m: f64,
+        since_manoeuvre_s: f64,
     ) -> GuidanceOutput {
         let e_p = follower_position_enu - carrier_position_enu;
         let finite = e_p
@@ -193,7 +209,7 @@ impl Guidance {
         if !finite {
             return self.neutral_output();
         }
-        self.transition(&e_p, deck_horizontal_std_m);
+        self.transition(&e_p, deck_horizontal_std_m, since_manoeuvre_s);
         self.last_height_m = Some(e_p.z);
         let (g, j) = gamma(&self.params, self.mode, self.sync_height_m, &e_p);
         GuidanceOutput {
@@ -263,20 +279,57 @@ impl Guidance {
         r_m + 3.0 * std_m <= self.params.commit_radius_m
     }
 
-    fn transition(&mut self, e_p: &Vec3, std_m: f64) {
+    /// Whether the final low stretch (below the pause height) may start, `since_manoeuvre_s`
+    /// after the Carrier was last declared manoeuvring (0: it is; ∞: never): the pause off, or
+    /// the Carrier quiet for at least `manoeuvre_memory_s` (it does not manoeuvre), or just
+    /// quiet again, within `manoeuvre_window_s` of its last manoeuvre (the quiet segment has
+    /// only begun, so the stretch ends before the next manoeuvre of a Carrier that manoeuvres
+    /// every few seconds).
+    pub fn final_stretch_allowed(&self, since_manoeuvre_s: f64) -> bool {
         let p = &self.params;
+        p.manoeuvre_pause_height_m == 0.0
+            || since_manoeuvre_s >= p.manoeuvre_memory_s
+            || since_manoeuvre_s > 0.0 && since_manoeuvre_s <= p.manoeuvre_window_s
+    }
+
+    /// Whether the Follower is in the final low stretch: in approach, started below the pause
+    /// height.
+    pub fn in_final_stretch(&self) -> bool {
+        self.final_stretch
+    }
+
+    fn transition(&mut self, e_p: &Vec3, std_m: f64, since_manoeuvre_s: f64) {
         let r = e_p.x.hypot(e_p.y);
         let height = e_p.z;
+        let allowed = self.final_stretch_allowed(since_manoeuvre_s);
+        // NaN (unknown) counts as manoeuvring
+        let manoeuvring = since_manoeuvre_s.is_nan() || since_manoeuvre_s <= 0.0;
+        let p = &self.params;
+        let h_p = p.manoeuvre_pause_height_m;
+        let low = h_p > 0.0 && height <= h_p + PAUSE_TOLERANCE_M;
         match self.mode {
             Mode::Synchronize => {
-                if !self.held && r <= p.r_m && height > 0.0 {
+                if !self.held && r <= p.r_m && height > 0.0 && (!low || allowed) {
                     self.mode = Mode::Approach;
                     self.mode_switches += 1;
+                    self.final_stretch = low;
                 }
             }
             Mode::Approach => {
                 let below = height <= p.h_a;
-                if r >= p.r_t || (below && !self.commits(r, std_m)) {
+                if h_p > 0.0 && height < h_p && !self.final_stretch && allowed {
+                    self.final_stretch = true;
+                }
+                let pause = h_p > 0.0 && height < h_p && (manoeuvring || !self.final_stretch);
+                if pause {
+                    // The manoeuvre pause: back to synchronize at the pause height (a climb
+                    // when below it); approach again when the final stretch is allowed.
+                    self.sync_height_m = h_p;
+                    self.mode = Mode::Synchronize;
+                    self.mode_switches += 1;
+                    self.final_stretch = false;
+                } else if r >= p.r_t || (below && !self.commits(r, std_m)) {
+                    self.final_stretch = false;
                     // Remark 2 (as in the experiments): hold the height reached, within
                     // [floor, h_s0] — never lower than the floor, never higher than the start.
                     self.sync_height_m = height.clamp(p.h_s_floor, p.h_s0);
@@ -318,6 +371,7 @@ impl Guidance {
             self.mode = Mode::Synchronize;
             self.mode_switches += 1;
         }
+        self.final_stretch = false;
         self.held = true;
     }
 
@@ -462,17 +516,19 @@ mod tests {
         let p = GuidanceParams::default();
         let (xt, vt) = deck();
         let mut g = Guidance::new(p.clone());
-        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03);
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 1.0), xt, vt, 0.03, f64::INFINITY);
         assert_eq!(g.mode(), Mode::Approach);
         // GIVEN below h_a, 2 cm off the axis: r + 3σ = 0.02 + 0.36 > 0.35 m
-        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12);
+        let out =
+            g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.12, f64::INFINITY);
         // THEN no disarm: back to synchronize, climbing to the floor
         assert_eq!(out.mode, Mode::Synchronize);
         assert_eq!(out.sync_height_m, p.h_s_floor);
         assert!(out.velocity_cmd_enu.z > 0.0);
         // WHEN the marker is seen again (σ = 0.03 m: 0.02 + 0.09 ≤ 0.35) THEN it lands
-        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03);
-        let out = g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03);
+        g.update_with_uncertainty(xt + Vec3::new(0.0, 0.0, 0.5), xt, vt, 0.03, f64::INFINITY);
+        let out =
+            g.update_with_uncertainty(xt + Vec3::new(0.02, 0.0, 0.14), xt, vt, 0.03, f64::INFINITY);
         assert_eq!(out.mode, Mode::Land);
         // An unknown uncertainty never commits.
         assert!(!g.commits(0.0, f64::NAN) && !g.commits(0.0, f64::INFINITY));
@@ -615,5 +671,93 @@ mod tests {
                 .all(|c| c.is_finite())
         );
         assert!(out.gamma_enu.norm() <= 1.0 + 1.0);
+    }
+
+    /// One step `e_p` above a resting deck with the manoeuvre state `since_s`.
+    fn at_since(g: &mut Guidance, e_p: Vec3, since_s: f64) -> GuidanceOutput {
+        let (xt, vt) = deck();
+        g.update_with_uncertainty(xt + e_p, xt, vt, 0.0, since_s)
+    }
+
+    #[test]
+    fn a_manoeuvre_pauses_the_final_stretch_at_the_pause_height() {
+        let p = GuidanceParams::default();
+        let h_p = p.manoeuvre_pause_height_m;
+        assert!(h_p > p.h_a);
+        let quiet = f64::INFINITY;
+        // GIVEN a Carrier that never manoeuvred: approach, and the final stretch starts
+        let mut g = Guidance::new(p.clone());
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 1.0), quiet).mode,
+            Mode::Approach
+        );
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p - 0.1), quiet);
+        assert_eq!(out.mode, Mode::Approach);
+        assert!(g.in_final_stretch());
+        // WHEN a manoeuvre is declared during the stretch THEN back to synchronize at h_p:
+        // a climb
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p - 0.2), 0.0);
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert_eq!(out.sync_height_m, h_p);
+        assert!(out.velocity_cmd_enu.z > 0.0 && !g.in_final_stretch());
+        // AND no approach while it lasts, over the deck axis at the pause height
+        for _ in 0..3 {
+            let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p), 0.0);
+            assert_eq!(out.mode, Mode::Synchronize);
+        }
+        // WHEN quiet again (within the window) THEN the final stretch starts
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p), 0.5 * p.manoeuvre_window_s);
+        assert_eq!(out.mode, Mode::Approach);
+        assert!(g.in_final_stretch());
+        // AND it goes on past the window while quiet, down to land
+        let late = 0.5 * (p.manoeuvre_window_s + p.manoeuvre_memory_s);
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 0.3), late).mode,
+            Mode::Approach
+        );
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 0.1), late).mode,
+            Mode::Land
+        );
+    }
+
+    #[test]
+    fn after_a_recent_manoeuvre_the_final_stretch_waits_for_the_next_quiet_start() {
+        let p = GuidanceParams::default();
+        let h_p = p.manoeuvre_pause_height_m;
+        let late = 0.5 * (p.manoeuvre_window_s + p.manoeuvre_memory_s);
+        // GIVEN a Carrier quiet again for longer than the window, not yet the memory
+        let mut g = Guidance::new(p.clone());
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, 1.0), late).mode,
+            Mode::Approach
+        );
+        // THEN the approach stops at h_p instead of starting the final stretch
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p - 0.01), late);
+        assert_eq!(out.mode, Mode::Synchronize);
+        assert_eq!(out.sync_height_m, h_p);
+        assert_eq!(
+            at_since(&mut g, Vec3::new(0.0, 0.0, h_p), late).mode,
+            Mode::Synchronize
+        );
+        // but above the pause height approach goes on: the wait is only for the last stretch
+        let mut high = Guidance::new(p.clone());
+        assert_eq!(
+            at_since(&mut high, Vec3::new(0.0, 0.0, 1.0), late).mode,
+            Mode::Approach
+        );
+        // WHEN the Carrier has been quiet for the memory THEN it is taken not to manoeuvre
+        let out = at_since(&mut g, Vec3::new(0.0, 0.0, h_p), p.manoeuvre_memory_s);
+        assert_eq!(out.mode, Mode::Approach);
+        // A NaN manoeuvre age counts as manoeuvring.
+        assert!(!g.final_stretch_allowed(f64::NAN) && !g.final_stretch_allowed(0.0));
+        // The pause off (the paper preset): never waits.
+        let mut off = Guidance::new(GuidanceParams::paper());
+        assert_eq!(off.params().manoeuvre_pause_height_m, 0.0);
+        at_since(&mut off, Vec3::new(0.0, 0.0, 1.0), 0.0);
+        assert_eq!(
+            at_since(&mut off, Vec3::new(0.0, 0.0, 0.2), 0.0).mode,
+            Mode::Approach
+        );
     }
 }

@@ -235,6 +235,8 @@ pub struct GuidanceService {
     /// since the go-around began. It only rises, so a deck climbing under the Follower lifts the
     /// reference and a prediction that sinks cannot lower it. `None` outside a go-around.
     go_around_deck_z: Option<f64>,
+    /// `header.stamp_ns` of the newest estimate that declared the Carrier manoeuvring.
+    last_manoeuvre_ns: Option<u64>,
 }
 
 impl GuidanceService {
@@ -246,7 +248,18 @@ impl GuidanceService {
             last_origin_ns: 0,
             last_fix_deck_z: None,
             go_around_deck_z: None,
+            last_manoeuvre_ns: None,
         }
+    }
+
+    /// s from the newest manoeuvring estimate to `t_ns`: 0 while the estimator declares the
+    /// Carrier manoeuvring (`estimate` manoeuvring), infinite if it never did.
+    pub fn since_manoeuvre_s(&self, estimate: &CarrierEstimate, t_ns: u64) -> f64 {
+        if estimate.is_manoeuvring() {
+            return 0.0;
+        }
+        self.last_manoeuvre_ns
+            .map_or(f64::INFINITY, |m| t_ns.saturating_sub(m) as f64 * 1e-9)
     }
 
     /// The deck height a go-around climbs over (see the field), `None` outside a go-around.
@@ -290,6 +303,10 @@ impl GuidanceService {
             && estimate.position_enu_m[2].is_finite()
         {
             self.last_fix_deck_z = Some(estimate.position_enu_m[2]);
+        }
+        if usable(estimate) && estimate.is_manoeuvring() {
+            let t = estimate.header.stamp_ns;
+            self.last_manoeuvre_ns = Some(self.last_manoeuvre_ns.map_or(t, |m| m.max(t)));
         }
     }
 
@@ -335,9 +352,10 @@ impl GuidanceService {
                     self.go_around_deck_z = None;
                 }
                 let std = e.position_std_m[0].max(e.position_std_m[1]);
+                let since = self.since_manoeuvre_s(e, f.header.stamp_ns);
                 let out = self
                     .guidance
-                    .update_with_uncertainty(f.position(), x_t, v_t, std);
+                    .update_with_uncertainty(f.position(), x_t, v_t, std, since);
                 // A non-finite input gives the law's neutral output: publish nothing then.
                 out.valid
                     .then(|| to_message(&out, f.header.stamp_ns, e.header.origin_ns))
@@ -845,5 +863,43 @@ mod tests {
         let (d, msg) = s.step(None, Some(&low), None);
         assert_eq!(d, Decision::Silent(Silence::NoCommand));
         assert!(msg.is_none());
+    }
+
+    #[test]
+    fn the_service_measures_the_time_since_the_last_manoeuvring_estimate() {
+        let p = GuidanceParams::default();
+        let h_p = p.manoeuvre_pause_height_m;
+        let mut s = GuidanceService::new(p.clone());
+        let deck = Vec3::new(0.0, 0.0, 1.0);
+        let quiet = |t| estimate(t, CarrierStatus::Tracking, deck, Vec3::zeros());
+        let turning = |t| quiet(t).with_manoeuvre(8.0, 30.0, true);
+        let go = command(SupervisorState::Offboard, false, false);
+        // GIVEN never a manoeuvre: infinite
+        assert_eq!(
+            s.since_manoeuvre_s(&quiet(100 * MS), 100 * MS),
+            f64::INFINITY
+        );
+        // WHEN an estimate declares one THEN 0, and then the time since it
+        let f = follower(200 * MS, deck + Vec3::new(0.0, 0.0, h_p + 0.3));
+        s.step(Some(&go), Some(&f), Some(&turning(200 * MS)));
+        assert_eq!(s.since_manoeuvre_s(&turning(200 * MS), 200 * MS), 0.0);
+        assert!((s.since_manoeuvre_s(&quiet(700 * MS), 700 * MS) - 0.5).abs() < 1e-9);
+        // AND in approach over the deck, the Carrier quiet for longer than the window but not
+        // the memory: the final stretch waits at the pause height (a climb from below it)
+        let t = 200 * MS + ((p.manoeuvre_window_s + 0.5) * 1e9) as u64;
+        let f = follower(t, deck + Vec3::new(0.0, 0.0, h_p - 0.05));
+        let (_, msg) = s.step(Some(&go), Some(&f), Some(&quiet(t)));
+        let msg = msg.unwrap();
+        assert_eq!(msg.mode(), Some(GuidanceMode::Synchronize));
+        assert!(msg.velocity_ref().z > 0.0 && msg.hold_height_m == h_p);
+        // AND a new manoeuvre that ends starts the window: approach again from the pause height
+        let t2 = t + 100 * MS;
+        let f = follower(t2, deck + Vec3::new(0.0, 0.0, h_p));
+        s.step(Some(&go), Some(&f), Some(&turning(t2)));
+        let t3 = t2 + 300 * MS;
+        let f = follower(t3, deck + Vec3::new(0.0, 0.0, h_p));
+        let (_, msg) = s.step(Some(&go), Some(&f), Some(&quiet(t3)));
+        assert_eq!(msg.unwrap().mode(), Some(GuidanceMode::Approach));
+        assert!(s.guidance().in_final_stretch());
     }
 }
