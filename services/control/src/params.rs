@@ -48,8 +48,12 @@ pub struct ControlParams {
     /// descent peak drops from 0.405 to 0.365 m/s). Not in the paper. Default true.
     pub shift_observer_on_mode_switch: bool,
 
-    /// K_R: diagonal attitude gain (body x, y, z), 1/s, > 0. Paper: diag(2.8, 2.8, 17.2)
-    /// (small-angle tilt gain ½(k_y + k_z) = 10 rad/s/rad, yaw ½(k_x + k_y) = 2.8).
+    /// K_R: diagonal attitude gain (body x, y, z), 1/s, > 0. Default diag(2.8, 2.8, 9.2): small-
+    /// angle tilt gain ½(k_y + k_z) = 6 rad/s/rad, yaw ½(k_x + k_y) = 2.8. The paper's
+    /// diag(2.8, 2.8, 17.2) (tilt gain 10) is pinned by the paper-* scenarios: with it,
+    /// ArduCopter SITL's rate loop (≈ 25 ms late, its change bounded at 19.2 rad/s²) holds a
+    /// ±3.5 rad/s roll limit cycle on ArduPilot's 0.5 m/s ship and never lands; with 6 it lands
+    /// (`remora sitl --autopilot ardupilot --scenario scenarios/ardupilot/ship-050.toml`).
     pub k_r: [f64; 3],
 
     /// Follower mass, kg, > 0: t_c = m‖u_a‖ (N). Not in the paper; 1.0 for a small multirotor
@@ -116,7 +120,7 @@ impl Default for ControlParams {
             a_max: 2.5,
             proj_eps: 0.25,
             shift_observer_on_mode_switch: true,
-            k_r: [2.8, 2.8, 17.2],
+            k_r: [2.8, 2.8, 9.2],
             max_angular_accel_rad_s2: [10.0, 10.0, 4.0],
             max_planned_rate_rad_s: 0.5,
             mass_kg: 1.0,
@@ -212,7 +216,7 @@ mod tests {
             (p.k_v, p.m_sat, p.gamma_d, p.l_obs),
             ([3.0; 3], 4.9, 15.0, 10.0)
         );
-        assert_eq!(p.k_r, [2.8, 2.8, 17.2]);
+        assert_eq!(p.k_r, [2.8, 2.8, 9.2]);
     }
 
     #[test]
