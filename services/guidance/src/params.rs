@@ -51,10 +51,9 @@ pub struct GuidanceParams {
     /// deck position stays within it; otherwise approach falls back to synchronize (climb to
     /// h_s_floor, where the marker is seen again) and retries. Default 0.35 m (the paper
     /// preset too; with σ = 0, motion capture, it never binds): it refuses a disarm after a
-    /// blind stretch whose prediction has grown uncertain. At the 0.25 m deck radius itself
-    /// the estimator's σ (r_meas = 0.01 m², pessimistic for the Table I camera) refuses too
-    /// much (README "Landing envelope", 2100 runs: 0.25 m lands 1614 and crashes 2, 0.35 m
-    /// 1719 and 7, no check 1720 and 7; the 4 Hz camera 0.51 / 0.97 / 0.98).
+    /// blind stretch whose prediction has grown uncertain. README "Landing envelope", 2200
+    /// runs of the envelope and held-out sets: 0.25 m (the deck radius) lands 2103, 0.35 m
+    /// 2148, no check 2154, none crashes.
     pub commit_radius_m: f64,
     /// Constant heading set-point h_d, rad, ENU yaw (0 = body x towards east, counter-clockwise
     /// positive); passed through to the attitude layer. Finite.

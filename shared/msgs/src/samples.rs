@@ -310,7 +310,7 @@ u8_enum!(
 /// Published by the estimator on [`crate::TOPIC_CARRIER_ESTIMATE`] at 100 Hz and on every
 /// correction.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("remora.CarrierEstimate.v1")]
+#[type_name("remora.CarrierEstimate.v2")]
 #[repr(C)]
 pub struct CarrierEstimate {
     /// Common header; `stamp_ns` = time the estimate is valid for, `origin_ns` = capture time
@@ -353,7 +353,7 @@ pub struct CarrierEstimate {
 }
 impl_message!(
     CarrierEstimate,
-    "remora.CarrierEstimate.v1",
+    "remora.CarrierEstimate.v2",
     crate::TOPIC_CARRIER_ESTIMATE
 );
 

@@ -152,7 +152,7 @@ fn check_names<T: Message>(name: &str, version: u32, topic: &str) {
 fn type_names_are_versioned_and_match_the_iceoryx2_attribute() {
     check_names::<FollowerState>("FollowerState", 1, "follower_state");
     check_names::<MarkerMeasurement>("MarkerMeasurement", 3, "marker");
-    check_names::<CarrierEstimate>("CarrierEstimate", 1, "carrier_estimate");
+    check_names::<CarrierEstimate>("CarrierEstimate", 2, "carrier_estimate");
     check_names::<CarrierTelemetry>("CarrierTelemetry", 1, "carrier_telemetry");
     check_names::<VelocityReference>("VelocityReference", 1, "velocity_reference");
     check_names::<RateThrustCommand>("RateThrustCommand", 1, "rate_thrust");
