@@ -64,7 +64,8 @@ pub struct ControlParams {
     /// remaining error at this deceleration (docs/control.md, "shaped attitude feedback"). Not in
     /// the paper. Chosen [10, 10, 4]: about half of ArduCopter's default rate input shaping
     /// (`ATC_ACCEL_R_MAX`/`P_MAX` 19.2, `Y_MAX` 4.71 rad/s²), leaving room for its ≈ 25 ms
-    /// response delay; with the paper's gains the feedback is unchanged below 0.1 rad of error.
+    /// response delay. The feedback is unchanged (linear) below α/κ² of error: 0.28 rad with the
+    /// default tilt gain 6, 0.1 rad with the paper's 10.
     pub max_angular_accel_rad_s2: [f64; 3],
     /// Bound of the norm of the planned rate ω_p in the feed-forward term R_eᵀ ω_p, rad/s, > 0
     /// (direction kept). Not in the paper. ω_p comes from du_a, which follows every step of the
