@@ -64,7 +64,8 @@ pub struct FollowerParams {
     /// Bound of the body rate's change per axis (FLU roll, pitch, yaw), rad/s², > 0. Default
     /// ArduCopter's defaults: `ATC_ACCEL_R_MAX` = `ATC_ACCEL_P_MAX` = 110000 cdeg/s² (19.2) and
     /// `ATC_ACCEL_Y_MAX` = 27000 cdeg/s² (4.71); ArduCopter SITL's roll rate ramps at 19.1 rad/s²
-    /// when asked for a step (`remora sitl --autopilot ardupilot`, docs/simulation.md).
+    /// when asked for a step (`remora sitl --autopilot ardupilot`, docs/control.md "Fitted to
+    /// the autopilot's rate loop").
     pub max_angular_accel_rad_s2: [f64; 3],
     /// Time constant of the thrust (motor) response, s, ≥ 0. Default 0.02.
     pub thrust_time_constant_s: f64,
