@@ -48,6 +48,16 @@ impl<T: Message> Publisher<T> {
     /// `origin_ns` are the caller's. Returns the sequence number given. The sample is not
     /// validated here: consumers' [`crate::InputGate`]s do that.
     pub fn publish(&mut self, payload: T) -> Result<u64, BusError> {
+        let seq = self.publish_quietly(payload)?;
+        notify(&self.service, &self.notifier)?;
+        Ok(seq)
+    }
+
+    /// As [`Publisher::publish`], but wakes no listener: for samples nobody acts on at once (a
+    /// periodic prediction between two measurements), which consumers read on their own
+    /// wake-ups (newest kept). Each listener wake-up is a context switch, often onto the other
+    /// CPU; a sample that is not awaited should not cost one.
+    pub fn publish_quietly(&mut self, payload: T) -> Result<u64, BusError> {
         let seq = self.seq + 1;
         self.send(payload, |payload| {
             let header = payload.header_mut();
@@ -55,7 +65,6 @@ impl<T: Message> Publisher<T> {
             header.publish_ns = now_ns();
         })?;
         self.seq = seq;
-        notify(&self.service, &self.notifier)?;
         Ok(seq)
     }
 

@@ -33,6 +33,10 @@ type TestFn = fn(&str);
 
 const TESTS: &[(&str, TestFn)] = &[
     (
+        "a_quiet_publish_is_received_but_wakes_no_listener",
+        a_quiet_publish_is_received_but_wakes_no_listener,
+    ),
+    (
         "a_polled_subscriber_receives_everything_but_cannot_be_waited_on",
         a_polled_subscriber_receives_everything_but_cannot_be_waited_on,
     ),
@@ -139,6 +143,13 @@ impl Peer {
         assert_eq!(got.trim(), line, "peer handshake");
     }
 
+    /// Writes one line to the peer's stdin.
+    fn send_line(&mut self, line: &str) {
+        let stdin = self.0.stdin.as_mut().expect("peer stdin");
+        writeln!(stdin, "{line}").expect("write peer stdin");
+        stdin.flush().expect("flush peer stdin");
+    }
+
     /// Closes the peer's stdin (it exits) and waits for its exit status.
     fn finish(mut self) {
         drop(self.0.stdin.take());
@@ -174,6 +185,18 @@ fn peer(role: &str, ns: &str) {
                 let seq = publisher.publish(state(i)).expect("publish");
                 assert_eq!(seq, i + 1);
             }
+            ready();
+            wait_for_stdin_close();
+        }
+        "publish_quietly_then_loudly" => {
+            let mut publisher = bus.publisher::<FollowerState>().expect("publisher");
+            for i in 0..N_STATES {
+                publisher.publish_quietly(state(i)).expect("publish quietly");
+            }
+            ready();
+            let mut go = String::new();
+            std::io::stdin().read_line(&mut go).expect("stdin");
+            publisher.publish(state(N_STATES)).expect("publish");
             ready();
             wait_for_stdin_close();
         }
@@ -307,6 +330,36 @@ fn follower_state_crosses_processes_in_order_woken_by_events(ns: &str) {
         rx.sample.validate().expect("valid");
     }
     assert!(sub.receive().expect("receive").is_none());
+    peer.finish();
+}
+
+/// GIVEN a subscriber with a listener WHEN another process publishes N FollowerStates quietly
+/// THEN the listener is not woken (a wait times out) yet the N samples are in the buffer, in
+/// order, with seq 1..=N; the next sample published normally wakes it and carries seq N + 1.
+fn a_quiet_publish_is_received_but_wakes_no_listener(ns: &str) {
+    let bus = Bus::open(ns, "test-quiet").expect("bus");
+    let sub = bus
+        .subscriber::<FollowerState>(SubscriberOptions::lossless(64))
+        .expect("subscriber");
+    let waitset = WaitSet::new().expect("waitset");
+    let mut waiter = waitset.waiter();
+    let source = waiter.attach(&sub).expect("attach");
+    let mut peer = Peer::spawn("publish_quietly_then_loudly", ns);
+    peer.expect_line("ready");
+    // every quiet sample was sent before "ready": a notification, had one been sent, is pending
+    let wake = waiter
+        .wait_timeout(Duration::from_millis(200))
+        .expect("wait_timeout");
+    assert!(wake.timed_out() && !wake.fired(source), "a quiet publish woke the listener");
+    let mut seqs = Vec::new();
+    sub.drain(|rx| seqs.push(rx.sample.header.seq)).expect("drain");
+    assert_eq!(seqs, (1..=N_STATES).collect::<Vec<_>>());
+    peer.send_line("go");
+    peer.expect_line("ready");
+    let wake = waiter.wait().expect("wait");
+    assert!(wake.fired(source), "a normal publish wakes the listener");
+    let rx = sub.receive().expect("receive").expect("the loud sample");
+    assert_eq!(rx.sample.header.seq, N_STATES + 1);
     peer.finish();
 }
 

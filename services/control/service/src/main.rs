@@ -6,7 +6,7 @@
 //! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
 //! | in | `follower_state` | FollowerState | ≈200 Hz | every admitted state is answered |
-//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | the newest; wakes the loop |
+//! | in | `velocity_reference` | VelocityReference | 50 Hz + one per fused marker | the newest; a new capture's reference wakes the loop (the 50 Hz ones come quietly, read at the next state) |
 //! | in | `autopilot_status` | AutopilotStatus | ≥ 1 Hz | the newest, polled |
 //! | out | `rate_thrust` | RateThrustCommand | one per fresh FollowerState + one per new capture | stamp = state's (+1 ns for a re-answer), origin = reference's, mode copied |
 //!

@@ -8,7 +8,7 @@
 //! | in | `follower_state` | FollowerState | ≈200 Hz | every one, polled: drained on each wake-up |
 //! | in | `marker` | MarkerMeasurement | camera rate (30 Hz), `detected == 0` frames included | every one; wakes the loop (age: capture → arrival) |
 //! | in | `carrier_telemetry` | CarrierTelemetry | the Carrier's telemetry (5–10 Hz), when the bridge has it | every one, polled: drained on each wake-up (age: validity → arrival) |
-//! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame |
+//! | out | `carrier_estimate` | CarrierEstimate | `estimator.rate_hz` ticks (100 Hz) + right after each fusion | stamp = now (predicted to it), origin = capture of the last fused frame; a fusion's estimate wakes the listeners, a tick's is published quietly (read on the consumers' own wake-ups) |
 //!
 //! Follower states go into the filter's history (drained before the markers of the same
 //! wake-up, so a marker finds the pose at its capture time); a detection is fused at its capture
@@ -90,7 +90,7 @@ fn run(config: &Config) -> Result<()> {
                         }
                         let now = now_ns();
                         if let Some(e) = law.estimate(now, markers.gate().counters().rejected()) {
-                            publish(&mut estimates, e)?;
+                            publish(&mut estimates, e, Wake::Listeners)?;
                             published = true;
                         }
                     }
@@ -103,7 +103,7 @@ fn run(config: &Config) -> Result<()> {
             && !published
             && let Some(e) = law.estimate(now, markers.gate().counters().rejected())
         {
-            publish(&mut estimates, e)?;
+            publish(&mut estimates, e, Wake::Nobody)?;
         }
         let estimate = law
             .filter()
@@ -148,11 +148,22 @@ fn run(config: &Config) -> Result<()> {
     Ok(())
 }
 
+/// Whether a publish wakes the estimate's listeners (guidance): a fusion does, guidance steps on
+/// it at once; a prediction of the tick does not, guidance reads it on its own tick.
+enum Wake {
+    Listeners,
+    Nobody,
+}
+
 fn publish(
     estimates: &mut remora_bus::Publisher<CarrierEstimate>,
     e: CarrierEstimate,
+    wake: Wake,
 ) -> Result<()> {
-    let seq = estimates.publish(e)?;
+    let seq = match wake {
+        Wake::Listeners => estimates.publish(e)?,
+        Wake::Nobody => estimates.publish_quietly(e)?,
+    };
     if seq == 1 {
         eprintln!("{NAME}: first carrier estimate published");
     }

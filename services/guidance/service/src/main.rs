@@ -5,10 +5,10 @@
 //!
 //! | dir | topic | type | rate | use |
 //! |---|---|---|---|---|
-//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | the newest; wakes the loop |
+//! | in | `carrier_estimate` | CarrierEstimate | 100 Hz + per fusion | the newest; a fusion's estimate wakes the loop (the ticks' predictions come quietly) |
 //! | in | `follower_state` | FollowerState | ≈200 Hz | the newest, polled |
 //! | in | `supervisor_command` | SupervisorCommand | 20 Hz | the newest, polled |
-//! | out | `velocity_reference` | VelocityReference | `guidance.rate_hz` ticks (50 Hz) + one per new capture | stamp = Follower state's, origin = estimate's |
+//! | out | `velocity_reference` | VelocityReference | `guidance.rate_hz` ticks (50 Hz) + one per new capture | stamp = Follower state's, origin = estimate's; a new capture's wakes the listeners (control), a tick's is published quietly |
 //!
 //! A step runs on every tick and, at once, on an estimate carrying a capture not yet used (the
 //! estimator publishes right after each fusion): a new camera measurement reaches the
@@ -100,7 +100,12 @@ fn run(config: &Config) -> Result<()> {
         let fresh_estimate = estimate.fresh(now);
         let (decision, reference) = law.step(command.fresh(now), state.fresh(now), fresh_estimate);
         if let Some(reference) = reference {
-            let seq = references.publish(reference)?;
+            // a new capture's reference wakes control at once; a tick's is read at its next state
+            let seq = if new_capture {
+                references.publish(reference)?
+            } else {
+                references.publish_quietly(reference)?
+            };
             if seq == 1 {
                 eprintln!("{NAME}: first velocity reference published");
             }

@@ -16,7 +16,7 @@
 //! remora-mavlink [--config FILE] [--scenario FILE] [--namespace NS] [--check-config] [--version]
 //! ```
 //!
-//! Threads: the main thread waits on a WaitSet (the three subscribers + a 100 Hz tick for
+//! Threads: the main thread waits on a WaitSet (the three subscribers + a 50 Hz tick for
 //! [`Bridge::tick`], status publishing and the hand-over of decoded status); the receive thread
 //! blocks in [`Link::recv`] (UDP: returns every 200 ms to check shutdown), decodes, publishes
 //! FollowerState from its own iceoryx2 node at once, and passes status and acks to the main
@@ -54,9 +54,12 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 const NAME: &str = "remora-mavlink";
-/// Period of the main loop's tick: Bridge::tick (≥ 50 Hz required), status hand-over.
-const TICK: Duration = Duration::from_millis(10);
-/// AutopilotStatus is published at least this often, ns (10 Hz).
+/// Period of the main loop's tick: Bridge::tick (≥ 50 Hz required), status hand-over. While
+/// commands stream (≈ 200 Hz) they wake the loop far more often; each tick is a wake-up.
+const TICK: Duration = Duration::from_millis(20);
+/// AutopilotStatus is published at least this often, ns (10 Hz): on the first tick at least
+/// this period less half a tick after the last (ticks jitter; a whole missed tick would make
+/// the period 120 ms).
 const STATUS_PERIOD_NS: u64 = 100_000_000;
 /// Counters are logged at most this often, ns.
 const LOG_PERIOD_NS: u64 = 5_000_000_000;
@@ -217,7 +220,7 @@ fn run(config: Config) -> Result<()> {
     let mut tracker = SupervisorTracker::new(supervisor.max_age_ns(), start);
     bridge.on_supervisor(tracker.current(start, false));
     let mut status = AutopilotStatusIn::default();
-    let mut schedule = StatusSchedule::new(STATUS_PERIOD_NS);
+    let mut schedule = StatusSchedule::new(STATUS_PERIOD_NS - TICK.as_nanos() as u64 / 2);
     let mut follower_position: Option<Vec3> = None;
     let mut send_errors_logged = 0u64;
     let mut status_publish_errors = 0u64;
