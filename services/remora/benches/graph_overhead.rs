@@ -16,21 +16,7 @@ mod common;
 
 use remora::latency::{Dist, LatencyReport};
 use remora_config::Config;
-use remora_core::Vec3;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-fn time_each(n: usize, mut f: impl FnMut(usize)) -> Dist {
-    Dist::from_us(
-        (0..n)
-            .map(|i| {
-                let t0 = Instant::now();
-                f(i);
-                t0.elapsed().as_nanos() as f64 * 1e-3
-            })
-            .collect(),
-    )
-}
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -69,35 +55,7 @@ fn row(name: &str, d: &Dist) {
 }
 
 fn main() {
-    let n = 20_000;
-    let config = Config::default();
-    let mut step = common::ControlStep::new(&config);
-    let control = time_each(n, |i| step.run(i));
-    // the bridge's path for one command: Bridge::on_command (checks + SET_ATTITUDE_TARGET
-    // encode) and Link::send (MAVLink 2 serialisation + sendto on a UDP socket), as in flight
-    let sink = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let mut params = config.mavlink.clone();
-    params.endpoint = format!("udpout:{}", sink.local_addr().unwrap());
-    let link = remora_mavlink::Link::open(&params).expect("a UDP link");
-    let mut bridge = remora_mavlink::Bridge::new(params.clone(), 0);
-    let t0 = remora_bus::now_ns();
-    let mut sent = 0u64;
-    let encode_send = time_each(n, |i| {
-        let now = t0 + (i as u64 + 1) * 1000;
-        let cmd = remora_mavlink::RateThrustIn {
-            stamp_ns: now,
-            body_rate_flu: Vec3::new(0.1, -0.2, 0.05),
-            thrust_specific: 9.81,
-            land: false,
-        };
-        if let Some(m) = bridge.on_command(cmd, now) {
-            sent += u64::from(link.send(&m).is_ok());
-        }
-    });
-    assert!(
-        sent > 0,
-        "the bridge sent nothing: the timing would be of the refusal path"
-    );
+    let (control, encode_send) = common::state_path_compute(&Config::default(), 20_000);
 
     let log_path = flight_log();
     let log = remora_recorder::FlightLog::open(&log_path).expect("the flight log");

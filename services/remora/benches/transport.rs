@@ -64,6 +64,127 @@ pub enum Wake {
     BusyPoll,
 }
 
+/// Environment variable that makes a bench binary the receiving peer of
+/// [`iceoryx2_other_process`]: `"<kind> <namespace> <n> <priority>"`, kind `state` or `command`.
+const PEER_ENV: &str = "REMORA_BENCH_HOP_PEER";
+
+/// One hop as the graph crosses it: publisher and subscriber in two processes, the receiver
+/// waiting on remora-bus's Waiter (a 10 ms tick attached, as the services wait) at
+/// SCHED_FIFO `priority` (0: normally scheduled), the publisher at `publisher_priority`. The
+/// receiver is this bench binary started again as a peer (the bench's `main` calls
+/// [`run_peer_if_asked`] first); it prints its latencies, µs, one per line.
+pub fn iceoryx2_other_process<T: Message>(
+    kind: &str,
+    sample: T,
+    n: u64,
+    hz: u64,
+    priority: u8,
+    publisher_priority: u8,
+    tag: &str,
+) -> Dist {
+    use std::io::{BufRead, BufReader};
+    let ns = format!("bench-{}-{}", std::process::id(), tag.to_lowercase());
+    let mut child = std::process::Command::new(std::env::current_exe().expect("current_exe"))
+        .env(PEER_ENV, format!("{kind} {ns} {n} {priority}"))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn the receiving peer");
+    let mut lines = BufReader::new(child.stdout.take().expect("peer stdout")).lines();
+    assert_eq!(
+        lines.next().expect("peer output").expect("peer line"),
+        "ready",
+        "peer handshake"
+    );
+    set_fifo(publisher_priority);
+    {
+        let bus = Bus::open(&ns, "tx").expect("bus");
+        let mut publisher = bus.publisher::<T>().expect("publisher");
+        std::thread::sleep(Duration::from_millis(100)); // the subscriber connects
+        pace(n, hz, || {
+            let mut s = sample;
+            *s.header_mut() = Header::stamped(now_ns(), 0);
+            publisher.publish(s).expect("publish");
+        });
+    }
+    set_normal();
+    let lat: Vec<f64> = lines
+        .map(|l| l.expect("peer line").parse().expect("a latency, µs"))
+        .collect();
+    assert!(child.wait().expect("peer exit").success(), "peer failed");
+    Dist::from_us(lat)
+}
+
+/// Runs the receiving peer of [`iceoryx2_other_process`] if this process was started as one;
+/// returns whether it did (the caller then exits).
+pub fn run_peer_if_asked() -> bool {
+    let Ok(spec) = std::env::var(PEER_ENV) else {
+        return false;
+    };
+    let parts: Vec<&str> = spec.split(' ').collect();
+    let [kind, ns, n, priority] = parts[..] else {
+        panic!("{PEER_ENV}: expected \"<kind> <namespace> <n> <priority>\", got {spec:?}")
+    };
+    let n: u64 = n.parse().expect("n");
+    set_fifo(priority.parse().expect("priority"));
+    let lat = match kind {
+        "state" => receive_waiting::<FollowerState>(ns, n),
+        "command" => receive_waiting::<RateThrustCommand>(ns, n),
+        other => panic!("{PEER_ENV}: unknown kind {other:?}"),
+    };
+    let mut out = String::new();
+    for v in lat {
+        out.push_str(&format!("{v}\n"));
+    }
+    print!("{out}");
+    true
+}
+
+/// The peer: subscribes, says `ready`, and returns the latencies of `n` samples (or what came
+/// within 60 s).
+fn receive_waiting<T: Message>(ns: &str, n: u64) -> Vec<f64> {
+    let bus = Bus::open(ns, "rx").expect("bus");
+    let sub = bus
+        .subscriber::<T>(SubscriberOptions::lossless(64))
+        .expect("subscriber");
+    let waitset = remora_bus::WaitSet::new().expect("waitset");
+    let mut waiter = waitset.waiter();
+    waiter.attach(&sub).expect("attach");
+    waiter.every(Duration::from_millis(10)).expect("tick");
+    println!("ready");
+    let mut lat = Vec::with_capacity(n as usize);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while (lat.len() as u64) < n && Instant::now() < deadline {
+        let _ = waiter.wait().expect("wait");
+        while let Some(rx) = sub.receive().expect("receive") {
+            let now = now_ns();
+            lat.push((now - rx.sample.header().publish_ns) as f64 * 1e-3);
+        }
+    }
+    lat
+}
+
+/// SCHED_FIFO at `priority` for the calling thread (0: leave it as it is). Without the right
+/// (not root) the thread stays normally scheduled and a line says so.
+fn set_fifo(priority: u8) {
+    if priority == 0 {
+        return;
+    }
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority),
+    };
+    // SAFETY: a plain system call on the calling thread with a valid parameter block.
+    if unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) } != 0 {
+        eprintln!("bench: SCHED_FIFO {priority} refused: normally scheduled");
+    }
+}
+
+/// Back to normal scheduling for the calling thread.
+fn set_normal() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: as in `set_fifo`.
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
+}
+
 /// `ahead`: listeners created on the topic before the measured one (other consumers, woken
 /// first: iceoryx2 notifies in connection order), each blocked on its own thread.
 pub fn iceoryx2<T: Message>(
@@ -228,6 +349,9 @@ fn case<T: Message>(name: &str, sample: T, n: u64, hz: u64) {
 }
 
 fn main() {
+    if run_peer_if_asked() {
+        return;
+    }
     // `cargo bench` passes --bench; nothing to parse.
     let n = env_or("REMORA_BENCH_N", 3000);
     let hz = env_or("REMORA_BENCH_HZ", 1000).max(1);

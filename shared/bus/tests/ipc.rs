@@ -191,7 +191,9 @@ fn peer(role: &str, ns: &str) {
         "publish_quietly_then_loudly" => {
             let mut publisher = bus.publisher::<FollowerState>().expect("publisher");
             for i in 0..N_STATES {
-                publisher.publish_quietly(state(i)).expect("publish quietly");
+                publisher
+                    .publish_quietly(state(i))
+                    .expect("publish quietly");
             }
             ready();
             let mut go = String::new();
@@ -350,9 +352,13 @@ fn a_quiet_publish_is_received_but_wakes_no_listener(ns: &str) {
     let wake = waiter
         .wait_timeout(Duration::from_millis(200))
         .expect("wait_timeout");
-    assert!(wake.timed_out() && !wake.fired(source), "a quiet publish woke the listener");
+    assert!(
+        wake.timed_out() && !wake.fired(source),
+        "a quiet publish woke the listener"
+    );
     let mut seqs = Vec::new();
-    sub.drain(|rx| seqs.push(rx.sample.header.seq)).expect("drain");
+    sub.drain(|rx| seqs.push(rx.sample.header.seq))
+        .expect("drain");
     assert_eq!(seqs, (1..=N_STATES).collect::<Vec<_>>());
     peer.send_line("go");
     peer.expect_line("ready");
