@@ -39,7 +39,7 @@ use remora_supervisor::process::{
 };
 use remora_supervisor::supervisor::{Sample, Supervisor};
 use serde_json::json;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -113,7 +113,19 @@ fn flight_logs(dir: &Path) -> Vec<PathBuf> {
     logs
 }
 
-/// Whether the viewer's port accepts a TCP connection (closed at once, before any handshake).
+/// Ground-truth samples kept for pairing (`truth_before`): 320 ms of the simulator's 200 Hz, six
+/// supervisor ticks at 20 Hz.
+const TRUTH_KEPT: usize = 64;
+
+/// The ground truth published last at or before `publish_ns` (`recent` oldest first), or None if
+/// every kept sample is newer: what the graph's sample published then was computed against.
+fn truth_before(recent: &VecDeque<GroundTruth>, publish_ns: u64) -> Option<&GroundTruth> {
+    recent
+        .iter()
+        .rev()
+        .find(|t| t.header.publish_ns <= publish_ns)
+}
+
 /// Samples seen on `topic` and the arrival of the newest (ns, 0 if none), for a process's
 /// readiness (first output) and liveness: ground truth read here, every topic the supervisor
 /// reads from its loop; `None` for a topic not watched (camera frames).
@@ -131,6 +143,7 @@ fn output_seen(
     }
 }
 
+/// Whether the viewer's port accepts a TCP connection (closed at once, before any handshake).
 fn viewer_accepts(listen: &str) -> bool {
     listen.parse().is_ok_and(|addr| {
         std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(100)).is_ok()
@@ -244,11 +257,12 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let bus = Bus::open(&namespace, "supervisor")?;
     let _ = bus.cleanup_dead_nodes();
     let mut commands = bus.publisher::<SupervisorCommand>()?;
-    // Ground truth (a simulator topic) wakes this loop; every other input is drained on those
-    // wake-ups (200 Hz), polled, so no publisher of the flight graph spends a wake-up on it.
+    // Every input is drained on the supervisor's tick, polled, so no publisher spends a
+    // wake-up on this loop; the observer pairs each sample with the ground truth published
+    // last before it (`truth_before`), not with the newest at the drain.
     let lossless = |n| SubscriberOptions::lossless(n).polled();
     let latest = SubscriberOptions::latest().polled();
-    let truth_sub: Subscriber<GroundTruth> = bus.subscriber(SubscriberOptions::lossless(64))?;
+    let truth_sub: Subscriber<GroundTruth> = bus.subscriber(lossless(TRUTH_KEPT))?;
     let reference_sub: Subscriber<VelocityReference> = bus.subscriber(lossless(64))?;
     let estimate_sub: Subscriber<CarrierEstimate> = bus.subscriber(lossless(64))?;
     let state_sub: Subscriber<FollowerState> = bus.subscriber(latest)?;
@@ -273,6 +287,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     }
 
     let mut truth = Latest::<GroundTruth>::default();
+    // the ground truth of the last drains, oldest first, for `truth_before`
+    let mut recent_truth: VecDeque<GroundTruth> = VecDeque::with_capacity(TRUTH_KEPT);
+    // publish time of the last command seen in control (setpoint gaps: the commands' own stamps)
+    let mut last_command_ns: u64 = 0;
     // The one supervisor loop (freshness, readiness, policy); this function adds the process
     // management, the faults and the observer around it.
     let mut supervisor = Supervisor::new(config.supervisor.clone(), config.inputs.clone(), &graph);
@@ -299,16 +317,20 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                 }
                 observer.ground_truth(&t);
                 truth.set(t, now);
+                if recent_truth.len() == TRUTH_KEPT {
+                    recent_truth.pop_front();
+                }
+                recent_truth.push_back(t);
             })?;
             reference_sub.drain(|r| {
                 let v = r.sample;
                 if !supervisor.receive(Sample::VelocityReference(v), now) {
                     return;
                 }
-                if let Some(t) = truth.value
+                if let Some(t) = truth_before(&recent_truth, v.header.publish_ns)
                     && supervisor.policy().phase() != Phase::Engaging
                 {
-                    observer.velocity_reference(&v, &t);
+                    observer.velocity_reference(&v, t);
                 }
             })?;
             estimate_sub.drain(|r| {
@@ -316,8 +338,8 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                 if !supervisor.receive(Sample::CarrierEstimate(e), now) {
                     return;
                 }
-                if let Some(t) = truth.value {
-                    observer.carrier_estimate(&e, &t);
+                if let Some(t) = truth_before(&recent_truth, e.header.publish_ns) {
+                    observer.carrier_estimate(&e, t);
                 }
             })?;
             command_sub.drain(|r| {
@@ -326,14 +348,15 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
                     supervisor.policy().phase(),
                     Phase::InControl | Phase::Holding | Phase::Aborting | Phase::Acquiring
                 );
-                let last_ns = supervisor.last_arrival_ns(remora_msgs::TOPIC_RATE_THRUST);
                 if !supervisor.receive(Sample::RateThrust(c), now) {
                     return;
                 }
-                if in_control && last_ns > 0 {
+                let at_ns = c.header.publish_ns;
+                if in_control && last_command_ns > 0 {
                     setpoint_gap_max_s =
-                        setpoint_gap_max_s.max((now.saturating_sub(last_ns)) as f64 * 1e-9);
+                        setpoint_gap_max_s.max(at_ns.saturating_sub(last_command_ns) as f64 * 1e-9);
                 }
+                last_command_ns = last_command_ns.max(at_ns);
                 observer.body_rate_command(Vec3::from(c.body_rate_flu_rad_s).norm());
             })?;
             marker_sub.drain(|r| {
@@ -433,7 +456,6 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
     let tick = waiter.every(Duration::from_secs_f64(1.0 / sp.rate_hz))?;
-    waiter.attach(&truth_sub)?;
     let mut fault_done = vec![false; scenario.faults.len()];
     let mut stalled = vec![false; scenario.faults.len()];
     let mut end_at: Option<Instant> = None;
@@ -500,10 +522,10 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         if matches!(
             policy.phase(),
             Phase::InControl | Phase::Holding | Phase::Aborting | Phase::Acquiring
-        ) && command_at_ns > 0
+        ) && last_command_ns > 0
         {
             setpoint_gap_max_s =
-                setpoint_gap_max_s.max(now.saturating_sub(command_at_ns) as f64 * 1e-9);
+                setpoint_gap_max_s.max(now.saturating_sub(last_command_ns) as f64 * 1e-9);
         }
         // Liveness by sample age: a process alive but silent (stalled, wedged) is reported once
         // per silence; the policy already treats its stale output as absent.
@@ -637,4 +659,38 @@ pub fn run(opts: &SitlOptions) -> anyhow::Result<SitlResult> {
         extra,
         success,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn truth_at(publish_ns: u64) -> GroundTruth {
+        let body = remora_msgs::BodyTruth::at_rest(Vec3::zeros());
+        let mut t = GroundTruth::new(
+            remora_msgs::Header::stamped(publish_ns, 0),
+            1.0,
+            &body,
+            &body,
+            0.25,
+            true,
+            remora_msgs::Contact::None,
+        );
+        t.header.publish_ns = publish_ns;
+        t
+    }
+
+    #[test]
+    fn a_sample_is_paired_with_the_truth_published_last_before_it() {
+        let recent: VecDeque<GroundTruth> = [10, 20, 30].into_iter().map(truth_at).collect();
+        let at = |ns| truth_before(&recent, ns).map(|t| t.header.publish_ns);
+        assert_eq!(at(25), Some(20), "not the newest of the drain (30)");
+        assert_eq!(at(30), Some(30));
+        assert_eq!(at(99), Some(30));
+        assert_eq!(
+            at(9),
+            None,
+            "older than every kept truth: no pairing, not a wrong one"
+        );
+    }
 }
