@@ -28,6 +28,8 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from socketwatch import SocketWatch as SocketWatch  # noqa: E402  (the suite's)
+
 import proxylib  # noqa: E402
 from proxylib import MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE  # noqa: E402
 from proxylib import ROOT as ROOT  # noqa: E402  (the suite's)

@@ -10,11 +10,10 @@ connects to the fixed TCP port 127.0.0.1:5762.
 
 import os
 import subprocess
-import threading
 
 import pytest
 
-from aplib import ROOT, SCENARIOS, fly, release_binary, scenario_with, sitl_binary
+from aplib import ROOT, SCENARIOS, SocketWatch, fly, release_binary, scenario_with, sitl_binary
 
 
 def test_the_script_finds_a_binary_or_names_the_three_ways(tmp_path):
@@ -70,32 +69,6 @@ def test_the_world_binary_answers_help_version_and_refuses_bad_input():
         assert p.returncode != 0 and key in p.stderr, (args, p.stderr)
 
 
-class SocketWatch:
-    """Samples `ss` while a flight runs: every socket arducopter or a remora process binds."""
-
-    def __init__(self):
-        self.sockets = set()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def __enter__(self):
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join(timeout=10)
-
-    def _run(self):
-        while not self._stop.wait(2.0):
-            for args in (["ss", "-lnupH"], ["ss", "-lntpH"]):
-                out = subprocess.run(args, capture_output=True, text=True).stdout
-                for line in out.splitlines():
-                    if "arducopter" in line or "remora" in line:
-                        fields = line.split()
-                        self.sockets.add((args[1], fields[3], fields[-1].split('"')[1]))
-
-
 def assert_landed_by_ardupilot(f):
     r, link, ap = f.report, f.link, f.report["ardupilot"]
     assert f.outcome == "landed", f.describe()
@@ -120,8 +93,7 @@ def test_lands_on_ardupilots_ship(tmp_path, name):
     # Every socket of ArduPilot and remora is on loopback, ArduPilot's RC input (bound to
     # 0.0.0.0:5501 in its source) included: remora runs it with the loopback-bind shim.
     assert any(s[2] == "arducopter" for s in watch.sockets), watch.sockets
-    public = [s for s in watch.sockets if not s[1].startswith("127.0.0.1:")]
-    assert public == [], public
+    assert watch.public() == [], watch.public()
 
 
 def test_a_one_second_marker_loss_still_lands(tmp_path):

@@ -8,11 +8,15 @@ Each flight takes 10-20 s of real time. Unique namespace per flight (remora sitl
 import json
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests"))
+from socketwatch import SocketWatch  # noqa: E402
+
 REMORA = ROOT / "target" / "release" / "remora"
 SCENARIOS = ROOT / "scenarios"
 WATCHDOG_S = 180
@@ -58,7 +62,8 @@ def lockstep_median_ttl(scenario: Path) -> float:
 @pytest.mark.parametrize("name", ["paper-circle-025-vision", "paper-line-040-vision"])
 def test_the_paper_landings_fly_in_sitl_with_the_real_detector(name, tmp_path):
     # GIVEN the shipped scenario: rendered camera, real ArUco detector, every service a process
-    proc, report = sitl(SCENARIOS / f"{name}.toml", tmp_path)
+    with SocketWatch() as watch:
+        proc, report = sitl(SCENARIOS / f"{name}.toml", tmp_path)
     assert report is not None, proc.stderr
     # THEN it lands, with the same report keys as the lockstep simulator
     assert proc.returncode == 0, proc.stderr
@@ -76,6 +81,9 @@ def test_the_paper_landings_fly_in_sitl_with_the_real_detector(name, tmp_path):
     assert len(set(pids)) == len(pids)
     assert report["sitl"]["samples_seen"]["marker"] > 100
     assert report["setpoint_gap_max_s"] < 0.5
+    # every socket the flight binds is on loopback (the bridge's link and the simulator's)
+    assert any(s[2] == "remora-sim" for s in watch.of(pids)), (watch.sockets, pids)
+    assert watch.public(pids) == [], watch.public(pids)
 
 
 def test_a_bad_config_is_refused_before_anything_starts(tmp_path):

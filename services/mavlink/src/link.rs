@@ -202,12 +202,10 @@ impl Link {
                 let (socket, peer) = if listen {
                     (UdpSocket::bind(address).map_err(open_err)?, None)
                 } else {
-                    let any: SocketAddr = if address.is_ipv4() {
-                        "0.0.0.0:0".parse().expect("valid address")
-                    } else {
-                        "[::]:0".parse().expect("valid address")
-                    };
-                    (UdpSocket::bind(any).map_err(open_err)?, Some(address))
+                    (
+                        UdpSocket::bind(local_for(address)).map_err(open_err)?,
+                        Some(address),
+                    )
                 };
                 socket
                     .set_read_timeout(Some(RECV_TIMEOUT))
@@ -453,8 +451,33 @@ impl Link {
     }
 }
 
+/// The local address a `udpout` socket binds: the loopback address for a loopback peer (the
+/// socket then receives from this host only, as every server of a SITL flight must), the
+/// unspecified address of the peer's family otherwise (the user named a remote peer); the port
+/// is the system's choice.
+fn local_for(peer: SocketAddr) -> SocketAddr {
+    use std::net::{IpAddr, Ipv4Addr, Ipv6Addr};
+    let ip = match peer.ip() {
+        IpAddr::V4(ip) if ip.is_loopback() => IpAddr::V4(Ipv4Addr::LOCALHOST),
+        IpAddr::V6(ip) if ip.is_loopback() => IpAddr::V6(Ipv6Addr::LOCALHOST),
+        IpAddr::V4(_) => IpAddr::V4(Ipv4Addr::UNSPECIFIED),
+        IpAddr::V6(_) => IpAddr::V6(Ipv6Addr::UNSPECIFIED),
+    };
+    SocketAddr::new(ip, 0)
+}
+
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_udpout_socket_to_a_loopback_peer_binds_loopback_only() {
+        let local = |peer: &str| super::local_for(peer.parse().unwrap()).to_string();
+        assert_eq!(local("127.0.0.1:14550"), "127.0.0.1:0");
+        assert_eq!(local("[::1]:14550"), "[::1]:0");
+        // a remote peer the user named: any local address, the route decides
+        assert_eq!(local("192.168.1.20:14550"), "0.0.0.0:0");
+        assert_eq!(local("[fd00::2]:14550"), "[::]:0");
+    }
     use super::*;
     use crate::encode;
     use crate::params::SigningParams;
