@@ -75,17 +75,15 @@ def edge_corners(gray: np.ndarray, corners_px: np.ndarray, cells: int, k: np.nda
     edge points about their lines (rms r over n points, extrapolated from the middle of a side
     to its ends: r √(8.3 / n)), averaged over the sides."""
     c = np.asarray(corners_px, np.float64).reshape(4, 2)
-    side = min(float(np.hypot(*(c[(i + 1) % 4] - c[i]))) for i in range(4))
-    if side / cells >= 4.0:
+    if min(_side_lengths(c.tolist())) / cells >= 4.0:
         passes = 1  # cells of 4 px and more: ArUco's offset is well within the first profiles
     locate = _edges if reference else edges
-    for _ in range(passes):
-        found = locate(gray, c, cells, k, dist, fit_clipped)
+    found = locate(gray, c, cells, k, dist, fit_clipped)
+    for _ in range(passes - 1):
         if found is None:
-            return None
-        und, sigma, clipped = found
-        c = distort(und, k, dist)
-    return und, sigma, clipped
+            break
+        found = locate(gray, distort(found[0], k, dist), cells, k, dist, fit_clipped)
+    return found
 
 
 def edges(gray: np.ndarray, c: np.ndarray, cells: int, k: np.ndarray, dist: np.ndarray | None, fit_clipped: bool = True):
@@ -96,32 +94,41 @@ def edges(gray: np.ndarray, c: np.ndarray, cells: int, k: np.ndarray, dist: np.n
     if gray.dtype != np.uint8 or gray.ndim != 2:
         raise ValueError(f"edges: gray must be a 2-D uint8 (GRAY8) frame, got {gray.dtype} {gray.shape}")
     h, w = gray.shape
+    p = np.asarray(c, np.float64).reshape(4, 2).tolist()
+    flat = [v for q in p for v in q]
+    if not all(math.isfinite(v) for v in flat):
+        raise ValueError(f"edges: the corners must be finite, got {flat}")
     margin = int(math.ceil(MAX_HALF_PX)) + 2
-    x0, y0 = (max(0, int(math.floor(v)) - margin) for v in c.min(axis=0))
-    x1, y1 = (min(n, int(math.ceil(v)) + margin + 1) for v, n in zip(c.max(axis=0), (w, h)))
+    xs, ys = flat[0::2], flat[1::2]
+    x0, y0 = max(0, math.floor(min(xs)) - margin), max(0, math.floor(min(ys)) - margin)
+    x1, y1 = min(w, math.ceil(max(xs)) + margin + 1), min(h, math.ceil(max(ys)) + margin + 1)
     x1, y1 = max(x1, x0), max(y1, y0)
-    window = np.ascontiguousarray(gray[y0:y1, x0:x1])
-    lengths = [float(np.hypot(*(c[(i + 1) % 4] - c[i]))) for i in range(4)]
-    interior = _interior_ink(gray, c) if min(lengths) / cells < SMALL_CELL_PX else None
-    d = [] if dist is None else [float(x) for x in np.ravel(dist)]
-    found = _bus.edges(window.tobytes(), (x0, y0, x1 - x0, y1 - y0), (w, h), [float(x) for x in c.ravel()], float(cells),
-                       (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])), d, bool(fit_clipped),
-                       interior, EDGE_PARAMS)
+    interior = _interior_ink(gray, c) if min(_side_lengths(p)) / cells < SMALL_CELL_PX else None
+    d = [] if dist is None else np.asarray(dist, np.float64).ravel().tolist()
+    (fx, skew, cx), (_, fy, cy) = np.asarray(k, np.float64)[:2].tolist()
+    found = _bus.edges(gray[y0:y1, x0:x1].tobytes(), (x0, y0, x1 - x0, y1 - y0), (w, h), flat, float(cells),
+                       (fx, skew, cx, fy, cy), d, bool(fit_clipped), interior, EDGE_PARAMS)
     if found is None:
         return None
     und, sigma, clipped = found
     return np.asarray(und).reshape(4, 2), sigma, clipped
 
 
+def _side_lengths(p: list) -> list[float]:
+    """The lengths of the four sides of the quad `p` (four [x, y]), px."""
+    return [math.hypot(p[(i + 1) % 4][0] - p[i][0], p[(i + 1) % 4][1] - p[i][1]) for i in range(4)]
+
+
 def _interior_ink(gray: np.ndarray, c: np.ndarray) -> float | None:
     """The marker interior's pixels (inside the polygon of `c`) at ``INK_QUANTILE``: its black
     cells' level; None when the polygon holds no pixel."""
-    x0, y0 = np.floor(c.min(axis=0)).astype(int)
-    x1, y1 = np.ceil(c.max(axis=0)).astype(int) + 1
+    (x_lo, y_lo), (x_hi, y_hi) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
+    x0, y0 = math.floor(x_lo), math.floor(y_lo)
+    x1, y1 = math.ceil(x_hi) + 1, math.ceil(y_hi) + 1
     mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.fillConvexPoly(mask, np.round(c - [x0, y0]).astype(np.int32), 1)
     inside = gray[y0:y1, x0:x1][mask > 0]
-    return _quantile(inside.astype(np.float64), INK_QUANTILE) if inside.size else None
+    return _quantile(inside, INK_QUANTILE) if inside.size else None
 
 
 def _quantile(x: np.ndarray, q: float) -> float:
@@ -131,12 +138,16 @@ def _quantile(x: np.ndarray, q: float) -> float:
     return float(np.partition(flat, k)[k])
 
 
+_ZERO3 = np.zeros(3)
+
+
 def distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
     """Undistorted pixels -> distorted pixels."""
     if dist is None or not np.any(dist):
         return und
-    norm = np.column_stack([(und[:, 0] - k[0, 2]) / k[0, 0], (und[:, 1] - k[1, 2]) / k[1, 1], np.ones(len(und))])
-    img, _ = cv2.projectPoints(norm, np.zeros(3), np.zeros(3), k, dist)
+    norm = np.ones((len(und), 3))
+    norm[:, :2] = (und - (k[0, 2], k[1, 2])) / (k[0, 0], k[1, 1])
+    img, _ = cv2.projectPoints(norm, _ZERO3, _ZERO3, k, dist)
     return img.reshape(-1, 2)
 
 

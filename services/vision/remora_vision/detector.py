@@ -151,10 +151,19 @@ class Detector:
         self._params = params
         self._cells = self.layout.aruco_dictionary().markerSize + 2
         self._aruco = cv2.aruco.ArucoDetector(self.layout.aruco_dictionary(), params)
+        # the ROI search's own detector: its perimeter limit is set per ROI (``_find``), the
+        # full-frame detector's stays
+        self._aruco_roi = cv2.aruco.ArucoDetector(self.layout.aruco_dictionary(), params)
         self._roi = None  # (x0, y0, x1, y1)
         self._k = self.calibration.camera_matrix
         self._d = self.calibration.distortion
         self._ids = {m.marker_id: m for m in self.layout.markers}
+        # per frame the same: the markers' corners (own frame for IPPE, deck frame for the joint
+        # pose and the covariance)
+        self._obj = {m.marker_id: m.object_points() for m in self.layout.markers}
+        self._deck = {m.marker_id: m.deck_points() for m in self.layout.markers}
+        self._offset = {m.marker_id: np.array([m.offset_m[0], m.offset_m[1], 0.0]) for m in self.layout.markers}
+        self._any_dist = bool(np.any(self._d))
         self._book = smallmarker.Codebook.of(self.layout.aruco_dictionary())
 
     def reset(self) -> None:
@@ -163,8 +172,15 @@ class Detector:
 
     def _find(self, gray: np.ndarray, roi):
         """(corners, ids, rejected candidates) of ArUco in the frame or the ROI, frame pixels."""
+        corners, ids, rejected, off = self._find_in(gray, roi)
+        return corners, ids, rejected if off is None else tuple(c + off for c in rejected)
+
+    def _find_in(self, gray: np.ndarray, roi):
+        """(corners in frame pixels, ids, rejected candidates in the searched image's pixels,
+        the searched image's offset in the frame (float32 [x0, y0]) or None for the frame):
+        the rejected are only moved when used."""
         if roi is None:
-            return self._aruco.detectMarkers(gray)
+            return (*self._aruco.detectMarkers(gray), None)
         x0, y0, x1, y1 = roi
         # ArUco's perimeter limits are fractions of the searched image's larger side: in a small
         # crop the same fraction admits far smaller candidates (noise contours), each then
@@ -172,21 +188,20 @@ class Detector:
         # ms). Keep the smallest candidate as many pixels as in the full frame.
         full = max(gray.shape[:2])
         self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE * full / max(x1 - x0, y1 - y0)
-        self._aruco.setDetectorParameters(self._params)
-        corners, ids, rejected = self._aruco.detectMarkers(gray[y0:y1, x0:x1])
+        self._aruco_roi.setDetectorParameters(self._params)
         self._params.minMarkerPerimeterRate = MIN_PERIMETER_RATE
-        self._aruco.setDetectorParameters(self._params)
+        corners, ids, rejected = self._aruco_roi.detectMarkers(gray[y0:y1, x0:x1])
         off = np.array([x0, y0], np.float32)
-        return tuple(c + off for c in corners), ids, tuple(c + off for c in rejected)
+        return tuple(c + off for c in corners), ids, rejected, off
 
     def _search(self, gray: np.ndarray, roi):
         """The layout markers found in the frame or the ROI: ArUco's, else those decoded from
         its rejected candidates (``smallmarker``)."""
-        corners, ids, rejected = self._find(gray, roi)
+        corners, ids, rejected, off = self._find_in(gray, roi)
         found = self._known(corners, ids)
         if found or not self.decode_small:
             return found
-        return self._decode_small(gray, rejected)
+        return self._decode_small(gray, rejected if off is None else tuple(c + off for c in rejected))
 
     def _decode_small(self, gray: np.ndarray, rejected):
         """Rejected candidates of a small marker's size, largest first (at most
@@ -260,7 +275,7 @@ class Detector:
         )
 
     def _undistort(self, pts: np.ndarray) -> np.ndarray:
-        if not np.any(self._d):
+        if not self._any_dist:
             return pts
         return cv2.undistortPoints(pts.reshape(-1, 1, 2), self._k, self._d, P=self._k).reshape(-1, 2)
 
@@ -275,19 +290,21 @@ class Detector:
     def _pose(self, gray, found, w: int, h: int, used_roi: bool, expected_normal) -> Detection | None:
         best = None
         und_of = {}
+        if expected_normal is not None:
+            expected_normal = np.asarray(expected_normal, np.float64)
+            expected_normal = expected_normal / math.sqrt(float(expected_normal @ expected_normal))
         for marker_id, img in found:
-            marker = self._ids[marker_id]
             und, sigma, clipped = self._corners(gray, img)
             area = cv2.contourArea(img.astype(np.float32))
             if marker_id not in und_of or area > und_of[marker_id][0]:
                 und_of[marker_id] = (area, img, und, sigma, clipped)
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
-                marker.object_points(), und, self._k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
+                self._obj[marker_id], und, self._k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
             if n == 0:
                 continue
-            errs = np.asarray(errs).ravel()
-            sols = [(float(errs[j]), rvecs[j], tvecs[j]) for j in range(n)]
+            errs = np.asarray(errs).ravel().tolist()
+            sols = [(errs[j], rvecs[j], tvecs[j]) for j in range(n)]
             choice = _choose(sols, expected_normal)
             if choice is None:
                 continue
@@ -299,16 +316,17 @@ class Detector:
         if best is None:
             return None
         area, marker_id, rvec, tvec, err, ambiguous, other_t = best
-        marker = self._ids[marker_id]
         r, _ = cv2.Rodrigues(rvec)
         t = tvec.reshape(3)
         # marker frame -> deck frame: same axes, marker centre at offset
-        off = np.array([marker.offset_m[0], marker.offset_m[1], 0.0])
-        t_deck = t - r @ off
+        t_deck = t - r @ self._offset[marker_id]
         ids_used = tuple(sorted(und_of))
-        obj = np.concatenate([self._ids[mid].deck_points() for mid in ids_used])
-        img_pts = np.concatenate([und_of[mid][1] for mid in ids_used])
-        und = np.concatenate([und_of[mid][2] for mid in ids_used])
+        if len(ids_used) == 1:
+            obj, und = self._deck[ids_used[0]], und_of[ids_used[0]][2]
+        else:
+            obj = np.concatenate([self._deck[mid] for mid in ids_used])
+            und = np.concatenate([und_of[mid][2] for mid in ids_used])
+        corners_px = np.stack([und_of[mid][1] for mid in ids_used])
         rvec_d, _ = cv2.Rodrigues(r)
         tvec_d = t_deck.reshape(3, 1).copy()
         if len(ids_used) > 1:
@@ -322,10 +340,11 @@ class Detector:
         res = proj.reshape(-1, 2) - und
         rms = float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
         pos = tvec_d.reshape(3).astype(np.float64)
-        if not (np.all(np.isfinite(pos)) and pos[2] > 0 and math.isfinite(rms)):
+        px, py, pz = pos.tolist()
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz) and pz > 0 and math.isfinite(rms)):
             return None
         sigmas = [und_of[mid][3] for mid in ids_used]
-        edge_sigma = None if any(x is None for x in sigmas) else float(np.sqrt(np.mean(np.square(sigmas))))
+        edge_sigma = None if any(x is None for x in sigmas) else math.sqrt(sum(x * x for x in sigmas) / len(sigmas))
         cov = pose_covariance(jac[:, :6], res, edge_sigma)
         if cov is None:
             return None
@@ -338,7 +357,9 @@ class Detector:
             if other_t is not None:
                 d = (other_t - t).reshape(3, 1)
                 cov = cov + d @ d.T
-        if np.any(img_pts[:, 0] < 2) or np.any(img_pts[:, 1] < 2) or np.any(img_pts[:, 0] > w - 3) or np.any(img_pts[:, 1] > h - 3):
+        img_pts = corners_px.reshape(-1, 2)
+        (x_lo, y_lo), (x_hi, y_hi) = img_pts.min(axis=0).tolist(), img_pts.max(axis=0).tolist()
+        if x_lo < 2 or y_lo < 2 or x_hi > w - 3 or y_hi > h - 3:
             flags |= FLAG_AT_BORDER
         return Detection(
             position_camera_m=pos,
@@ -349,7 +370,7 @@ class Detector:
             marker_id=marker_id,
             flags=flags,
             marker_ids=ids_used,
-            corners_px=np.stack([und_of[mid][1] for mid in ids_used]),
+            corners_px=corners_px,
             used_roi=used_roi,
             marker_corners_px=distort(und_of[marker_id][2], self._k, self._d),
             clipped=clipped,
@@ -370,7 +391,12 @@ def pose_covariance(jac_pose: np.ndarray, residuals_px: np.ndarray, edge_sigma_p
         own = float(np.sum(np.square(residuals_px))) / dof if dof > 0 else 0.0
     var = sigma0_px**2 + own
     info = j.T @ j
-    if not np.all(np.isfinite(info)) or np.linalg.cond(info) > 1e14:
+    if not np.isfinite(info).all():
+        return None
+    # np.linalg.cond(info) > 1e14 (2-norm), without its wrapper's checks
+    s = np.linalg.svd(info, compute_uv=False)
+    s_max, s_min = float(s[0]), float(s[-1])
+    if s_min == 0.0 or s_max / s_min > 1e14:
         return None
     cov = var * np.linalg.inv(info)[3:6, 3:6]
     return 0.5 * (cov + cov.T)
@@ -380,26 +406,24 @@ def scale_covariance(position_m: np.ndarray, corners_und_px: np.ndarray, sigma_p
     """Covariance (3, 3, m²) of the error a common outward or inward shift of the four corners
     (standard deviation `sigma_px` along the diagonals) leaves in `position_m`: the marker looks
     larger or smaller, the position scales by −√2 δ / L (L: the mean side, px)."""
-    c = np.asarray(corners_und_px, np.float64).reshape(4, 2)
-    side = float(np.mean(np.linalg.norm(c - np.roll(c, 1, axis=0), axis=1)))
+    c = np.asarray(corners_und_px, np.float64).reshape(4, 2).tolist()
+    side = sum(math.sqrt((c[i][0] - c[i - 1][0]) ** 2 + (c[i][1] - c[i - 1][1]) ** 2) for i in range(4)) / 4
     t = np.asarray(position_m, np.float64).reshape(3, 1)
     return (math.sqrt(2.0) * sigma_px / side) ** 2 * (t @ t.T)
 
 
 def _choose(sols, expected_normal):
     """(index of the solution to use, ambiguous) among IPPE's (error, rvec, tvec), or None when
-    no solution agrees with the expected deck normal."""
+    no solution agrees with the expected deck normal (unit, camera frame; None: no prior)."""
     order = sorted(range(len(sols)), key=lambda j: sols[j][0])
     alike = len(sols) > 1 and sols[order[1]][0] < 1.5 * sols[order[0]][0] + 0.05
     if expected_normal is None:
         return order[0], alike
-    n = np.asarray(expected_normal, np.float64)
-    n = n / np.linalg.norm(n)
     cos_max = math.cos(math.radians(MAX_NORMAL_ERROR_DEG))
     cos = []
     for _, rvec, _ in sols:
         r, _ = cv2.Rodrigues(rvec)
-        cos.append(float(r[:, 2] @ n))  # deck z axis (its normal) in the camera frame
+        cos.append(float(r[:, 2] @ expected_normal))  # deck z axis (its normal) in the camera frame
     agree = [j for j in range(len(sols)) if cos[j] >= cos_max]
     if not agree:
         return None

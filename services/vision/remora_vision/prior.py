@@ -16,6 +16,7 @@ rule and flags near-ties AMBIGUOUS).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -24,16 +25,17 @@ from . import geometry
 
 #: States kept (at 200 Hz: 0.3 s, several frame periods).
 HISTORY = 64
-#: The deck's expected normal, ENU (a level deck).
-DECK_NORMAL_ENU = np.array([0.0, 0.0, 1.0])
 
 
 def deck_normal_camera(attitude_enu_flu, mount: geometry.Mount) -> np.ndarray:
     """The level deck's normal in the camera frame for a Follower attitude ([w, x, y, z], FLU →
-    ENU)."""
-    r_f = geometry.quat_to_matrix(attitude_enu_flu)
-    n = np.asarray(mount.rotation_body_to_camera, float) @ r_f.T @ DECK_NORMAL_ENU
-    return n / np.linalg.norm(n)
+    ENU): C_bc R_fᵀ e_z, R_fᵀ e_z being R_f's last row (``geometry.quat_to_matrix``'s)."""
+    w, x, y, z = (float(v) for v in attitude_enu_flu)
+    q = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / q, x / q, y / q, z / q
+    row = np.array([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+    n = np.asarray(mount.rotation_body_to_camera, float) @ row
+    return n / math.sqrt(float(n @ n))
 
 
 class AttitudePrior:
@@ -53,13 +55,12 @@ class AttitudePrior:
     def normal_at(self, capture_ns: int) -> np.ndarray | None:
         """The expected deck normal (camera frame, unit) at `capture_ns`, from the state stamped
         nearest to it, or None if none lies within ``max_age_ns``."""
-        best = None
-        for stamp, q in self._states:
-            d = abs(stamp - capture_ns)
-            if d <= self.max_age_ns and (best is None or d < best[0]):
-                best = (d, q)
-        if best is None:
+        if not self._states:
+            self.missing += 1
+            return None
+        stamp, q = min(self._states, key=lambda s: abs(s[0] - capture_ns))  # the first nearest
+        if abs(stamp - capture_ns) > self.max_age_ns:
             self.missing += 1
             return None
         self.used += 1
-        return deck_normal_camera(best[1], self.mount)
+        return deck_normal_camera(q, self.mount)

@@ -72,14 +72,14 @@ def process(captured: Captured, detector: Detector, calib: Calibration, stats: L
         if det is None:
             return dict(stamp_ns=captured.capture_ns, detected=False), "no marker", ""
         stats.detections += 1
-        x, y, z = (float(v) for v in det.position_camera_m)
+        x, y, z = np.asarray(det.position_camera_m, np.float64).tolist()
         return (
             dict(
                 stamp_ns=captured.capture_ns,
                 detected=True,
                 position_camera_m=(x, y, z),
-                covariance_camera_m2=[float(v) for v in det.covariance_camera_m2.ravel()],
-                corners_px=[float(v) for v in det.marker_corners_px.ravel()],
+                covariance_camera_m2=np.asarray(det.covariance_camera_m2, np.float64).ravel().tolist(),
+                corners_px=np.asarray(det.marker_corners_px, np.float64).ravel().tolist(),
                 roi_px=[float(v) for v in det.roi_px],
                 reprojection_error_px=det.reprojection_error_px,
                 quality=det.quality,
