@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from . import smallmarker
+from . import _bus, smallmarker
 from .calibration import Calibration
 from .corners import distort, edge_corners
 from .layout import Layout
@@ -345,7 +345,7 @@ class Detector:
             return None
         sigmas = [und_of[mid][3] for mid in ids_used]
         edge_sigma = None if any(x is None for x in sigmas) else math.sqrt(sum(x * x for x in sigmas) / len(sigmas))
-        cov = pose_covariance(jac[:, :6], res, edge_sigma)
+        cov = pose_covariance(jac, res, edge_sigma)
         if cov is None:
             return None
         clipped = bool(und_of[marker_id][4])
@@ -379,27 +379,18 @@ class Detector:
 
 def pose_covariance(jac_pose: np.ndarray, residuals_px: np.ndarray, edge_sigma_px: float | None, sigma0_px: float = CORNER_SIGMA_PX) -> np.ndarray | None:
     """Covariance (3, 3, m²) of the translation of a pose solved on 2N corner coordinates:
-    σ² (JᵀJ)⁻¹, translation block. `jac_pose`: (2N, 6) derivatives of the projections (px) by
-    rotation vector and translation. σ² = σ₀² + the corners' own variance: `edge_sigma_px`² from
-    the edge fit, or, without it (ArUco's corners), Σ residual² / (2N − 6) when 2N > 6. None if
-    JᵀJ is singular."""
-    j = np.asarray(jac_pose, np.float64)
-    dof = j.shape[0] - 6
-    if edge_sigma_px is not None:
-        own = edge_sigma_px**2
-    else:
-        own = float(np.sum(np.square(residuals_px))) / dof if dof > 0 else 0.0
-    var = sigma0_px**2 + own
-    info = j.T @ j
-    if not np.isfinite(info).all():
-        return None
-    # np.linalg.cond(info) > 1e14 (2-norm), without its wrapper's checks
-    s = np.linalg.svd(info, compute_uv=False)
-    s_max, s_min = float(s[0]), float(s[-1])
-    if s_min == 0.0 or s_max / s_min > 1e14:
-        return None
-    cov = var * np.linalg.inv(info)[3:6, 3:6]
-    return 0.5 * (cov + cov.T)
+    σ² (JᵀJ)⁻¹, translation block. `jac_pose`: (2N, k ≥ 6) derivatives of the projections (px)
+    by rotation vector and translation (its first six columns; ``cv2.projectPoints``'s Jacobian
+    as it comes). σ² = σ₀² + the corners' own variance: `edge_sigma_px`² from the edge fit, or,
+    without it (ArUco's corners), Σ residual² / (2N − 6) when 2N > 6 (`residuals_px`: the 2N
+    projection residuals). None if JᵀJ is not finite or singular (condition number > 1e14).
+    Compiled (``remora_vision._bus.pose_covariance``, the extension's ``pose.rs``)."""
+    j = np.ascontiguousarray(jac_pose, np.float64)
+    if j.ndim != 2 or j.shape[1] < 6:
+        raise ValueError(f"pose_covariance: jac_pose must be (2N, k >= 6), got shape {j.shape}")
+    res = b"" if edge_sigma_px is not None else np.ascontiguousarray(residuals_px, np.float64).tobytes()
+    cov = _bus.pose_covariance(j.tobytes(), j.shape[1], res, edge_sigma_px, sigma0_px)
+    return None if cov is None else np.array(cov).reshape(3, 3)
 
 
 def scale_covariance(position_m: np.ndarray, corners_und_px: np.ndarray, sigma_px: float = CLIPPED_SCALE_SIGMA_PX) -> np.ndarray:

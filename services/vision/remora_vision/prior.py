@@ -2,8 +2,8 @@
 a frame's capture, from the Follower's attitude (FollowerState) and the deck's expected
 orientation (level).
 
-Pure: FollowerState dicts in (``add``), a unit vector or None out (``normal_at``); no port, no
-clock. The vision loop feeds it every admitted FollowerState and asks it once per frame; the
+Pure: FollowerStates in (``add``: a dict; ``extend``: (stamp_ns, attitude) pairs), a unit vector
+or None out (``normal_at``); no port, no clock. The vision loop feeds it every admitted FollowerState and asks it once per frame; the
 detector uses the normal to pick IPPE's solution (``detector._choose``), as ``evaluate`` does
 offline with the true normal turned by up to 8°.
 
@@ -51,6 +51,11 @@ class AttitudePrior:
     def add(self, state: dict) -> None:
         """One admitted FollowerState (dict of the extension: ``stamp_ns``, ``attitude_enu_flu``)."""
         self._states.append((int(state["stamp_ns"]), list(state["attitude_enu_flu"])))
+
+    def extend(self, attitudes) -> None:
+        """Admitted FollowerStates as ``(stamp_ns, (w, x, y, z))`` pairs, oldest first (what the
+        extension's ``drain_attitudes()`` returns)."""
+        self._states.extend(attitudes)
 
     def normal_at(self, capture_ns: int) -> np.ndarray | None:
         """The expected deck normal (camera frame, unit) at `capture_ns`, from the state stamped

@@ -102,7 +102,8 @@ def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames
         alive=lambda: None, prior=None, states=lambda: ()):
     """The loop: read, detect, publish, until the source ends, `stop()` or `max_frames`.
     `alive()` is called on every turn (at least every `timeout_s`): the systemd watchdog.
-    `states()`: the FollowerStates (dicts) admitted since the last call, fed to `prior` every turn."""
+    `states()`: the FollowerStates admitted since the last call as (stamp_ns, (w, x, y, z))
+    pairs (``drain_attitudes()`` of the follower_state input), fed to `prior` every turn."""
     stats = LoopStats()
     last_summary = time.monotonic()
     last_detail = None
@@ -110,8 +111,7 @@ def run(source, detector, calib, publish, now_ns, stop=lambda: False, max_frames
         alive()
         captured = source.read(timeout_s)
         if prior is not None:
-            for state in states():
-                prior.add(state)
+            prior.extend(states())
         sample, status, detail = process(captured, detector, calib, stats, now_ns, prior)
         del captured  # release the shared-memory sample before waiting for the next
         if (status, detail) != (stats.status, last_detail) and log is not None and status != "end":
@@ -226,7 +226,7 @@ def main(argv=None) -> int:
         watchdog = sd_notify.Watchdog()
         stats = run(source, detector, calib, publisher.publish, _bus.now_ns, max_frames=args.max_frames,
                     timeout_s=float(s.vision["frame_timeout_s"]), log=log, alive=watchdog.kick,
-                    prior=prior, states=follower.drain)
+                    prior=prior, states=follower.drain_attitudes)
         log(f"done: frames {stats.frames}, detections {stats.detections}, published {stats.published}, "
             f"attitude prior on {prior.used} of {prior.used + prior.missing} frames, follower_state {follower.counters()}")
         return 0

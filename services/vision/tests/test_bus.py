@@ -177,6 +177,13 @@ def test_follower_states_pass_a_gate_and_bad_ones_are_counted(namespace):
             pub.publish(stamp_ns=_bus.now_ns(), attitude_enu_flu=q)
             pub.publish(stamp_ns=_bus.now_ns(), attitude_enu_flu=[1.0, 0.0, 0.0, 0.0])
             assert sub.latest()["attitude_enu_flu"] == [1.0, 0.0, 0.0, 0.0]
+            # the attitude prior's drain: (stamp_ns, (w, x, y, z)) per admitted sample, same gate
+            t = _bus.now_ns()
+            pub.publish(stamp_ns=t, attitude_enu_flu=q)
+            pub.publish(stamp_ns=t, attitude_enu_flu=[float("nan"), 0.0, 0.0, 0.0], validate=False)
+            pub.publish(stamp_ns=t + 1, attitude_enu_flu=[1.0, 0.0, 0.0, 0.0])
+            assert sub.drain_attitudes() == [(t, tuple(q)), (t + 1, (1.0, 0.0, 0.0, 0.0))]
+            assert sub.drain_attitudes() == [] and sub.counters()["nonfinite"] == 2
         finally:
             pub.close()
             sub.close()

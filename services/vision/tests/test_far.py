@@ -126,6 +126,12 @@ def test_the_deck_normal_prior_follows_the_followers_attitude():
     assert np.allclose(p.normal_at(1_035_000_000), [0.0, 0.0, -1.0])
     assert p.normal_at(1_200_000_000) is None
     assert (p.used, p.missing) == (2, 1)
+    # the live loop's input: (stamp_ns, attitude) pairs (drain_attitudes()), the same normals
+    pairs = AttitudePrior(mount, max_age_ns=50_000_000)
+    pairs.extend([(1_000_000_000, tuple(q)), (1_040_000_000, tuple(level))])
+    for t in (1_010_000_000, 1_035_000_000):
+        assert np.array_equal(pairs.normal_at(t), p.normal_at(t))
+    assert pairs.normal_at(1_200_000_000) is None
 
 
 def test_render_bounds_the_motion_blur_and_refuses_a_non_finite_motion():

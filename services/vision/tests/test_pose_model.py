@@ -11,7 +11,7 @@ import pytest
 
 from remora_vision import evaluate, geometry
 from remora_vision.corners import edge_corners
-from remora_vision.detector import FLAG_AT_BORDER, Detector
+from remora_vision.detector import FLAG_AT_BORDER, Detector, pose_covariance
 from remora_vision.layout import Layout
 
 LAYOUT = Layout.single(0.15)
@@ -191,3 +191,39 @@ def test_evaluate_by_gain_refuses_a_malformed_height_list(capsys):
         evaluate.main(["--by-gain", "--heights", "1,abc"])
     assert e.value.code == 2
     assert "--heights" in capsys.readouterr().err
+
+
+def _numpy_covariance(jac, res, edge_sigma, sigma0=0.03):
+    """The covariance's formula in numpy: σ² (JᵀJ)⁻¹, translation block (None if singular)."""
+    j = jac[:, :6]
+    own = edge_sigma**2 if edge_sigma is not None else float(np.sum(np.square(res))) / (j.shape[0] - 6)
+    info = j.T @ j
+    if np.linalg.cond(info) > 1e14:
+        return None
+    cov = (sigma0**2 + own) * np.linalg.inv(info)[3:6, 3:6]
+    return 0.5 * (cov + cov.T)
+
+
+def test_the_compiled_pose_covariance_is_the_formula():
+    """GIVEN cv2.projectPoints' Jacobian of a marker's corners (one marker, and two as the nested
+    layout's joint pose) WHEN the compiled covariance is taken THEN it is numpy's σ² (JᵀJ)⁻¹ to
+    rounding, with the edge σ and with the residuals' scatter; a singular one is None and a bad
+    shape a ValueError."""
+    k = geometry.camera_matrix(320, 240, 60.0)
+    a = 0.075
+    square = np.array([[-a, a, 0], [a, a, 0], [a, -a, 0], [-a, -a, 0]], float)
+    rng = np.random.default_rng(5)
+    for obj in (square, np.concatenate([square, square * 0.3 + [0.0, 0.12, 0.0]])):
+        for _ in range(5):
+            rvec, tvec = rng.normal(0, 0.2, 3), np.array([rng.normal(0, 0.2), rng.normal(0, 0.2), rng.uniform(0.5, 3)])
+            _, jac = cv2.projectPoints(obj, rvec, tvec, k, None)
+            res = rng.normal(0, 0.1, (len(obj), 2))
+            for sigma in (0.05, None):
+                got, want = pose_covariance(jac, res, sigma), _numpy_covariance(jac, res, sigma)
+                assert np.allclose(got, want, rtol=1e-9, atol=0), (got, want)
+                assert np.array_equal(got, got.T)
+    flat = jac.copy()
+    flat[:, 5] = 0.0  # no depth information
+    assert pose_covariance(flat, res, 0.05) is None and _numpy_covariance(flat, res, 0.05) is None
+    with pytest.raises(ValueError, match="k >= 6"):
+        pose_covariance(jac[:, :5], res, 0.05)

@@ -620,6 +620,9 @@ fn follower_state_dict<'py>(
     Ok(d)
 }
 
+/// A FollowerState's stamp (ns) and attitude [w, x, y, z] (FLU → ENU).
+type StampedAttitude = (u64, (f64, f64, f64, f64));
+
 /// Receives FollowerState as dicts, through an input gate.
 #[pyclass(unsendable, module = "remora_vision._bus")]
 struct FollowerStateSubscriber {
@@ -668,6 +671,24 @@ impl FollowerStateSubscriber {
         while let Some(rx) = s.receive().map_err(bus_err)? {
             if self.gate.admit(&rx, now_ns()).is_ok() {
                 out.push(follower_state_dict(py, &rx.sample, rx.received_ns)?);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Drains the buffer like `drain` and returns every admitted sample's `(stamp_ns,
+    /// (w, x, y, z))` (the header's stamp and `attitude_enu_flu`, FLU → ENU), oldest first: what
+    /// the attitude prior reads, without a dict per sample.
+    fn drain_attitudes(&mut self) -> PyResult<Vec<StampedAttitude>> {
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("follower-state subscriber"))?;
+        let mut out = Vec::new();
+        while let Some(rx) = s.receive().map_err(bus_err)? {
+            if self.gate.admit(&rx, now_ns()).is_ok() {
+                let q = rx.sample.attitude_enu_flu;
+                out.push((rx.sample.header.stamp_ns, (q[0], q[1], q[2], q[3])));
             }
         }
         Ok(out)
@@ -1046,6 +1067,7 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_settings, m)?)?;
     m.add_function(wrap_pyfunction!(crate::python_corners::fit_steps, m)?)?;
     m.add_function(wrap_pyfunction!(crate::python_corners::edges, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::python_corners::pose_covariance, m)?)?;
     m.add("BusError", m.py().get_type::<BusError>())?;
     m.add("ClosedError", m.py().get_type::<ClosedError>())?;
     m.add("MARKER_FLAG_SUBPIXEL", remora_msgs::MARKER_FLAG_SUBPIXEL)?;

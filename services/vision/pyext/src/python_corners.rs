@@ -4,6 +4,7 @@
 //! no buffer protocol before Python 3.11): GRAY8 pixels, native-endian float64 values.
 
 use crate::edges::{Camera, EdgeParams, Gray, edges as locate};
+use crate::pose::pose_covariance as covariance;
 use crate::stepfit::{FitOptions, fit_steps as fit};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -53,6 +54,28 @@ pub fn fit_steps(
         step_tol,
     };
     fit(&t, &u, &v, &counts, &start, &opts).map_err(|e| PyValueError::new_err(e.0))
+}
+
+/// pose_covariance(jac, cols, residuals, edge_sigma_px, sigma0_px) -> list[float] | None
+///
+/// The covariance (9 numbers, row-major 3 × 3, m²) of a pose's translation, σ² (JᵀJ)⁻¹
+/// (`crate::pose`): `jac` the projections' Jacobian as float64 bytes, rows of `cols` numbers
+/// whose first six are the rotation vector's and the translation's (`cv2.projectPoints`'s);
+/// `residuals` the projection residuals (float64 bytes, one per row), used without
+/// `edge_sigma_px`; `sigma0_px` the corner noise floor. None when JᵀJ is singular or not
+/// finite. `ValueError` on inconsistent lengths.
+#[pyfunction]
+pub fn pose_covariance(
+    jac: &Bound<'_, PyBytes>,
+    cols: usize,
+    residuals: &Bound<'_, PyBytes>,
+    edge_sigma_px: Option<f64>,
+    sigma0_px: f64,
+) -> PyResult<Option<Vec<f64>>> {
+    let (jac, residuals) = (floats("jac", jac)?, floats("residuals", residuals)?);
+    covariance(&jac, cols, &residuals, edge_sigma_px, sigma0_px)
+        .map(|c| c.map(|c| c.to_vec()))
+        .map_err(PyValueError::new_err)
 }
 
 fn param(params: &Bound<'_, PyDict>, key: &str) -> PyResult<f64> {

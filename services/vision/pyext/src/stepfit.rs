@@ -49,8 +49,8 @@ struct Problem<'a> {
     t: &'a [f64],
     u: &'a [f64],
     v: &'a [f64],
-    /// The side of each pixel.
-    side: Vec<usize>,
+    /// The pixels of each side: `sides[j]..sides[j + 1]`.
+    sides: Vec<usize>,
     clip: Vec<bool>,
     m: usize,
 }
@@ -59,20 +59,21 @@ impl Problem<'_> {
     fn eval(&self, p: &[f64], out: &mut Eval) {
         let m = self.m;
         let mut cost = 0.0;
-        for i in 0..self.v.len() {
-            let j = self.side[i];
+        for j in 0..m {
             let (sig, e, k) = (p[2 + j], p[2 + m + j], p[2 + 2 * m + j]);
-            let z = (self.t[i] - e - k * self.u[i]) / sig;
-            let (cdf, dens) = phi(z);
-            let mut r = self.v[i] - p[0] - p[1] * cdf;
-            if self.clip[i] && r < 0.0 {
-                r = 0.0; // NaN stays NaN (as np.maximum)
+            for i in self.sides[j]..self.sides[j + 1] {
+                let z = (self.t[i] - e - k * self.u[i]) / sig;
+                let (cdf, dens) = phi(z);
+                let mut r = self.v[i] - p[0] - p[1] * cdf;
+                if self.clip[i] && r < 0.0 {
+                    r = 0.0; // NaN stays NaN (as np.maximum)
+                }
+                out.z[i] = z;
+                out.cdf[i] = cdf;
+                out.dens[i] = dens;
+                out.r[i] = r;
+                cost += r * r;
             }
-            out.z[i] = z;
-            out.cdf[i] = cdf;
-            out.dens[i] = dens;
-            out.r[i] = r;
-            cost += r * r;
         }
         out.cost = cost;
     }
@@ -124,17 +125,18 @@ pub fn fit_steps(
             start.len()
         )));
     }
-    let side: Vec<usize> = counts
-        .iter()
-        .enumerate()
-        .flat_map(|(j, &c)| std::iter::repeat_n(j, c))
+    let sides: Vec<usize> = std::iter::once(0)
+        .chain(counts.iter().scan(0, |end, &c| {
+            *end += c;
+            Some(*end)
+        }))
         .collect();
     let clip: Vec<bool> = v.iter().map(|&x| x >= opts.clip_level).collect();
     let problem = Problem {
         t,
         u,
         v,
-        side,
+        sides,
         clip,
         m,
     };
@@ -157,23 +159,52 @@ pub fn fit_steps(
     let mut cand = vec![0.0; np];
     for _ in 0..opts.max_steps {
         // JᵀJ and Jᵀr of ∂model/∂p: each pixel's row has five non-zeros, D, A and its side's
-        // σ, e, k (a clipped pixel the model is above has a zero row).
+        // σ, e, k (a clipped pixel the model is above has a zero row). Every entry is summed
+        // over its pixels in pixel order: D and A's 2 × 2 block over all of them, the rest over
+        // one side's (entries between two sides stay zero).
         jtj.fill(0.0);
         jtr.fill(0.0);
-        for i in 0..n {
-            let r = cur.r[i];
-            if problem.clip[i] && r == 0.0 {
-                continue;
-            }
-            let j = problem.side[i];
-            let g = -par[1] * cur.dens[i] / par[2 + j];
+        let (mut da, mut da_r) = ([[0.0f64; 2]; 2], [0.0f64; 2]);
+        for j in 0..m {
             let cols = [0, 1, 2 + j, 2 + m + j, 2 + 2 * m + j];
-            let row = [1.0, cur.cdf[i], g * cur.z[i], g, g * problem.u[i]];
-            for a in 0..5 {
-                jtr[cols[a]] += row[a] * r;
-                for b in 0..5 {
-                    jtj[(cols[a], cols[b])] += row[a] * row[b];
+            let (mut block, mut block_r) = ([[0.0f64; 5]; 5], [0.0f64; 5]);
+            for i in problem.sides[j]..problem.sides[j + 1] {
+                let r = cur.r[i];
+                if problem.clip[i] && r == 0.0 {
+                    continue;
                 }
+                let g = -par[1] * cur.dens[i] / par[2 + j];
+                let row = [1.0, cur.cdf[i], g * cur.z[i], g, g * problem.u[i]];
+                for a in 0..5 {
+                    let (acc, acc_r) = if a < 2 {
+                        (&mut da[a][..], &mut da_r[a])
+                    } else {
+                        (&mut block[a][..2], &mut block_r[a])
+                    };
+                    *acc_r += row[a] * r;
+                    for (b, x) in acc.iter_mut().enumerate() {
+                        *x += row[a] * row[b];
+                    }
+                    for b in 2..5 {
+                        block[a][b] += row[a] * row[b];
+                    }
+                }
+            }
+            for a in 0..5 {
+                for b in 0..5 {
+                    if a >= 2 || b >= 2 {
+                        jtj[(cols[a], cols[b])] = block[a][b];
+                    }
+                }
+                if a >= 2 {
+                    jtr[cols[a]] = block_r[a];
+                }
+            }
+        }
+        for a in 0..2 {
+            jtr[a] = da_r[a];
+            for b in 0..2 {
+                jtj[(a, b)] = da[a][b];
             }
         }
         let damp: Vec<f64> = (0..np).map(|k| jtj[(k, k)] + 1e-9).collect();
