@@ -293,11 +293,20 @@ class Detector:
         if expected_normal is not None:
             expected_normal = np.asarray(expected_normal, np.float64)
             expected_normal = expected_normal / math.sqrt(float(expected_normal @ expected_normal))
-        for marker_id, img in found:
+        # largest first (ties in ArUco's order): the pose comes from the largest marker whose
+        # IPPE solution agrees with the prior, so the smaller ones' solutions are needed only
+        # until one does; every id's largest instance gives its corners to the joint pose
+        areas = [cv2.contourArea(img.astype(np.float32)) for _, img in found]
+        for k in sorted(range(len(found)), key=lambda k: -areas[k]):
+            (marker_id, img), area = found[k], areas[k]
+            first_of_id = marker_id not in und_of
+            if not first_of_id and best is not None:
+                continue
             und, sigma, clipped = self._corners(gray, img)
-            area = cv2.contourArea(img.astype(np.float32))
-            if marker_id not in und_of or area > und_of[marker_id][0]:
+            if first_of_id:
                 und_of[marker_id] = (area, img, und, sigma, clipped)
+            if best is not None:
+                continue
             n, rvecs, tvecs, errs = cv2.solvePnPGeneric(
                 self._obj[marker_id], und, self._k, None, flags=cv2.SOLVEPNP_IPPE_SQUARE
             )
@@ -310,9 +319,7 @@ class Detector:
                 continue
             i, ambiguous = choice
             other = sols[1 - i][2].reshape(3) if n > 1 else None
-            cand = (area, marker_id, sols[i][1], sols[i][2], sols[i][0], ambiguous, other)
-            if best is None or area > best[0]:
-                best = cand
+            best = (area, marker_id, sols[i][1], sols[i][2], sols[i][0], ambiguous, other)
         if best is None:
             return None
         area, marker_id, rvec, tvec, err, ambiguous, other_t = best
