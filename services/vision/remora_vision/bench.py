@@ -1,6 +1,6 @@
 """Detection cost per frame and CPU share at 30 Hz, three resolutions, with and without the ROI.
 
-    .venv/bin/python -m remora_vision.bench [--frames N] [--layout single|nested] [--reference]
+    .venv/bin/python -m remora_vision.bench [--frames N] [--layout single|nested] [--reference] [--pace HZ]
 
 Frames: rendered beforehand (not timed) along a slow descent from 2 m to 0.5 m with the deck
 drifting across the image, as in a landing; the marker is in view in every frame. Timed: the
@@ -10,6 +10,8 @@ Beside it, on the same frames in the same run, plain OpenCV (``plain_opencv``): 
 with its defaults and CORNER_REFINE_SUBPIX, undistortPoints, solvePnP IPPE_SQUARE — the baseline
 the issue compared against. ``--reference``: the corners located by the Python model
 (``corners._edges``, the reference of the compiled one) instead of the compiled model.
+``--pace HZ``: the frames at that rate, the process idle in between as the live loop is between
+camera frames (CPU time excludes the idle; the caches are then cold at each frame's start).
 """
 
 from __future__ import annotations
@@ -46,12 +48,16 @@ def frames_for(w, h, n, seed=1, layout_name="single"):
     return r.calibration(), layout, out
 
 
-def measure(calib, layout, frames, use_roi, reference=False):
+def measure(calib, layout, frames, use_roi, reference=False, pace_hz=0.0):
     det = Detector(calib, layout, use_roi=use_roi, reference_corners=reference)
     stats = service.LoopStats()
     wall = []
     cpu0 = time.process_time()
+    next_s = time.monotonic()
     for i, img in enumerate(frames):
+        if pace_hz > 0:
+            next_s += 1.0 / pace_hz
+            time.sleep(max(0.0, next_s - time.monotonic()))
         t0 = time.perf_counter()
         service.process(Captured(Status.OK, img, i + 1), det, calib, stats, lambda: 0)
         wall.append(time.perf_counter() - t0)
@@ -98,20 +104,23 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--layout", choices=sorted(LAYOUTS), default="single", help="the deck's markers (SITL flies nested)")
     ap.add_argument("--reference", action="store_true", help="locate the edges with the Python model (corners._edges) instead of the compiled one")
+    ap.add_argument("--pace", type=float, default=0.0, metavar="HZ", help="process the frames at this rate, idle in between (as the live loop)")
     args = ap.parse_args(argv)
+    if not (args.pace >= 0 and math.isfinite(args.pace)):
+        ap.error(f"--pace must be a finite rate >= 0 (got {args.pace})")
     import os
 
     import cv2
 
     cv2.setNumThreads(1)  # as the service: one thread, no pool wake-ups per call
-    print(f"layout {args.layout}; machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}; corners: {'Python reference' if args.reference else 'compiled'}")
+    print(f"layout {args.layout}; pace {f'{args.pace:g} Hz' if args.pace else 'none (back to back)'}; machine: {platform.machine()}, {os.cpu_count()} cores, {platform.processor() or platform.platform()}; OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}; corners: {'Python reference' if args.reference else 'compiled'}")
     print("| resolution | ROI | detection rate | p50 [ms] | p99 [ms] | max [ms] | CPU at 30 Hz [% of one core] |")
     print("|---|---|---:|---:|---:|---:|---:|")
     for w, h in evaluate.RESOLUTIONS:
         calib, layout, frames = frames_for(w, h, args.frames, layout_name=args.layout)
         for roi in (True, False):
             measure(calib, layout, frames[:30], roi, args.reference)  # warm-up
-            m = measure(calib, layout, frames, roi, args.reference)
+            m = measure(calib, layout, frames, roi, args.reference, args.pace)
             print(f"| {w}×{h} | {'yes' if roi else 'no'} | {100 * m['rate']:.1f} % | {m['p50']:.3f} | {m['p99']:.3f} | {m['max']:.3f} | {m['cpu_pct_30hz']:.1f} |")
         plain_opencv(calib, layout, frames[:30])  # warm-up
         m = plain_opencv(calib, layout, frames)
