@@ -138,17 +138,16 @@ def _quantile(x: np.ndarray, q: float) -> float:
     return float(np.partition(flat, k)[k])
 
 
-_ZERO3 = np.zeros(3)
-
-
 def distort(und: np.ndarray, k: np.ndarray, dist: np.ndarray | None) -> np.ndarray:
-    """Undistorted pixels -> distorted pixels."""
+    """Undistorted pixels (n, 2) -> distorted pixels: ``cv2.projectPoints`` of their normalised
+    points with the distortion `dist` (to rounding), compiled (``remora_vision._bus.distort``,
+    the extension's ``edges::distort``)."""
     if dist is None or not np.any(dist):
         return und
-    norm = np.ones((len(und), 3))
-    norm[:, :2] = (und - (k[0, 2], k[1, 2])) / (k[0, 0], k[1, 1])
-    img, _ = cv2.projectPoints(norm, _ZERO3, _ZERO3, k, dist)
-    return img.reshape(-1, 2)
+    (fx, skew, cx), (_, fy, cy) = np.asarray(k, np.float64)[:2].tolist()
+    out = _bus.distort(np.asarray(und, np.float64).ravel().tolist(), (fx, skew, cx, fy, cy),
+                       np.asarray(dist, np.float64).ravel().tolist())
+    return np.array(out).reshape(-1, 2)
 
 
 def _crossings(prof: np.ndarray, o: np.ndarray, levels: np.ndarray) -> np.ndarray:

@@ -82,6 +82,8 @@ class Detection:
     #: the marker's quiet zone was clipped (its edges from the clipped-step fit, the covariance
     #: widened along the line of sight by ``scale_covariance``)
     clipped: bool = False
+    #: the bounding box of `corners_px`, (x_lo, y_lo, x_hi, y_hi) px (the next ROI's seed)
+    corners_box_px: tuple = (0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -253,7 +255,7 @@ class Detector:
         det.roi_px = self._roi if used_roi else (0, 0, w, h)
         self.stats.detections += 1
         if self.use_roi:
-            self._roi = self._grow(det.corners_px, w, h)
+            self._roi = self._grow(det.corners_box_px, w, h)
         return det
 
     def _known(self, corners, ids):
@@ -261,10 +263,9 @@ class Detector:
             return []
         return [(int(i), c.reshape(4, 2).astype(np.float64)) for c, i in zip(corners, ids.ravel()) if int(i) in self._ids]
 
-    def _grow(self, corners_px: np.ndarray, w: int, h: int):
-        pts = corners_px.reshape(-1, 2)
-        x0, y0 = pts.min(axis=0)
-        x1, y1 = pts.max(axis=0)
+    def _grow(self, box, w: int, h: int):
+        """The ROI around the corners' bounding box `box` (x_lo, y_lo, x_hi, y_hi)."""
+        x0, y0, x1, y1 = box
         size = max(x1 - x0, y1 - y0)
         m = max(self.roi_margin * size, self.roi_min_px / 2.0)
         return (
@@ -381,6 +382,7 @@ class Detector:
             used_roi=used_roi,
             marker_corners_px=distort(und_of[marker_id][2], self._k, self._d),
             clipped=clipped,
+            corners_box_px=(x_lo, y_lo, x_hi, y_hi),
         )
 
 

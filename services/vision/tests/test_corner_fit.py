@@ -6,6 +6,7 @@ tuning renders: the same parameters, the same corners."""
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -158,3 +159,19 @@ def test_the_compiled_model_refuses_what_it_cannot_read():
     # WHEN the frame has no edge THEN both models find none
     assert corners.edges(gray, c, 6, k, None) is None
     assert corners._edges(gray, c, 6, k, None) is None
+
+
+def test_the_compiled_distortion_is_opencvs_projection():
+    """GIVEN undistorted pixels and OpenCV distortions (radial, rational, tangential, thin prism)
+    WHEN distorted (corners.distort, compiled) THEN they are cv2.projectPoints of the normalised
+    points to rounding, the ideal camera returns them untouched, and a bad input is refused."""
+    k = np.array([[277.0, 0.0, 159.5], [0.0, 279.0, 119.5], [0.0, 0.0, 1.0]])
+    und = np.random.default_rng(3).uniform([0, 0], [320, 240], (40, 2))
+    for dist in (np.array([-0.08, 0.02, 0.0, 0.0, 0.0]), np.array([-0.2, 0.05, 1e-3, -2e-3, 0.01, 0.02, -0.01, 0.003]),
+                 np.array([0.1, -0.05, 1e-3, 5e-4, 0.002, 0.0, 0.0, 0.0, 1e-3, -1e-4, 2e-3, 5e-5])):
+        norm = np.column_stack([(und[:, 0] - k[0, 2]) / k[0, 0], (und[:, 1] - k[1, 2]) / k[1, 1], np.ones(len(und))])
+        want, _ = cv2.projectPoints(norm, np.zeros(3), np.zeros(3), k, dist)
+        assert np.allclose(corners.distort(und, k, dist), want.reshape(-1, 2), rtol=0, atol=1e-9)
+    assert corners.distort(und, k, np.zeros(5)) is und
+    with pytest.raises(ValueError, match="dist must be up to 12"):
+        corners.distort(und, k, np.ones(13))

@@ -143,6 +143,25 @@ fn undistort(cam: &Camera, p: [f64; 2]) -> [f64; 2] {
     [cam.fx * x + cam.skew * y + cam.cx, cam.fy * y + cam.cy]
 }
 
+/// `cv2.projectPoints` of an undistorted pixel `p`'s normalised point ((u − cx) / fx,
+/// (v − cy) / fy, 1), R = I, t = 0: OpenCV's distortion model (k1, k2, k3 and k4–k6 rational, p1
+/// p2 tangential, s1–s4 thin prism; no tilt), then the camera matrix without its skew (as
+/// projectPoints). The inverse of `undistort`, to its iteration's accuracy.
+pub fn distort(cam: &Camera, p: [f64; 2]) -> [f64; 2] {
+    let k = &cam.dist;
+    let x = (p[0] - cam.cx) / cam.fx;
+    let y = (p[1] - cam.cy) / cam.fy;
+    let r2 = x * x + y * y;
+    let r4 = r2 * r2;
+    let r6 = r4 * r2;
+    let (a1, a2, a3) = (2.0 * x * y, r2 + 2.0 * x * x, r2 + 2.0 * y * y);
+    let cdist = 1.0 + k[0] * r2 + k[1] * r4 + k[4] * r6;
+    let icdist2 = 1.0 / (1.0 + k[5] * r2 + k[6] * r4 + k[7] * r6);
+    let xd = x * cdist * icdist2 + k[2] * a1 + k[3] * a2 + k[8] * r2 + k[9] * r4;
+    let yd = y * cdist * icdist2 + k[2] * a3 + k[3] * a1 + k[10] * r2 + k[11] * r4;
+    [xd * cam.fx + cam.cx, yd * cam.fy + cam.cy]
+}
+
 /// One side of the marker: its first corner `a`, direction `d`, outward normal `n`, the
 /// profiles' positions along it `s` and across it `o` (px), the profiles (rows of `o.len()`),
 /// its dark and light levels and its cell size (px).
@@ -471,6 +490,18 @@ mod tests {
         let back = undistort(&cam, px);
         assert!((back[0] - (cam.fx * x + cam.cx)).abs() < 1e-3, "{back:?}");
         assert!((back[1] - (cam.fy * y + cam.cy)).abs() < 1e-3, "{back:?}");
+        // AND distort is the model itself: it gives the distorted point back exactly, and
+        // undoes undistort to the iteration's accuracy
+        let d = distort(&cam, [cam.fx * x + cam.cx, cam.fy * y + cam.cy]);
+        assert!(
+            (d[0] - px[0]).abs() < 1e-9 && (d[1] - px[1]).abs() < 1e-9,
+            "{d:?} vs {px:?}"
+        );
+        let round = distort(&cam, back);
+        assert!(
+            (round[0] - px[0]).abs() < 1e-3 && (round[1] - px[1]).abs() < 1e-3,
+            "{round:?}"
+        );
     }
 
     #[test]

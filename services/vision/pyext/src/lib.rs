@@ -17,6 +17,7 @@
 //! | `Bus.frame_subscriber()` | reads frames; a `Frame` is a numpy-compatible read-only view on the sample (`__array_interface__`, zero copy) | `camera_frame` |
 //! | `now_ns()` | CLOCK_MONOTONIC ns (= `time.monotonic_ns()`), the clock of every stamp | |
 //! | `edges(gray, window, frame_size, corners, cells, camera, dist, fit_clipped, interior_ink, params)` | the compiled edge-line corner model, one pass (`edges`; the Python reference is `remora_vision.corners._edges`) | |
+//! | `distort(points, camera, dist)` | undistorted pixels to distorted ones, OpenCV's model (`edges::distort`; `corners.distort` calls it) | |
 //! | `fit_steps(t, u, v, counts, start, max_steps, clip_level, step_tol)` | its clipped-step fit (`stepfit`; reference `corners._fit_steps`) | |
 //! | `pose_covariance(jac, cols, residuals, edge_sigma_px, sigma0_px)` | the covariance of a pose's translation, σ² (JᵀJ)⁻¹ (`pose`; `detector.pose_covariance` calls it) | |
 //! | `load_settings(config, scenario, namespace)` | the graph's configuration (and scenario) loaded and validated by `remora_config`, as JSON (`ValueError` naming the key on a bad file) | |

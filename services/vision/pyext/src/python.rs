@@ -1067,6 +1067,7 @@ fn _bus(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_settings, m)?)?;
     m.add_function(wrap_pyfunction!(crate::python_corners::fit_steps, m)?)?;
     m.add_function(wrap_pyfunction!(crate::python_corners::edges, m)?)?;
+    m.add_function(wrap_pyfunction!(crate::python_corners::distort, m)?)?;
     m.add_function(wrap_pyfunction!(crate::python_corners::pose_covariance, m)?)?;
     m.add("BusError", m.py().get_type::<BusError>())?;
     m.add("ClosedError", m.py().get_type::<ClosedError>())?;

@@ -3,7 +3,7 @@
 //! Arrays come as bytes (`ndarray.tobytes()`: the module is built for the stable ABI, which has
 //! no buffer protocol before Python 3.11): GRAY8 pixels, native-endian float64 values.
 
-use crate::edges::{Camera, EdgeParams, Gray, edges as locate};
+use crate::edges::{Camera, EdgeParams, Gray, distort as distort_point, edges as locate};
 use crate::pose::pose_covariance as covariance;
 use crate::stepfit::{FitOptions, fit_steps as fit};
 use pyo3::exceptions::PyValueError;
@@ -76,6 +76,56 @@ pub fn pose_covariance(
     covariance(&jac, cols, &residuals, edge_sigma_px, sigma0_px)
         .map(|c| c.map(|c| c.to_vec()))
         .map_err(PyValueError::new_err)
+}
+
+/// OpenCV's distortion coefficients as the 12 of `Camera` (zeros after the given ones), or
+/// `ValueError` naming `what`: up to 12 finite ones, 14 with a zero tilt.
+fn coefficients(what: &str, dist: &[f64]) -> PyResult<[f64; 12]> {
+    let tilted = dist.len() > 12 && dist[12..].iter().any(|&x| x != 0.0);
+    if dist.len() > 14 || tilted || !dist.iter().all(|x| x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{what}: dist must be up to 12 finite OpenCV coefficients (14 with a zero tilt), got {dist:?}"
+        )));
+    }
+    let mut coeffs = [0.0; 12];
+    for (c, d) in coeffs.iter_mut().zip(dist) {
+        *c = *d;
+    }
+    Ok(coeffs)
+}
+
+/// distort(points, camera, dist) -> list[float]
+///
+/// Undistorted pixels to distorted ones (`corners.distort`: `cv2.projectPoints` of their
+/// normalised points, to rounding): `points` x0, y0, x1, y1, … (px); `camera` (fx, skew, cx,
+/// fy, cy) of the camera matrix (the skew unused, as projectPoints); `dist` OpenCV's
+/// coefficients (up to 12; 14 with a zero tilt). `ValueError` on an odd count or a bad camera.
+#[pyfunction]
+pub fn distort(
+    points: Vec<f64>,
+    camera: (f64, f64, f64, f64, f64),
+    dist: Vec<f64>,
+) -> PyResult<Vec<f64>> {
+    let (fx, skew, cx, fy, cy) = camera;
+    let camera_ok = fx > 0.0 && fy > 0.0 && cx.is_finite() && cy.is_finite();
+    if !points.len().is_multiple_of(2) || !camera_ok {
+        return Err(PyValueError::new_err(format!(
+            "distort: points must be x, y pairs and the camera finite with fx, fy > 0 (got {} numbers, camera {camera:?})",
+            points.len()
+        )));
+    }
+    let cam = Camera {
+        fx,
+        fy,
+        cx,
+        cy,
+        skew,
+        dist: coefficients("distort", &dist)?,
+    };
+    Ok(points
+        .chunks_exact(2)
+        .flat_map(|p| distort_point(&cam, [p[0], p[1]]))
+        .collect())
 }
 
 fn param(params: &Bound<'_, PyDict>, key: &str) -> PyResult<f64> {
@@ -170,20 +220,11 @@ pub fn edges(
             "edges: camera (fx, skew, cx, fy, cy) must be finite with fx, fy > 0 (got {camera:?})"
         )));
     }
-    let tilted = dist.len() > 12 && dist[12..].iter().any(|&x| x != 0.0);
-    if dist.len() > 14 || tilted || !dist.iter().all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "edges: dist must be up to 12 finite OpenCV coefficients (14 with a zero tilt), got {dist:?}"
-        )));
-    }
+    let coeffs = coefficients("edges", &dist)?;
     if !(cells >= 1.0 && cells.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "edges: cells must be ≥ 1 (got {cells})"
         )));
-    }
-    let mut coeffs = [0.0; 12];
-    for (c, d) in coeffs.iter_mut().zip(&dist) {
-        *c = *d;
     }
     let cam = Camera {
         fx,
