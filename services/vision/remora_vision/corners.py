@@ -20,7 +20,9 @@ the unclipped step, fitted to the marker's edge pixels with the clipped ones as 
 the line-of-sight term of the covariance (``detector.scale_covariance``).
 
 The model runs compiled: ``edges`` (one pass) calls the extension module
-(``remora_vision._bus.edges``, ``pyext/src/edges.rs`` with the fit in ``stepfit.rs``), the same
+(``remora_vision._bus.edges``, ``pyext/src/edges.rs`` with the fit in ``stepfit.rs``; ``distort``,
+between passes and for the reported corners, is its ``edges::distort``: ``cv2.projectPoints``'s
+projection, ``tests/test_corner_fit.py`` compares the two), the same
 arithmetic as the Python functions here (``_edges``, ``_clipped_levels``, ``_fit_steps``), which
 stay as its reference: ``edge_corners(..., reference=True)`` runs them, and
 ``tests/test_corner_fit.py`` checks that both give the same corners on the tuning renders

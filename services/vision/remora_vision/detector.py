@@ -33,7 +33,8 @@ Pure: no clock, no port. ``Detector.detect(gray)`` returns a ``Detection`` or No
   spread (d dᵀ, d = the difference of their deck centres): it is never fused as a confident one.
 - Covariance of the deck centre: the pose's Gauss–Newton covariance σ² (JᵀJ)⁻¹ (J: the
   Jacobian of the corners' projections in undistorted pixels with respect to rotation and
-  translation, ``cv2.projectPoints``), its translation block; σ² = σ₀² + the corners' own
+  translation, ``cv2.projectPoints``), its translation block (compiled: ``pose_covariance``
+  calls the extension's ``pose.rs``); σ² = σ₀² + the corners' own
   variance (from the scatter of the edge points about their lines: blur, noise, contrast), σ₀ =
   ``CORNER_SIGMA_PX``: range- and tilt-dependent through J, image-dependent through σ. When the
   quiet zone clipped (``Detection.clipped``), plus ``scale_covariance``: the four corners' common
