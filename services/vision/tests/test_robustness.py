@@ -159,3 +159,30 @@ def test_unknown_vision_key_is_refused(tmp_path, capsys):
     # the one configuration loader's (Rust) wording: the key, then the keys allowed there
     err = capsys.readouterr().err
     assert "vision.sorce: unknown field `sorce`, expected one of `source`" in err, err
+
+
+def test_the_loop_feeds_the_attitude_prior_the_drained_states():
+    """GIVEN frames and, before each, the (stamp_ns, attitude) pairs a FollowerState drain gives
+    WHEN the loop runs with the prior THEN every frame with a state within the age limit had the
+    prior and one without (states too old) fell back; the marker is measured in both."""
+    from remora_vision import geometry
+    from remora_vision.prior import AttitudePrior
+
+    r = evaluate.Renderer(evaluate.render_params(320, 240), Layout.single())
+    pose = evaluate.random_pose(r, np.random.default_rng(8), 1.0, 5.0)
+    img, _ = r.render(pose)
+    level = (1.0, 0.0, 0.0, 0.0)
+    captures = iter([Captured(Status.OK, img, 1_000_000_000), Captured(Status.OK, img, 2_000_000_000)])
+    drains = iter([[(990_000_000, level), (1_005_000_000, level)], []])  # none near the 2nd frame
+
+    class Src:
+        def read(self, timeout_s):
+            return next(captures, Captured(Status.END))
+
+    prior = AttitudePrior(geometry.Mount(), max_age_ns=50_000_000)
+    out = []
+    calib = r.calibration()
+    service.run(Src(), Detector(calib, Layout.single()), calib, lambda **kw: out.append(kw), lambda: 42, prior=prior,
+                states=lambda: next(drains, []))
+    assert [o["detected"] for o in out] == [True, True]
+    assert (prior.used, prior.missing) == (1, 1)
