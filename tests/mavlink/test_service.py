@@ -230,6 +230,26 @@ def test_set_attitude_target_is_sustained_above_50_hz_when_fed_at_200_hz(graph, 
     assert gate["accepted"] >= 0.9 * published
 
 
+def test_commands_whose_notification_is_lost_are_still_sent(graph, port):
+    """The feed publishes every command without waking the bridge (`--quiet`: a notification
+    lost between processes, every time). The bridge reads its commands on every wake, its tick
+    included, so each admitted command still goes out once; none waits for a wake-up that never
+    comes while the autopilot flies the last body rates."""
+    m = autopilot(port)
+    args = ["--duration-s", 3, "--rate-hz", 200, "--rate-flu", "0.2,-0.1,0.3",
+            "--supervisor", "standby", "--quiet"]
+    got, lines, stats = fly(graph, m, args, 3.3)
+    published = lines[-1]["commands_published"]
+    sp = setpoints(got)
+    gate = stats["gates"]["rate_thrust"]
+    assert published > 300
+    assert stats["bridge"]["setpoints_sent"] == gate["accepted"] <= published
+    assert gate["accepted"] >= 0.9 * published
+    assert len(sp) >= 0.8 * published, (len(sp), published)
+    for _, s in sp:
+        assert_bounded_rate_setpoint(s)
+
+
 def test_counter_clockwise_yaw_is_negative_frd_z_at_hover_thrust(graph, port):
     m = autopilot(port)
     got, _, _ = fly(graph, m, ["--duration-s", 1, "--rate-flu", "0,0,0.5"], 1.2)

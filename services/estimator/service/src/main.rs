@@ -50,7 +50,7 @@ fn run(config: &Config) -> Result<()> {
 
     let waitset = WaitSet::new()?;
     let mut waiter = waitset.waiter();
-    let on_marker = waiter.attach(&markers)?;
+    waiter.attach(&markers)?;
     let tick = waiter.every(Duration::from_secs_f64(1.0 / config.estimator.rate_hz))?;
     eprintln!(
         "{NAME}: ready (namespace {ns}, model {}, {} Hz, publishing {})",
@@ -81,21 +81,21 @@ fn run(config: &Config) -> Result<()> {
             let _ = law.on_telemetry(&rx.sample, now_ns());
         }
         let mut published = false;
-        if wake.fired(on_marker) {
-            while let Some(rx) = markers.next()? {
-                match law.on_marker(&rx.sample) {
-                    MarkerOutcome::Accepted(fused) => {
-                        if let remora_estimator::Fused::Initialised(reason) = fused {
-                            eprintln!("{NAME}: filter initialised ({reason:?})");
-                        }
-                        let now = now_ns();
-                        if let Some(e) = law.estimate(now, markers.gate().counters().rejected()) {
-                            publish(&mut estimates, e, Wake::Listeners)?;
-                            published = true;
-                        }
+        // markers are read on every wake, not only when their event fired: a notification
+        // lost between processes delays a marker to the next tick, never to the next marker
+        while let Some(rx) = markers.next()? {
+            match law.on_marker(&rx.sample) {
+                MarkerOutcome::Accepted(fused) => {
+                    if let remora_estimator::Fused::Initialised(reason) = fused {
+                        eprintln!("{NAME}: filter initialised ({reason:?})");
                     }
-                    MarkerOutcome::NoMarker | MarkerOutcome::Rejected(_) => {}
+                    let now = now_ns();
+                    if let Some(e) = law.estimate(now, markers.gate().counters().rejected()) {
+                        publish(&mut estimates, e, Wake::Listeners)?;
+                        published = true;
+                    }
                 }
+                MarkerOutcome::NoMarker | MarkerOutcome::Rejected(_) => {}
             }
         }
         let now = now_ns();

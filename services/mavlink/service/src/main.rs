@@ -228,7 +228,7 @@ fn run(config: Config) -> Result<()> {
 
     let waitset = WaitSet::new().context("creating the WaitSet")?;
     let mut waiter = waitset.waiter();
-    let on_command = waiter.attach(&commands)?;
+    waiter.attach(&commands)?;
     // Attached so that a new supervisor command wakes the loop; read on every wake (below).
     waiter.attach(&supervisor)?;
     let on_tick = waiter.every(TICK)?;
@@ -348,21 +348,23 @@ fn run(config: Config) -> Result<()> {
         let now = now_ns();
         bridge.on_supervisor(tracker.current(now, status.offboard_active));
 
-        if wake.fired(on_command) {
-            while let Some(rx) = commands.next()? {
-                let now = now_ns();
-                if let Some(m) = bridge.on_command(rate_thrust_in(&rx.sample), now)
-                    && send(&m, &mut send_errors_logged)
-                {
-                    // publish() stamps publish_ns now: the wire time of latency profiling
-                    let mut sent = rx.sample;
-                    sent.header = remora_msgs::Header::stamped(
-                        rx.sample.header.stamp_ns,
-                        rx.sample.header.origin_ns,
-                    );
-                    if sent_pub.publish(sent).is_err() {
-                        status_publish_errors += 1;
-                    }
+        // Commands are read on every wake, not only when their event fired: a notification
+        // lost between processes must not leave fresh commands unread while the autopilot,
+        // fed nothing, keeps flying the last body rates (ArduPilot does so for GUID_TIMEOUT).
+        // Then the tick reads them, 20 ms late at most.
+        while let Some(rx) = commands.next()? {
+            let now = now_ns();
+            if let Some(m) = bridge.on_command(rate_thrust_in(&rx.sample), now)
+                && send(&m, &mut send_errors_logged)
+            {
+                // publish() stamps publish_ns now: the wire time of latency profiling
+                let mut sent = rx.sample;
+                sent.header = remora_msgs::Header::stamped(
+                    rx.sample.header.stamp_ns,
+                    rx.sample.header.origin_ns,
+                );
+                if sent_pub.publish(sent).is_err() {
+                    status_publish_errors += 1;
                 }
             }
         }

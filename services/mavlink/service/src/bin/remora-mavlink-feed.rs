@@ -14,7 +14,8 @@
 //! Script (times in s from the start): commands in [`--command-start-s`, `--command-stop-s`)
 //! at `--rate-hz`, body rate `--rate-flu x,y,z` (rad/s, FLU), `--thrust-specific` (m/s²),
 //! mode Approach, Land from `--land-at-s`; `--stale-by-s`: stamps that much in the past;
-//! `--nan-every N`: every N-th command has a NaN roll rate. Supervisor: `--supervisor
+//! `--nan-every N`: every N-th command has a NaN roll rate; `--quiet`: commands published
+//! without waking the bridge (a lost notification, every time). Supervisor: `--supervisor
 //! none|standby|offboard|hold|abort|hand_back` (state and flags as the supervisor would send
 //! them), until `--supervisor-stop-s`. Paced by a WaitSet (no sleeping loop); stops at
 //! `--duration-s` or on SIGINT/SIGTERM, exit 0.
@@ -32,12 +33,12 @@ const USAGE: &str = "\
 remora-mavlink-feed: test helper playing the graph for remora-mavlink over iceoryx2
 usage: remora-mavlink-feed --namespace NS [--duration-s S] [--rate-hz HZ]
          [--command-start-s S] [--command-stop-s S] [--rate-flu X,Y,Z] [--thrust-specific A]
-         [--land-at-s S] [--stale-by-s S] [--nan-every N]
+         [--land-at-s S] [--stale-by-s S] [--nan-every N] [--quiet]
          [--supervisor none|standby|offboard|hold|abort|hand_back] [--supervisor-stop-s S]
          [--watch] [--version] [--help]
   publishes a scripted rate_thrust stream (body rate FLU, rad/s; specific thrust, m/s^2) and
   supervisor_command at 20 Hz; --watch prints follower_state / autopilot_status /
-  carrier_telemetry as JSON lines";
+  carrier_telemetry as JSON lines; --quiet publishes the commands without waking the bridge";
 
 struct Script {
     namespace: String,
@@ -53,6 +54,8 @@ struct Script {
     supervisor: Option<SupervisorState>,
     supervisor_stop_s: f64,
     watch: bool,
+    /// Commands published without a notification (`--quiet`).
+    quiet: bool,
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3> {
@@ -75,6 +78,7 @@ fn parse_args() -> Result<Script> {
         supervisor: None,
         supervisor_stop_s: f64::INFINITY,
         watch: false,
+        quiet: false,
     };
     let mut p = lexopt::Parser::from_env();
     while let Some(arg) = p.next()? {
@@ -104,6 +108,7 @@ fn parse_args() -> Result<Script> {
                 }
             }
             Long("watch") => s.watch = true,
+            Long("quiet") => s.quiet = true,
             Long("help") | Short('h') => {
                 println!("{USAGE}");
                 std::process::exit(0);
@@ -185,12 +190,13 @@ fn main() -> Result<()> {
                 GuidanceMode::Approach
             };
             let stamp = now.saturating_sub(stale_ns);
-            commands.publish(RateThrustCommand::new(
-                Header::stamped(stamp, 0),
-                mode,
-                &rate,
-                s.thrust_specific,
-            ))?;
+            let command =
+                RateThrustCommand::new(Header::stamped(stamp, 0), mode, &rate, s.thrust_specific);
+            if s.quiet {
+                commands.publish_quietly(command)?;
+            } else {
+                commands.publish(command)?;
+            }
         }
         if wake.fired(on_supervisor)
             && now < sup_stop
