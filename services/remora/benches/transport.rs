@@ -96,16 +96,7 @@ pub fn iceoryx2_other_process<T: Message>(
         "peer handshake"
     );
     set_fifo(publisher_priority);
-    {
-        let bus = Bus::open(&ns, "tx").expect("bus");
-        let mut publisher = bus.publisher::<T>().expect("publisher");
-        std::thread::sleep(Duration::from_millis(100)); // the subscriber connects
-        pace(n, hz, || {
-            let mut s = sample;
-            *s.header_mut() = Header::stamped(now_ns(), 0);
-            publisher.publish(s).expect("publish");
-        });
-    }
+    publish_paced(&ns, sample, n, hz);
     set_normal();
     let lat: Vec<f64> = lines
         .map(|l| l.expect("peer line").parse().expect("a latency, µs"))
@@ -127,8 +118,8 @@ pub fn run_peer_if_asked() -> bool {
     let n: u64 = n.parse().expect("n");
     set_fifo(priority.parse().expect("priority"));
     let lat = match kind {
-        "state" => receive_waiting::<FollowerState>(ns, n),
-        "command" => receive_waiting::<RateThrustCommand>(ns, n),
+        "state" => receive::<FollowerState>(ns, n, Wake::WaitSet, || println!("ready")),
+        "command" => receive::<RateThrustCommand>(ns, n, Wake::WaitSet, || println!("ready")),
         other => panic!("{PEER_ENV}: unknown kind {other:?}"),
     };
     let mut out = String::new();
@@ -139,28 +130,52 @@ pub fn run_peer_if_asked() -> bool {
     true
 }
 
-/// The peer: subscribes, says `ready`, and returns the latencies of `n` samples (or what came
-/// within 60 s).
-fn receive_waiting<T: Message>(ns: &str, n: u64) -> Vec<f64> {
+/// The receiving side of every iceoryx2 case: subscribes on `ns`, waits as `wake` says,
+/// calls `ready` once subscribed, and returns the one-way latencies (µs) of `n` samples (or of
+/// what came within 60 s).
+fn receive<T: Message>(ns: &str, n: u64, wake: Wake, ready: impl FnOnce()) -> Vec<f64> {
     let bus = Bus::open(ns, "rx").expect("bus");
     let sub = bus
         .subscriber::<T>(SubscriberOptions::lossless(64))
         .expect("subscriber");
     let waitset = remora_bus::WaitSet::new().expect("waitset");
     let mut waiter = waitset.waiter();
-    waiter.attach(&sub).expect("attach");
-    waiter.every(Duration::from_millis(10)).expect("tick");
-    println!("ready");
+    if wake == Wake::WaitSet {
+        waiter.attach(&sub).expect("attach");
+        waiter.every(Duration::from_millis(10)).expect("tick");
+    }
+    ready();
     let mut lat = Vec::with_capacity(n as usize);
     let deadline = Instant::now() + Duration::from_secs(60);
     while (lat.len() as u64) < n && Instant::now() < deadline {
-        let _ = waiter.wait().expect("wait");
+        match wake {
+            Wake::Event => {
+                let _ = sub.wait(Duration::from_millis(100)).expect("wait");
+            }
+            Wake::WaitSet => {
+                let _ = waiter.wait().expect("wait");
+            }
+            Wake::BusyPoll => {}
+        }
         while let Some(rx) = sub.receive().expect("receive") {
             let now = now_ns();
             lat.push((now - rx.sample.header().publish_ns) as f64 * 1e-3);
         }
     }
     lat
+}
+
+/// Publishes `n` copies of `sample` on `ns` at `hz`, each stamped when sent, after giving the
+/// subscribers 100 ms to connect.
+fn publish_paced<T: Message>(ns: &str, sample: T, n: u64, hz: u64) {
+    let bus = Bus::open(ns, "tx").expect("bus");
+    let mut publisher = bus.publisher::<T>().expect("publisher");
+    std::thread::sleep(Duration::from_millis(100));
+    pace(n, hz, || {
+        let mut s = sample;
+        *s.header_mut() = Header::stamped(now_ns(), 0);
+        publisher.publish(s).expect("publish");
+    });
 }
 
 /// SCHED_FIFO at `priority` for the calling thread (0: leave it as it is). Without the right
@@ -216,46 +231,10 @@ pub fn iceoryx2<T: Message>(
         }));
         rx.recv().unwrap();
     }
-    let receiver = std::thread::spawn(move || {
-        let bus = Bus::open(&ns_rx, "rx").expect("bus");
-        let sub = bus
-            .subscriber::<T>(SubscriberOptions::lossless(64))
-            .expect("subscriber");
-        let waitset = remora_bus::WaitSet::new().expect("waitset");
-        let mut waiter = waitset.waiter();
-        if wake == Wake::WaitSet {
-            waiter.attach(&sub).expect("attach");
-            waiter.every(Duration::from_millis(10)).expect("tick");
-        }
-        ready_tx.send(()).unwrap();
-        let mut lat = Vec::with_capacity(n as usize);
-        let deadline = Instant::now() + Duration::from_secs(60);
-        while (lat.len() as u64) < n && Instant::now() < deadline {
-            match wake {
-                Wake::Event => {
-                    let _ = sub.wait(Duration::from_millis(100)).expect("wait");
-                }
-                Wake::WaitSet => {
-                    let _ = waiter.wait().expect("wait");
-                }
-                Wake::BusyPoll => {}
-            }
-            while let Some(rx) = sub.receive().expect("receive") {
-                let now = now_ns();
-                lat.push((now - rx.sample.header().publish_ns) as f64 * 1e-3);
-            }
-        }
-        lat
-    });
+    let receiver =
+        std::thread::spawn(move || receive::<T>(&ns_rx, n, wake, || ready_tx.send(()).unwrap()));
     ready_rx.recv().unwrap();
-    let bus = Bus::open(&ns, "tx").expect("bus");
-    let mut publisher = bus.publisher::<T>().expect("publisher");
-    std::thread::sleep(Duration::from_millis(100)); // the subscriber connects
-    pace(n, hz, || {
-        let mut s = sample;
-        *s.header_mut() = Header::stamped(now_ns(), 0);
-        publisher.publish(s).expect("publish");
-    });
+    publish_paced(&ns, sample, n, hz);
     let d = Dist::from_us(receiver.join().unwrap());
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     others.into_iter().for_each(|t| t.join().unwrap());

@@ -639,23 +639,30 @@ impl FollowerStateSubscriber {
     }
 }
 
+impl FollowerStateSubscriber {
+    /// Drains the buffer: every sample the input gate admits, oldest first.
+    fn admitted(&mut self) -> PyResult<Vec<remora_bus::Received<FollowerState>>> {
+        let s = self
+            .inner
+            .as_ref()
+            .ok_or_else(|| closed("follower-state subscriber"))?;
+        let mut out = Vec::new();
+        while let Some(rx) = s.receive().map_err(bus_err)? {
+            if self.gate.admit(&rx, now_ns()).is_ok() {
+                out.push(rx);
+            }
+        }
+        Ok(out)
+    }
+}
+
 #[pymethods]
 impl FollowerStateSubscriber {
     /// Drains the buffer and returns the newest admitted sample as a dict (keys: the header's,
     /// `received_ns`, `position_enu_m`, `velocity_enu_m_s`, `attitude_enu_flu` [w, x, y, z]
     /// FLU → ENU, `body_rate_flu_rad_s`), or None if nothing new was admitted.
     fn latest<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let s = self
-            .inner
-            .as_ref()
-            .ok_or_else(|| closed("follower-state subscriber"))?;
-        let mut newest = None;
-        while let Some(rx) = s.receive().map_err(bus_err)? {
-            if self.gate.admit(&rx, now_ns()).is_ok() {
-                newest = Some(rx);
-            }
-        }
-        match newest {
+        match self.admitted()?.pop() {
             Some(rx) => Ok(Some(follower_state_dict(py, &rx.sample, rx.received_ns)?)),
             None => Ok(None),
         }
@@ -663,35 +670,24 @@ impl FollowerStateSubscriber {
 
     /// Drains the buffer and returns every admitted sample as a dict, oldest first.
     fn drain<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        let s = self
-            .inner
-            .as_ref()
-            .ok_or_else(|| closed("follower-state subscriber"))?;
-        let mut out = Vec::new();
-        while let Some(rx) = s.receive().map_err(bus_err)? {
-            if self.gate.admit(&rx, now_ns()).is_ok() {
-                out.push(follower_state_dict(py, &rx.sample, rx.received_ns)?);
-            }
-        }
-        Ok(out)
+        self.admitted()?
+            .iter()
+            .map(|rx| follower_state_dict(py, &rx.sample, rx.received_ns))
+            .collect()
     }
 
     /// Drains the buffer like `drain` and returns every admitted sample's `(stamp_ns,
     /// (w, x, y, z))` (the header's stamp and `attitude_enu_flu`, FLU → ENU), oldest first: what
     /// the attitude prior reads, without a dict per sample.
     fn drain_attitudes(&mut self) -> PyResult<Vec<StampedAttitude>> {
-        let s = self
-            .inner
-            .as_ref()
-            .ok_or_else(|| closed("follower-state subscriber"))?;
-        let mut out = Vec::new();
-        while let Some(rx) = s.receive().map_err(bus_err)? {
-            if self.gate.admit(&rx, now_ns()).is_ok() {
+        Ok(self
+            .admitted()?
+            .iter()
+            .map(|rx| {
                 let q = rx.sample.attitude_enu_flu;
-                out.push((rx.sample.header.stamp_ns, (q[0], q[1], q[2], q[3])));
-            }
-        }
-        Ok(out)
+                (rx.sample.header.stamp_ns, (q[0], q[1], q[2], q[3]))
+            })
+            .collect())
     }
 
     /// The gate's counts: `accepted`, `nonfinite`, `out_of_range`, `out_of_order`, `stale`,

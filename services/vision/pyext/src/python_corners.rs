@@ -78,6 +78,25 @@ pub fn pose_covariance(
         .map_err(PyValueError::new_err)
 }
 
+/// The camera of `camera` = (fx, skew, cx, fy, cy), px, and its distortion `dist`, checked:
+/// every number finite, fx and fy > 0; `what` names the caller in the error.
+fn camera_of(what: &str, camera: (f64, f64, f64, f64, f64), dist: &[f64]) -> PyResult<Camera> {
+    let (fx, skew, cx, fy, cy) = camera;
+    if !(fx > 0.0 && fy > 0.0 && [fx, skew, cx, fy, cy].iter().all(|v| v.is_finite())) {
+        return Err(PyValueError::new_err(format!(
+            "{what}: camera (fx, skew, cx, fy, cy) must be finite with fx, fy > 0 (got {camera:?})"
+        )));
+    }
+    Ok(Camera {
+        fx,
+        fy,
+        cx,
+        cy,
+        skew,
+        dist: coefficients(what, dist)?,
+    })
+}
+
 /// OpenCV's distortion coefficients as the 12 of `Camera` (zeros after the given ones), or
 /// `ValueError` naming `what`: up to 12 finite ones, 14 with a zero tilt.
 fn coefficients(what: &str, dist: &[f64]) -> PyResult<[f64; 12]> {
@@ -106,22 +125,13 @@ pub fn distort(
     camera: (f64, f64, f64, f64, f64),
     dist: Vec<f64>,
 ) -> PyResult<Vec<f64>> {
-    let (fx, skew, cx, fy, cy) = camera;
-    let camera_ok = fx > 0.0 && fy > 0.0 && cx.is_finite() && cy.is_finite();
-    if !points.len().is_multiple_of(2) || !camera_ok {
+    if !points.len().is_multiple_of(2) {
         return Err(PyValueError::new_err(format!(
-            "distort: points must be x, y pairs and the camera finite with fx, fy > 0 (got {} numbers, camera {camera:?})",
+            "distort: points must be x, y pairs (got {} numbers)",
             points.len()
         )));
     }
-    let cam = Camera {
-        fx,
-        fy,
-        cx,
-        cy,
-        skew,
-        dist: coefficients("distort", &dist)?,
-    };
+    let cam = camera_of("distort", camera, &dist)?;
     Ok(points
         .chunks_exact(2)
         .flat_map(|p| distort_point(&cam, [p[0], p[1]]))
@@ -214,26 +224,12 @@ pub fn edges(
             corners
         )));
     }
-    let (fx, skew, cx, fy, cy) = camera;
-    if !(fx > 0.0 && fy > 0.0 && cx.is_finite() && cy.is_finite() && skew.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "edges: camera (fx, skew, cx, fy, cy) must be finite with fx, fy > 0 (got {camera:?})"
-        )));
-    }
-    let coeffs = coefficients("edges", &dist)?;
+    let cam = camera_of("edges", camera, &dist)?;
     if !(cells >= 1.0 && cells.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "edges: cells must be ≥ 1 (got {cells})"
         )));
     }
-    let cam = Camera {
-        fx,
-        fy,
-        cx,
-        cy,
-        skew,
-        dist: coeffs,
-    };
     let img = Gray {
         data,
         x0,
